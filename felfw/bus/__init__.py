@@ -1,0 +1,1 @@
+"""Zenoh side of felfw: key layout, payload encodings and the session wrapper."""

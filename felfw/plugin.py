@@ -1,0 +1,109 @@
+"""The plugin contract.
+
+A plugin is a thin wrapper around pure math (felfw.model, felfw.control, felfw.estimation):
+it declares the signals it reads and writes, validates its parameters with a pydantic model,
+and follows the lifecycle configure -> activate -> update(t, dt)* -> deactivate.
+
+update() returning False, or raising, is an error: the scheduler deactivates the plugin,
+invalidates its outputs (commands go to their safe value in the same tick), publishes a
+fault and activates the configured fallback.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar, Sequence
+
+from pydantic import BaseModel, ConfigDict
+
+from felfw.signals import Output, SignalTable
+
+if TYPE_CHECKING:  # pragma: no cover
+    from felfw.config.schema import MachineConfig
+    from felfw.faults import FaultLog
+
+
+class Phase(enum.IntEnum):
+    """Phases of one tick. A plugin that reads a signal written in a later phase sees the
+    previous tick's value: the phase boundary is the only allowed unit delay."""
+
+    READ = 0  # drivers: sensors in
+    UPDATE = 1  # estimators, controllers, safety
+    WRITE = 2  # actuators: commands out
+
+
+class PluginParams(BaseModel):
+    """Base of every plugin's params model: unknown keys are errors; units go in the field
+    descriptions and, where there is one, in the name's suffix (_s, _hz, _deg, _Pa)."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+@dataclass
+class PluginContext:
+    """What the core hands a plugin."""
+
+    name: str
+    machine: "MachineConfig"
+    signals: SignalTable
+    faults: "FaultLog"
+    rate_hz: float
+    options: dict[str, Any] = field(default_factory=dict)  # run-level options (seed, scenario, ...)
+
+    def fault(self, code: str, message: str, *, severity: str = "error") -> None:
+        """Raise a published fault with a stable code, e.g. 'sensor.stale'."""
+        self.faults.raise_fault(self.name, code, message, severity=severity)
+
+    def clear_fault(self, code: str) -> None:
+        self.faults.clear_fault(self.name, code)
+
+
+class Plugin:
+    """Base class. Subclasses set Params and phase, and override what they need."""
+
+    Params: ClassVar[type[PluginParams]] = PluginParams
+    phase: ClassVar[Phase] = Phase.UPDATE
+
+    def __init__(self, params: PluginParams, context: PluginContext) -> None:
+        self.params = params
+        self.ctx = context
+        self.name = context.name
+
+    # -- data flow ------------------------------------------------------------------
+    def inputs(self) -> Sequence[str]:
+        """Signals this plugin must read; a required input nobody writes is a config error."""
+        return ()
+
+    def optional_inputs(self) -> Sequence[str]:
+        """Signals used when some plugin writes them (e.g. pitch for the world frame)."""
+        return ()
+
+    def outputs(self) -> Sequence[Output]:
+        return ()
+
+    # -- lifecycle --------------------------------------------------------------------
+    def configure(self) -> None:
+        """Bind signals (self.ctx.signals[name]) and build the math objects. No I/O to actuators."""
+
+    def activate(self) -> None:
+        """Start working: reset state; from here on outputs are live."""
+
+    def update(self, t: float, dt: float) -> bool | None:
+        """One step at time t (s); dt (s) is this plugin's period. Return False on error."""
+        return None
+
+    def deactivate(self) -> None:
+        """Stop: actuators go neutral. Must not raise."""
+
+    # -- parameters at run time -----------------------------------------------------
+    def on_params(self, params: PluginParams) -> None:
+        """A validated new params object arrived (between ticks). Default: take it."""
+        self.params = params
+
+    def report(self) -> dict[str, Any]:
+        """Figures for `felfw run --json` (e.g. ESL steady-state errors). JSON-able."""
+        return {}
+
+    def close(self) -> None:
+        """Release resources (files, buses) at exit. Must not raise."""

@@ -1,0 +1,133 @@
+"""Rigid-body dynamics of the 2-DOF loader, eq. 3.15: A(theta) theta'' + C(theta, theta') theta' + G(theta) = tau
+(friction is the caller's: the firmware and the plant model it differently).
+
+Gravity G is the thesis's (G = dV/dtheta, loaders.md) with the gravity vector rotated by the
+tractor attitude: pitch > 0 means the front of the tractor is up (nose up), which turns every link
+by +pitch in the world; roll tips gravity out of the loader plane. In the tractor frame the
+in-plane gravity is (gx, gz) = (-g sin pitch, -g cos pitch cos roll) (yaw-pitch-roll order), so a
+point mass m at (along, across) of a link at angle a (from the downward vertical) gives
+dV/da = m [gz' (along sin a + across cos a) + gx' (along cos a - across sin a)],
+gz' = g cos pitch cos roll, gx' = g sin pitch. With pitch = roll = 0 this is exactly G1, G2 of the thesis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from felfw.model._ops import ops
+from felfw.model.params import BoomParams, ImplementParams
+
+GRAVITY_M_PER_S2 = 9.81
+
+
+@dataclass(frozen=True)
+class LinkMass:
+    """Mass properties of a link in its own frame: mass M, COG (MX along the link, MY across),
+    and ZZ the inertia about the link's own COG."""
+
+    M: float
+    MX: float
+    MY: float
+    ZZ: float
+
+
+def gravity_components(pitch=0.0, roll=0.0):
+    """(gz', gx') in m/s^2: the in-plane gravity the torques use (see the module docstring)."""
+    m = ops(pitch, roll)
+    return GRAVITY_M_PER_S2 * m.cos(pitch) * m.cos(roll), GRAVITY_M_PER_S2 * m.sin(pitch)
+
+
+def point_mass_gravity_torque(mass, along, across, angle, gz, gx):
+    """dV/d(angle), N m, of a point mass (kg) at (along, across) m in a link frame at `angle` rad.
+    gz, gx from gravity_components()."""
+    m = ops(angle)
+    s, c = m.sin(angle), m.cos(angle)
+    return mass * (gz * (along * s + across * c) + gx * (along * c - across * s))
+
+
+class LoaderDynamics:
+    """A(theta), C(theta, dtheta), G(theta) of eq. 3.15 for one loader and implement; the payload
+    (kg) is a point mass at the implement's payload_cog_m, combined with the implement by mass
+    weighting (loaders.md "Centres of gravity")."""
+
+    def __init__(self, FM_m: float, boom: BoomParams, implement: ImplementParams) -> None:
+        self.FM = FM_m
+        self.boom = LinkMass(boom.mass_kg, boom.MX1_m, boom.MY1_m, boom.ZZ1_kgm2)
+        self.implement = implement
+        self._tool_cache: tuple[float, LinkMass] | None = None
+
+    def tool_mass(self, payload_kg: float = 0.0) -> LinkMass:
+        """Implement plus payload: M2, MX2, MY2 mass-weighted; ZZ2 about the combined COG by the
+        parallel-axis theorem, the payload taken as a point mass."""
+        cached = self._tool_cache
+        if cached is not None and cached[0] == payload_kg:
+            return cached[1]
+        imp = self.implement
+        if payload_kg < 0.0 or not math.isfinite(payload_kg):
+            raise ValueError(f"payload_kg = {payload_kg!r}: expected a mass >= 0")
+        px, py = imp.payload_cog_m
+        M = imp.mass_kg + payload_kg
+        MX = (imp.mass_kg * imp.MX2_m + payload_kg * px) / M
+        MY = (imp.mass_kg * imp.MY2_m + payload_kg * py) / M
+        about_M = imp.ZZ2_kgm2 + imp.mass_kg * (imp.MX2_m**2 + imp.MY2_m**2) + payload_kg * (px * px + py * py)
+        tool = LinkMass(M, MX, MY, about_M - M * (MX * MX + MY * MY))
+        self._tool_cache = (payload_kg, tool)
+        return tool
+
+    # -- eq. 3.15 terms --------------------------------------------------------------------
+    def mass_matrix(self, theta2, payload_kg: float = 0.0):
+        """(A11, A12, A22) in kg m^2 (A21 = A12), eq. 3.15."""
+        b, t, FM = self.boom, self.tool_mass(payload_kg), self.FM
+        m = ops(theta2)
+        c2, s2 = m.cos(theta2), m.sin(theta2)
+        tool_own = t.M * (t.MX * t.MX + t.MY * t.MY) + t.ZZ
+        coupling = t.M * FM * (t.MX * c2 - t.MY * s2)
+        A11 = t.M * FM * FM + 2.0 * coupling + b.M * (b.MX * b.MX + b.MY * b.MY) + b.ZZ + tool_own
+        A12 = tool_own + coupling
+        return A11, A12, tool_own
+
+    def coriolis_matrix(self, theta2, dtheta1, dtheta2, payload_kg: float = 0.0):
+        """((C11, C12), (C21, C22)) in kg m^2/s, eq. 3.15."""
+        t = self.tool_mass(payload_kg)
+        m = ops(theta2)
+        h = -t.M * self.FM * (t.MY * m.cos(theta2) + t.MX * m.sin(theta2))
+        return (h * dtheta2, h * (dtheta1 + dtheta2)), (-h * dtheta1, 0.0 * dtheta1)
+
+    def coriolis_torques(self, theta2, dtheta1, dtheta2, payload_kg: float = 0.0):
+        """C(theta, dtheta) dtheta, N m."""
+        (c11, c12), (c21, _) = self.coriolis_matrix(theta2, dtheta1, dtheta2, payload_kg)
+        return c11 * dtheta1 + c12 * dtheta2, c21 * dtheta1
+
+    def gravity(self, theta1, theta2, payload_kg: float = 0.0, pitch=0.0, roll=0.0):
+        """(G1, G2), N m: the joint torques the cylinders must give to hold the loader still."""
+        b, t = self.boom, self.tool_mass(payload_kg)
+        gz, gx = gravity_components(pitch, roll)
+        theta12 = theta1 + theta2
+        G2 = point_mass_gravity_torque(t.M, t.MX, t.MY, theta12, gz, gx)
+        G1 = G2 + point_mass_gravity_torque(t.M, self.FM, 0.0, theta1, gz, gx) + point_mass_gravity_torque(
+            b.M, b.MX, b.MY, theta1, gz, gx
+        )
+        return G1, G2
+
+    def gravity_regressor(self, theta1, theta2, pitch=0.0, roll=0.0):
+        """phi of eq. 5.2 with G1 = phi . [M2, M2 MX2, M2 MY2, M1 MX1, M1 MY1]; shape (5,) or (5, n).
+        Columns: g FM s1, g s12, g c12, g s1, g c1 (rotated by pitch/roll like gravity())."""
+        gz, gx = gravity_components(pitch, roll)
+        theta12 = theta1 + theta2
+        return np.array(
+            [
+                point_mass_gravity_torque(1.0, self.FM, 0.0, theta1, gz, gx),
+                point_mass_gravity_torque(1.0, 1.0, 0.0, theta12, gz, gx),
+                point_mass_gravity_torque(1.0, 0.0, 1.0, theta12, gz, gx),
+                point_mass_gravity_torque(1.0, 1.0, 0.0, theta1, gz, gx),
+                point_mass_gravity_torque(1.0, 0.0, 1.0, theta1, gz, gx),
+            ]
+        )
+
+    def gravity_parameters(self, payload_kg: float = 0.0) -> np.ndarray:
+        """theta0 of eq. 5.2 for this model: [M2, M2 MX2, M2 MY2, M1 MX1, M1 MY1]."""
+        b, t = self.boom, self.tool_mass(payload_kg)
+        return np.array([t.M, t.M * t.MX, t.M * t.MY, b.M * b.MX, b.M * b.MY])

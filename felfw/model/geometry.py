@@ -1,0 +1,116 @@
+"""Cylinder geometry: the transformations h1, h2 between joint angles and cylinder lengths
+(loaders.md "Cylinders"), their lever arms, positions, chamber areas and volumes, and the
+required flow ratio of eq. 4.4.
+
+Every function takes a float (fast path) or a numpy array.
+"""
+
+from __future__ import annotations
+
+import math
+
+from felfw.errors import ConfigError
+from felfw.model._ops import ops
+from felfw.model.params import CylinderParams
+
+
+class CylinderGeometry:
+    """A cylinder group between two links, as a function of its joint angle (rad).
+
+    The triangle joint - near anchor - far anchor gives
+    l = sqrt(rn^2 + rf^2 - 2 rn rf cos phi) with phi = delta + sense * angle
+    (lift: sense +1, phi1 = theta1 + delta1; tilt: sense -1, phi2 = delta2 - theta2).
+    Chamber a is the piston side when `a_is_piston` (lift) and the rod side otherwise (tilt),
+    as in the thesis notation. Areas and volumes count all cylinders of the group.
+    """
+
+    def __init__(self, p: CylinderParams, angle_range: tuple[float, float], sense: int, a_is_piston: bool, name: str) -> None:
+        self.name = name
+        self.count = p.count
+        self.sense = float(sense)
+        self.delta = p.delta_rad
+        self._rr = p.r_near_m * p.r_far_m
+        self._r2 = p.r_near_m**2 + p.r_far_m**2
+        piston = p.count * math.pi * p.bore_m**2 / 4.0
+        rod_side = piston - p.count * math.pi * p.rod_m**2 / 4.0
+        self.area_piston = piston  # m^2, all cylinders
+        self.area_rod_side = rod_side  # m^2, all cylinders
+        self.a_is_piston = a_is_piston
+        self.area_a = piston if a_is_piston else rod_side
+        self.area_b = rod_side if a_is_piston else piston
+        self.dead_volume = p.dead_volume_per_chamber_m3 * p.count  # m^3 per chamber side, all cylinders
+        self.angle_min, self.angle_max = angle_range
+        for end in angle_range:
+            phi = self.delta + self.sense * end
+            if not 0.0 < phi < math.pi:
+                raise ConfigError(
+                    f"{name}: delta and angle range put the cylinder triangle angle at {math.degrees(phi):.1f} deg, "
+                    "outside 0..180 deg, so length is not monotonic over the range"
+                )
+        l_lo, l_hi = self.length(self.angle_min), self.length(self.angle_max)
+        self.length_retracted = min(l_lo, l_hi)  # m
+        self.stroke = abs(l_hi - l_lo)  # m
+        # the joint angle at which the cylinder is fully retracted (x = 0)
+        self.angle_retracted = self.angle_min if l_lo < l_hi else self.angle_max
+
+    # -- h: angle -> length --------------------------------------------------------------
+    def length(self, angle):
+        """Cylinder length l(angle), m."""
+        m = ops(angle)
+        return m.sqrt(self._r2 - 2.0 * self._rr * m.cos(self.delta + self.sense * angle))
+
+    def lever(self, angle):
+        """dl/dangle, m/rad: the lever arm that turns cylinder force into joint torque."""
+        m = ops(angle)
+        phi = self.delta + self.sense * angle
+        return self.sense * self._rr * m.sin(phi) / m.sqrt(self._r2 - 2.0 * self._rr * m.cos(phi))
+
+    def length_and_lever(self, angle: float) -> tuple[float, float]:
+        """(l, dl/dangle) for one float angle, sharing the trigonometry (simulator hot path)."""
+        phi = self.delta + self.sense * angle
+        length = math.sqrt(self._r2 - 2.0 * self._rr * math.cos(phi))
+        return length, self.sense * self._rr * math.sin(phi) / length
+
+    # -- positions ------------------------------------------------------------------------
+    def position(self, angle):
+        """Cylinder position x, m (0 = fully retracted)."""
+        return self.length(angle) - self.length_retracted
+
+    def angle_from_position(self, x):
+        """Inverse of position(): the joint angle (rad) for a cylinder position x (m)."""
+        m = ops(x)
+        length = x + self.length_retracted
+        cos_phi = m.clip((self._r2 - length * length) / (2.0 * self._rr), -1.0, 1.0)
+        return (m.acos(cos_phi) - self.delta) / self.sense
+
+    def chamber_volumes(self, x):
+        """(V_a, V_b) in m^3 at position x: dead volume plus the swept part (eq. 3.5-3.6)."""
+        v_piston = self.dead_volume + self.area_piston * x
+        v_rod = self.dead_volume + self.area_rod_side * (self.stroke - x)
+        return (v_piston, v_rod) if self.a_is_piston else (v_rod, v_piston)
+
+    def extending_force(self, p_a, p_b):
+        """Hydraulic force pushing the cylinder longer, N (loaders.md: f1 = p1a A1a - p1b A1b;
+        for the tilt group -fh2 with fh2 = p2a A2a - p2b A2b of eq. 3.7)."""
+        if self.a_is_piston:
+            return p_a * self.area_a - p_b * self.area_b
+        return p_b * self.area_b - p_a * self.area_a
+
+
+class LoaderGeometry:
+    """Both cylinder groups of a loader: lift (h1) and tilt (h2)."""
+
+    def __init__(self, lift: CylinderGeometry, tilt: CylinderGeometry) -> None:
+        self.lift = lift
+        self.tilt = tilt
+
+    def joint_torques(self, theta1, theta2, p1a, p1b, p2a, p2b):
+        """Joint torques (tau1, tau2), N m, of the chamber pressures (Pa) through h1 and h2."""
+        tau1 = self.lift.extending_force(p1a, p1b) * self.lift.lever(theta1)
+        tau2 = self.tilt.extending_force(p2a, p2b) * self.tilt.lever(theta2)
+        return tau1, tau2
+
+    def required_flow_ratio(self, theta1, theta2):
+        """r_ref = Q2a / Q1b of eq. 4.4: tilt rod-side inflow per lift rod-side inflow that keeps
+        dtheta2 = -dtheta1 (self-levelling), dimensionless and positive."""
+        return -(self.tilt.area_a / self.lift.area_b) * self.tilt.lever(theta2) / self.lift.lever(theta1)

@@ -1,0 +1,220 @@
+"""Zenoh sessions for the firmware and for tools.
+
+The embedded default is one peer on loopback with multicast scouting off. Sessions are always
+closed (a process with a callback subscriber or queryable hangs at exit otherwise) and nothing
+forks after a session is open.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterator
+
+from pydantic import ValidationError
+
+from felfw.bus import keys
+from felfw.bus.encoding import encode_json, encode_signal, zenoh_encoding
+from felfw.errors import ConfigError, UserError
+
+log = logging.getLogger("felfw.bus")
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def make_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
+                scouting_multicast: bool = False, config_file: str | None = None):
+    import zenoh
+
+    if config_file:
+        path = Path(config_file)
+        if not path.is_file():
+            raise ConfigError(f"bus.config_file = {config_file!r}: file not found")
+        try:
+            return zenoh.Config.from_file(str(path))
+        except Exception as exc:
+            raise ConfigError(f"{config_file}: not a valid Zenoh config: {exc}") from None
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+    conf.insert_json5("scouting/multicast/enabled", "true" if scouting_multicast else "false")
+    return conf
+
+
+def open_session(conf):
+    import zenoh
+
+    try:
+        return zenoh.open(conf)
+    except Exception as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if "Address already in use" in msg or "AddrInUse" in msg or "address" in msg.lower():
+            raise UserError(f"bus: cannot listen ({msg}); is another felfw already running? "
+                            "Set bus.listen to a free endpoint") from None
+        raise UserError(f"bus: cannot open a Zenoh session: {msg}") from None
+
+
+@contextmanager
+def tool_session(connect: str | None = None, mode: str = "peer") -> Iterator[Any]:
+    """A short-lived session for CLI tools: connects to the firmware's endpoint, listens nowhere."""
+    conf = make_config(mode=mode, listen=[], connect=[connect or DEFAULT_ENDPOINT])
+    session = open_session(conf)
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+class FirmwareBus:
+    """Publishes the scheduler's signals, faults and statistics; serves params and the catalogue."""
+
+    def __init__(self, session, scheduler) -> None:
+        import zenoh
+
+        self.session = session
+        self.sched = scheduler
+        self.machine = scheduler.cfg.machine.name
+        m = self.machine
+        dec = scheduler.cfg.bus.decimation
+        unknown = sorted(set(dec) - set(scheduler.signals.names()))
+        if unknown:
+            raise ConfigError(f"bus.decimation names unknown signals: {', '.join(unknown)}")
+        self._entries: list[list[Any]] = []
+        sig_enc = zenoh_encoding("signal")
+        for sig in scheduler.signals:
+            if sig.plane == "cmd":
+                pub = session.declare_publisher(keys.signal_key(m, sig.plane, sig.name), encoding=sig_enc,
+                                                congestion_control=zenoh.CongestionControl.BLOCK,
+                                                priority=zenoh.Priority.REAL_TIME, express=True)
+            else:
+                pub = session.declare_publisher(keys.signal_key(m, sig.plane, sig.name), encoding=sig_enc,
+                                                congestion_control=zenoh.CongestionControl.DROP,
+                                                priority=zenoh.Priority.DATA)
+            # [signal, publisher, last published seq, decimation, counter]
+            self._entries.append([sig, pub, -1, dec.get(sig.name, 1), 0])
+        self._fault_enc = zenoh_encoding("fault")
+        self._stat_enc = zenoh_encoding("stat")
+        self._fault_pubs: dict[str, Any] = {}
+        for name in scheduler.slots:
+            self._fault_pubs[name] = session.declare_publisher(
+                keys.fault_key(m, name), encoding=self._fault_enc,
+                congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH,
+                express=True)
+        self._stat_pub = session.declare_publisher(f"{keys.machine_prefix(m)}/stat/scheduler", encoding=self._stat_enc,
+                                                   congestion_control=zenoh.CongestionControl.DROP)
+        self._plugin_stat_pubs = {name: session.declare_publisher(keys.stat_key(m, name), encoding=self._stat_enc,
+                                                                  congestion_control=zenoh.CongestionControl.DROP)
+                                  for name in scheduler.slots if name != "scheduler"}
+        self._stats_every = max(1, round(scheduler.cfg.scheduler.stats_period_s * scheduler.rate_hz))
+        self._lock = threading.Lock()
+        self._accepted: dict[str, Any] = {n: s.plugin.params for n, s in scheduler.slots.items()}
+        self._param_q = session.declare_queryable(f"{keys.machine_prefix(m)}/param/*", self._on_param_query)
+        self._meta_q = session.declare_queryable(keys.meta_key(m), self._on_meta_query)
+        self._tokens: dict[str, Any] = {}
+        for name, slot in scheduler.slots.items():
+            if slot.enabled:
+                self._tokens[name] = session.liveliness().declare_token(keys.alive_key(m, name))
+        scheduler.faults.listeners.append(self._on_fault)
+        scheduler.bus = self
+
+    # hot path: once per tick
+    def publish(self, k: int, t: float) -> None:
+        for e in self._entries:
+            sig = e[0]
+            if sig.seq == e[2]:
+                continue
+            e[2] = sig.seq
+            if e[3] > 1:
+                e[4] += 1
+                if e[4] % e[3]:
+                    continue
+            e[1].put(encode_signal(sig.stamp, sig.value, sig.seq, sig.valid))
+        if k % self._stats_every == 0 and k:
+            self.publish_stats(k, t)
+
+    def publish_stats(self, k: int, t: float) -> None:
+        s = self.sched
+        self._stat_pub.put(encode_json({
+            "tick": k, "t": t, "overruns": s.overruns, "skipped": s.skipped,
+            "tick_us": s.tick_stats.summary_us(), "lateness_us": s.lateness_stats.summary_us()}))
+        for name, st in s.plugin_stats().items():
+            pub = self._plugin_stat_pubs.get(name)
+            if pub is not None:
+                pub.put(encode_json({"tick": k, "t": t, **st}))
+
+    def _on_fault(self, fault) -> None:
+        pub = self._fault_pubs.get(fault.plugin)
+        if pub is None:
+            pub = self.session.declare_publisher(keys.fault_key(self.machine, fault.plugin), encoding=self._fault_enc)
+            self._fault_pubs[fault.plugin] = pub
+        pub.put(encode_json(fault.to_json()))
+
+    def plugin_down(self, name: str) -> None:
+        token = self._tokens.pop(name, None)
+        if token is not None:
+            try:
+                token.undeclare()
+            except Exception:
+                log.exception("liveliness token of %s", name)
+
+    # queryables (Zenoh threads): validate here, apply in the scheduler between ticks
+    def _on_param_query(self, query) -> None:
+        name = str(query.key_expr).rsplit("/", 1)[-1]
+        slot = self.sched.slots.get(name)
+        if slot is None:
+            query.reply_err(encode_json({"error": f"no plugin named {name!r}; plugins: {', '.join(self.sched.slots)}"}),
+                            encoding=zenoh_encoding("param"))
+            return
+        try:
+            request = json.loads(query.payload.to_bytes()) if query.payload is not None else {}
+        except (ValueError, UnicodeDecodeError):
+            query.reply_err(encode_json({"error": "request is not JSON"}), encoding=zenoh_encoding("param"))
+            return
+        changes = request.get("set") if isinstance(request, dict) else None
+        with self._lock:
+            current = self._accepted[name]
+            if changes:
+                if not isinstance(changes, dict):
+                    query.reply_err(encode_json({"error": "'set' must be an object of key: value"}),
+                                    encoding=zenoh_encoding("param"))
+                    return
+                try:
+                    new = type(current).model_validate({**current.model_dump(), **changes})
+                except ValidationError as exc:
+                    err = exc.errors()[0]
+                    where = ".".join(str(p) for p in err["loc"])
+                    msg = err["msg"].removeprefix("Value error, ")
+                    if err["type"] == "extra_forbidden":
+                        msg = "unknown parameter"
+                    query.reply_err(encode_json({"error": f"{name}.{where} = {changes.get(err['loc'][0]) if err['loc'] else ''}: {msg}"}),
+                                    encoding=zenoh_encoding("param"))
+                    return
+                self._accepted[name] = new
+                self.sched.request_params(name, new)
+                current = new
+        query.reply(query.key_expr, encode_json({"plugin": name, "type": slot.type, "params": current.model_dump(mode="json")}),
+                    encoding=zenoh_encoding("param"))
+
+    def _on_meta_query(self, query) -> None:
+        s = self.sched
+        query.reply(query.key_expr, encode_json({
+            "machine": self.machine, "rate_hz": s.rate_hz, "signals": s.catalogue(),
+            "plugins": {n: {"type": sl.type, "rate_hz": s.rate_hz / sl.divider} for n, sl in s.slots.items()}}),
+            encoding=zenoh_encoding("meta"))
+
+    def close(self) -> None:
+        for tok in self._tokens.values():
+            try:
+                tok.undeclare()
+            except Exception:
+                pass
+        self._tokens.clear()
+        for q in (self._param_q, self._meta_q):
+            try:
+                q.undeclare()
+            except Exception:
+                pass

@@ -1,0 +1,115 @@
+"""felfw bench: speed figures measured on this machine (docs/benchmarks.md)."""
+
+from __future__ import annotations
+
+import importlib.util
+import platform
+import socket
+import time
+from typing import Optional
+
+import typer
+
+from felfw.cli.common import JsonOpt, console, emit_json, progress, table
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def trivial_config(n_plugins: int, rate_hz: float, port: int):
+    """n trivial plugins in a chain (a source, then passthroughs), every signal published."""
+    from felfw.config import load_config
+
+    plugins = {"p00": {"type": "core.constant", "params": {"signal": "s00", "value": 1.0, "amplitude": 0.5, "frequency_hz": 1.0}}}
+    for i in range(1, n_plugins):
+        plugins[f"p{i:02d}"] = {"type": "core.passthrough", "params": {"input": f"s{i - 1:02d}", "output": f"s{i:02d}", "gain": 1.0}}
+    return load_config(overrides={"scheduler": {"rate_hz": rate_hz},
+                                  "bus": {"listen": [f"tcp/127.0.0.1:{port}"]}, "plugins": plugins})
+
+
+def bench_core(rate_hz: float, seconds: float, n_plugins: int = 20) -> dict:
+    from felfw.runtime import run
+
+    cfg = trivial_config(n_plugins, rate_hz, free_port())
+    r = run(cfg, seconds, realtime=True, bus=True).report
+    return {"rate_hz": rate_hz, "plugins": n_plugins, "signals_published": n_plugins, "seconds": seconds,
+            "tick_us": r["tick_us"], "lateness_us": r["lateness_us"], "overruns": r["overruns"],
+            "skipped_ticks": r["skipped_ticks"], "ticks": r["ticks"]}
+
+
+def bench_put(n: int = 20000) -> dict:
+    """Cost of publishing one 25-byte signal sample through a declared publisher."""
+    import zenoh
+
+    from felfw.bus.encoding import encode_signal, zenoh_encoding
+    from felfw.bus.session import make_config, open_session
+
+    session = open_session(make_config("peer", [f"tcp/127.0.0.1:{free_port()}"], []))
+    try:
+        pub = session.declare_publisher("fel/bench/sig/x", encoding=zenoh_encoding("signal"),
+                                        congestion_control=zenoh.CongestionControl.DROP)
+        payload = encode_signal(0.0, 1.0, 1, True)
+        for _ in range(1000):
+            pub.put(payload)
+        t0 = time.perf_counter_ns()
+        for i in range(n):
+            pub.put(encode_signal(i * 0.01, 1.0, i, True))
+        put_ns = (time.perf_counter_ns() - t0) / n
+        t0 = time.perf_counter_ns()
+        for i in range(n):
+            encode_signal(i * 0.01, 1.0, i, True)
+        enc_ns = (time.perf_counter_ns() - t0) / n
+    finally:
+        session.close()
+    return {"samples": n, "put_with_encode_us": round(put_ns / 1000, 3), "encode_only_us": round(enc_ns / 1000, 3)}
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("bench")
+    def bench_cmd(seconds: float = typer.Option(3.0, "--seconds", help="wall seconds per core measurement"),
+                  only: Optional[str] = typer.Option(None, "--only", help="core | put | sim"),
+                  json_out: bool = JsonOpt) -> None:
+        """Measure the core's tick overhead, the cost of a put and (with the simulator) the real-time factor."""
+        out: dict = {"machine": {"host": platform.node(), "python": platform.python_version(),
+                                 "cpu": platform.processor() or platform.machine(), "cores": _cores()},
+                     "date": time.strftime("%Y-%m-%d")}
+        steps = [s for s in ("core", "put", "sim") if only in (None, s)]
+        with progress("benchmarking", enabled=not json_out) as bar:
+            if "core" in steps:
+                out["core_100hz"] = bench_core(100.0, seconds)
+                bar(1, 4)
+                out["core_1khz"] = bench_core(1000.0, seconds)
+                bar(2, 4)
+            if "put" in steps:
+                out["put"] = bench_put()
+                bar(3, 4)
+            if "sim" in steps and importlib.util.find_spec("sim.bench") is not None:
+                from sim import bench as sim_bench
+
+                out["sim"] = sim_bench.report()
+            bar(4, 4)
+        if json_out:
+            emit_json(out)
+            return
+        con = console()
+        rows = []
+        for key in ("core_100hz", "core_1khz"):
+            if key in out:
+                c = out[key]
+                rows.append([f"{c['plugins']} plugins @ {c['rate_hz']:g} Hz", c["tick_us"]["p50"], c["tick_us"]["p99"],
+                             c["tick_us"]["max"], c["lateness_us"]["p50"], c["lateness_us"]["p99"], c["overruns"]])
+        if rows:
+            con.print(table("core tick (µs)", ["what", "p50", "p99", "max", "late p50", "late p99", "overruns"], rows))
+        if "put" in out:
+            con.print(f"one signal put: {out['put']['put_with_encode_us']} µs (encode {out['put']['encode_only_us']} µs)")
+        if "sim" in out:
+            con.print(f"simulator: {out['sim']}")
+
+
+def _cores() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 0

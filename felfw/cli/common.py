@@ -1,0 +1,88 @@
+"""Shared pieces of the CLI: config options, JSON output, tables, progress."""
+
+from __future__ import annotations
+
+import json
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterator, Optional
+
+import typer
+
+from felfw.errors import UserError
+
+LoaderOpt = typer.Option("RL-80", "--loader", "-l", help="loader model (deploy/loaders/<L>.yaml)")
+ImplementOpt = typer.Option("bucket-200", "--implement", "-i", help="implement (deploy/implements/<I>.yaml)")
+ConfigOpt = typer.Option(None, "--config", "-c", help="machine layer(s) on top: a YAML file or a name in deploy/machines/")
+JsonOpt = typer.Option(False, "--json", help="print one JSON object on stdout")
+ConnectOpt = typer.Option("tcp/127.0.0.1:7447", "--connect", help="Zenoh endpoint of the firmware")
+MachineOpt = typer.Option("*", "--machine", "-m", help="machine name (key chunk); * for any")
+
+
+def load(loader: str, implement: str, config: Optional[list[Path]] = None, overrides: dict | None = None):
+    from felfw.config import load_config
+
+    return load_config(loader=loader, implement=implement, files=[str(c) for c in (config or [])], overrides=overrides)
+
+
+def emit_json(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=None, separators=(",", ": "), default=_default, allow_nan=False) + "\n")
+    sys.stdout.flush()
+
+
+def _default(obj: Any) -> Any:
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if hasattr(obj, "model_dump"):
+        return obj.model_dump(mode="json")
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def console(stderr: bool = False):
+    from rich.console import Console
+
+    return Console(stderr=stderr, highlight=False)
+
+
+def table(title: str, columns: list[str], rows: list[list[Any]]):
+    from rich.table import Table
+
+    t = Table(title=title, title_justify="left")
+    for c in columns:
+        t.add_column(c, justify="right" if c not in ("name", "signal", "plugin", "key", "what", "plane", "unit", "type") else "left")
+    for r in rows:
+        t.add_row(*[("" if v is None else f"{v:.4g}" if isinstance(v, float) else str(v)) for v in r])
+    return t
+
+
+@contextmanager
+def progress(description: str, enabled: bool = True) -> Iterator[Any]:
+    """A progress bar on stderr; yields update(done, total)."""
+    if not enabled or not sys.stderr.isatty():
+        yield lambda done, total: None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn(description), BarColumn(), TextColumn("{task.percentage:>3.0f}%"), TimeRemainingColumn(),
+                  console=console(stderr=True), transient=True) as bar:
+        task = bar.add_task(description, total=1.0)
+        yield lambda done, total: bar.update(task, completed=min(1.0, done / total) if total else 0.0)
+
+
+def parse_assignments(items: list[str]) -> dict[str, Any]:
+    """['kp=2.5', 'mode=world'] -> {'kp': 2.5, 'mode': 'world'} (values parsed as YAML scalars)."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise UserError(f"{item!r}: expected key=value")
+        key, _, raw = item.partition("=")
+        try:
+            out[key.strip()] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            out[key.strip()] = raw
+    return out

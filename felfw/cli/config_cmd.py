@@ -1,0 +1,59 @@
+"""felfw config validate | show | schema"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from felfw.cli.common import ConfigOpt, ImplementOpt, JsonOpt, LoaderOpt, emit_json, load
+
+
+def register(app: typer.Typer) -> None:
+    cfg_app = typer.Typer(help="validate, show or describe machine configs", no_args_is_help=True)
+
+    @cfg_app.command("validate")
+    def validate(loader: str = LoaderOpt, implement: str = ImplementOpt,
+                 config: Optional[list[Path]] = ConfigOpt, json_out: bool = JsonOpt) -> None:
+        """Check every layer, every key and every plugin's params; exit 0 when all is well."""
+        cfg = load(loader, implement, config)
+        from felfw.scheduler import Scheduler
+
+        sched = Scheduler(cfg)  # builds the plugin graph too: ordering, readers, writers
+        summary = {"ok": True, "loader": cfg.loader.model, "implement": cfg.implement.name,
+                   "machine": cfg.machine.name, "rate_hz": cfg.scheduler.rate_hz,
+                   "plugins": [s.name for s in sched.order], "signals": len(sched.signals)}
+        if json_out:
+            emit_json(summary)
+        else:
+            typer.echo(f"ok: {cfg.loader.model} + {cfg.implement.name}, machine {cfg.machine.name}, "
+                       f"{len(sched.order)} plugins, {len(sched.signals)} signals at {cfg.scheduler.rate_hz:g} Hz")
+
+    @cfg_app.command("show")
+    def show(loader: str = LoaderOpt, implement: str = ImplementOpt,
+             config: Optional[list[Path]] = ConfigOpt, json_out: bool = JsonOpt,
+             sources: bool = typer.Option(False, "--sources", help="show which file set each key")) -> None:
+        """Print the merged, validated config."""
+        cfg = load(loader, implement, config)
+        data = cfg.model_dump(mode="json")
+        if sources:
+            from felfw.config import provenance
+
+            data = {".".join(k): v for k, v in sorted(provenance(cfg).items())}
+        if json_out:
+            emit_json(data)
+        else:
+            import yaml
+
+            typer.echo(yaml.safe_dump(data, sort_keys=False).rstrip())
+
+    @cfg_app.command("schema")
+    def schema() -> None:
+        """Print the JSON schema of a machine config (for editor completion)."""
+        from felfw.config.schema import MachineConfig
+
+        typer.echo(json.dumps(MachineConfig.model_json_schema(), indent=2))
+
+    app.add_typer(cfg_app, name="config")

@@ -1,0 +1,91 @@
+"""felfw run: the firmware loop, on the wall clock or stepped with the simulator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+
+from felfw.cli.common import ConfigOpt, ImplementOpt, JsonOpt, LoaderOpt, console, emit_json, load, progress, table
+from felfw.errors import UserError
+
+SIM_LAYER = "sim"  # deploy/machines/sim.yaml: the in-process plant and the driver's scenario
+
+
+def sim_overrides(scenario: str | None, seed: int | None) -> dict[str, Any]:
+    """Overrides for the sim layer's plant plugin (named 'plant' in deploy/machines/sim.yaml)."""
+    params: dict[str, Any] = {}
+    if scenario:
+        params["scenario"] = scenario
+    if seed is not None:
+        params["seed"] = seed
+    return {"plugins": {"plant": {"params": params}}} if params else {}
+
+
+def build_config(loader: str, implement: str, config: list[Path] | None, sim: bool, scenario: str | None,
+                 seed: int | None, rate: float | None, extra: dict | None = None):
+    from felfw.config.loader import merge
+
+    files: list[Any] = []
+    if sim:
+        files.append(SIM_LAYER)
+    files.extend(config or [])
+    if scenario and not sim:
+        raise UserError("--scenario needs --sim (a scenario drives the simulated plant)")
+    overrides: dict[str, Any] = {}
+    prov: dict = {}
+    if sim:
+        merge(overrides, sim_overrides(scenario, seed), "--scenario/--seed", prov)
+    if rate is not None:
+        merge(overrides, {"scheduler": {"rate_hz": rate}}, "--rate", prov)
+    if extra:
+        merge(overrides, extra, "options", prov)
+    return load(loader, implement, files, overrides or None)
+
+
+def print_summary(report: dict) -> None:
+    con = console()
+    rows = [["sim time", f"{report['sim_s']:.2f} s"], ["wall time", f"{report['wall_s']:.2f} s"],
+            ["real-time factor", f"{report['realtime_factor']}x"], ["ticks", report["ticks"]],
+            ["overruns", report["overruns"]], ["tick p50 / p99 / max",
+             f"{report['tick_us']['p50']:.0f} / {report['tick_us']['p99']:.0f} / {report['tick_us']['max']:.0f} µs"],
+            ["faults", len(report["faults"])]]
+    con.print(table(f"felfw run: {report['loader']} + {report['implement']} ({report['clock']} clock)",
+                    ["what", "value"], rows))
+    prow = [[n, p["type"], f"{p['rate_hz']:g}", p["p50_us"], p["p99_us"], p["max_us"], "FAILED" if p["failed"] else "ok"]
+            for n, p in report["plugins"].items()]
+    con.print(table("plugins", ["plugin", "type", "Hz", "p50 µs", "p99 µs", "max µs", "state"], prow))
+    for f in report["faults"][:20]:
+        con.print(f"fault {f['code']} from {f['plugin']} at tick {f['tick']}: {f['message']}")
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("run")
+    def run_cmd(
+        loader: str = LoaderOpt,
+        implement: str = ImplementOpt,
+        config: Optional[list[Path]] = ConfigOpt,
+        sim: bool = typer.Option(False, "--sim", help="run the simulated plant in-process (sim-in-the-loop)"),
+        scenario: Optional[str] = typer.Option(None, "--scenario", "-s", help="simulator scenario (felfw sim --list)"),
+        duration: Optional[float] = typer.Option(None, "--duration", "-d", help="seconds to run; default: until stopped"),
+        rate: Optional[float] = typer.Option(None, "--rate", help="base tick rate [Hz]"),
+        realtime: bool = typer.Option(False, "--realtime", help="run against the wall clock (default with no --sim)"),
+        seed: Optional[int] = typer.Option(None, "--seed", help="simulator random seed"),
+        no_bus: bool = typer.Option(False, "--no-bus", help="don't open a Zenoh session"),
+        json_out: bool = JsonOpt,
+    ) -> None:
+        """Run the firmware: every plugin every tick, every signal on Zenoh."""
+        from felfw.runtime import run
+
+        cfg = build_config(loader, implement, config, sim, scenario, seed, rate)
+        wall = realtime or not sim  # a real machine always runs on the wall clock
+        if duration is None and not wall:
+            raise UserError("--sim without --realtime needs --duration (a stepped run is as fast as the CPU allows)")
+        with progress("running", enabled=not json_out and duration is not None and not wall) as bar:
+            result = run(cfg, duration if duration is not None else float("inf"), realtime=wall,
+                         bus=False if no_bus else None, progress=bar)
+        if json_out:
+            emit_json(result.report)
+        else:
+            print_summary(result.report)

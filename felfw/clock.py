@@ -1,0 +1,58 @@
+"""Clocks injected into the scheduler.
+
+SteppedClock: time is tick x period; the scheduler runs as fast as the CPU allows and the
+simulator (or a test) is the only thing that advances time. Deterministic.
+
+WallClock: absolute deadlines start + k x period (no drift), sleep until just before the
+deadline, then spin. A tick that starts more than one period late skips the missed ticks
+(counted, never bunched).
+"""
+
+from __future__ import annotations
+
+import time
+
+
+class SteppedClock:
+    realtime = False
+
+    def __init__(self, period_s: float) -> None:
+        self.period = period_s
+
+    def start(self) -> None:
+        pass
+
+    def wait_tick(self, k: int) -> tuple[int, float]:
+        """Returns (tick to run, lateness in s)."""
+        return k, 0.0
+
+
+class WallClock:
+    realtime = True
+
+    def __init__(self, period_s: float, spin_s: float = 0.0003) -> None:
+        self.period = period_s
+        self.spin = spin_s
+        self.t0 = 0.0
+
+    def start(self) -> None:
+        self.t0 = time.perf_counter()
+
+    def deadline(self, k: int) -> float:
+        return self.t0 + k * self.period
+
+    def wait_tick(self, k: int) -> tuple[int, float]:
+        deadline = self.deadline(k)
+        now = time.perf_counter()
+        if now - deadline >= self.period:
+            # overrun: jump to the latest tick whose deadline has passed (the scheduler counts it)
+            k += int((now - deadline) / self.period)
+            deadline = self.deadline(k)
+            return k, now - deadline
+        remaining = deadline - now
+        if remaining > self.spin:
+            time.sleep(remaining - self.spin)
+        while True:
+            now = time.perf_counter()
+            if now >= deadline:
+                return k, now - deadline

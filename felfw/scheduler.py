@@ -1,0 +1,316 @@
+"""The cyclic executive: builds the plugin graph from a config and runs it tick by tick.
+
+Per tick: read phase (drivers) -> update phase (estimators, controllers, safety) -> write
+phase (actuators), each phase in data-flow order; then every signal is handed to the bus.
+A failing plugin is isolated: deactivated, outputs invalidated (commands to neutral in the
+same tick), a fault published, its fallback activated; the loop keeps running.
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+import os
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from felfw.clock import SteppedClock, WallClock
+from felfw.config.loader import blame, provenance
+from felfw.config.plugins import rate_divider, validate_params
+from felfw.config.schema import MachineConfig
+from felfw.errors import ConfigError, UserError
+from felfw.faults import FaultLog
+from felfw.plugin import Phase, Plugin, PluginContext
+from felfw.registry import load_type
+from felfw.signals import Signal, SignalTable
+from felfw.stats import TimingStats
+
+log = logging.getLogger("felfw.scheduler")
+
+
+@dataclass
+class Slot:
+    """One configured plugin instance and its bookkeeping."""
+
+    name: str
+    type: str
+    plugin: Plugin
+    divider: int
+    phase: Phase
+    enabled: bool
+    fallback: str | None
+    outputs: list[Signal] = field(default_factory=list)
+    active: bool = False
+    failed: bool = False
+    stats: TimingStats = field(default_factory=TimingStats)
+    is_fallback_for: str | None = None
+
+
+class Scheduler:
+    def __init__(self, cfg: MachineConfig, options: dict[str, Any] | None = None) -> None:
+        self.cfg = cfg
+        self.options = dict(options or {})
+        self.rate_hz = float(cfg.scheduler.rate_hz)
+        self.period = 1.0 / self.rate_hz
+        self.signals = SignalTable()
+        self.faults = FaultLog()
+        self.slots: dict[str, Slot] = {}
+        self.order: list[Slot] = []
+        self.tick = 0
+        self.tick_stats = TimingStats()
+        self.lateness_stats = TimingStats()
+        self.overruns = 0
+        self.skipped = 0
+        self.bus = None  # felfw.bus.session.FirmwareBus, attached by the runtime
+        self.after_tick: list[Callable[[int, float], None]] = []
+        self._pending_params: list[tuple[str, Any]] = []
+        self._stop = False
+        self._build()
+
+    # ---------------------------------------------------------------- build
+    def _build(self) -> None:
+        cfg, prov = self.cfg, provenance(self.cfg)
+        fallbacks = {s.fallback: n for n, s in cfg.plugins.items() if s.fallback and s.enabled}
+        for name, spec in cfg.plugins.items():
+            if not spec.enabled and name not in fallbacks:
+                continue
+            cls = load_type(spec.type, f"{blame(prov, ('plugins', name, 'type'))}: plugins.{name}.type")
+            params = validate_params(cfg, name, spec.params, prov)
+            rate = spec.rate_hz if spec.rate_hz is not None else self.rate_hz
+            div = rate_divider(self.rate_hz, rate)
+            if div is None:  # load_config checks this too; a programmatic config may not have
+                raise ConfigError(f"plugins.{name}.rate_hz = {rate:g}: must divide scheduler.rate_hz = {self.rate_hz:g}")
+            ctx = PluginContext(name, cfg, self.signals, self.faults, rate, self.options)
+            try:
+                plugin = cls(params, ctx)
+            except UserError:
+                raise
+            except Exception as exc:
+                raise ConfigError(f"plugins.{name}: {spec.type} could not be created: {type(exc).__name__}: {exc}") from None
+            self.slots[name] = Slot(name, spec.type, plugin, div, cls.phase, spec.enabled, spec.fallback,
+                                    is_fallback_for=fallbacks.get(name))
+        self._declare_outputs()
+        self.order = self._sort()
+
+    def _declare_outputs(self) -> None:
+        for slot in self.slots.values():
+            if slot.is_fallback_for:
+                continue
+            for spec in slot.plugin.outputs():
+                if spec.name in self.signals:
+                    other = self.signals[spec.name].writer
+                    raise ConfigError(f"signal {spec.name!r} has two writers: plugins.{other} and plugins.{slot.name}")
+                slot.outputs.append(self.signals.declare(spec, slot.name))
+        for slot in self.slots.values():
+            primary = slot.is_fallback_for
+            if not primary:
+                continue
+            allowed = {s.name for s in self.slots[primary].outputs}
+            for spec in slot.plugin.outputs():
+                if spec.name not in allowed:
+                    raise ConfigError(
+                        f"plugins.{slot.name} is the fallback of plugins.{primary} but writes {spec.name!r}, "
+                        f"which {primary} does not"
+                    )
+                slot.outputs.append(self.signals[spec.name])
+
+    def _sort(self) -> list[Slot]:
+        writers: dict[str, list[str]] = {}
+        for slot in self.slots.values():
+            for sig in slot.outputs:
+                writers.setdefault(sig.name, []).append(slot.name)
+        for slot in self.slots.values():
+            for name in slot.plugin.inputs():
+                if name not in writers:
+                    raise ConfigError(f"plugins.{slot.name} reads {name!r}, but no plugin writes it")
+        order: list[Slot] = []
+        for phase in Phase:
+            members = [s for s in self.slots.values() if s.phase == phase]
+            deps: dict[str, set[str]] = {}
+            for s in members:
+                reads = list(s.plugin.inputs()) + [n for n in s.plugin.optional_inputs() if n in writers]
+                deps[s.name] = {
+                    w for n in reads for w in writers.get(n, ())
+                    if w != s.name and self.slots[w].phase == phase
+                }
+            done: list[str] = []
+            pending = [s.name for s in members]
+            while pending:
+                ready = [n for n in pending if deps[n] <= set(done)]
+                if not ready:
+                    cycle = " -> ".join(pending)
+                    raise ConfigError(f"plugins form a cycle in the {phase.name.lower()} phase: {cycle}")
+                done.append(ready[0])
+                pending.remove(ready[0])
+            order.extend(self.slots[n] for n in done)
+        return order
+
+    # ---------------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        for slot in self.order:
+            try:
+                slot.plugin.configure()
+            except UserError:
+                raise
+            except Exception as exc:
+                self._fail(slot, "plugin.configure", exc)
+        for slot in self.order:
+            if slot.enabled and not slot.failed:
+                self._activate(slot)
+        self._realtime_setup()
+        gc.collect()
+        gc.freeze()  # start-up garbage is never scanned again: no 100 ms collection pauses
+
+    def _activate(self, slot: Slot) -> None:
+        try:
+            slot.plugin.activate()
+            slot.active = True
+        except Exception as exc:
+            self._fail(slot, "plugin.activate", exc)
+
+    def _realtime_setup(self) -> None:
+        rt = self.cfg.scheduler.realtime
+        if rt.cpus:
+            try:
+                os.sched_setaffinity(0, set(rt.cpus))
+            except (OSError, AttributeError) as exc:
+                log.warning("CPU affinity %s not applied: %s", rt.cpus, exc)
+        if rt.priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt.priority))
+            except (OSError, AttributeError) as exc:
+                log.warning("SCHED_FIFO priority %d not applied (%s); running with the default policy", rt.priority, exc)
+
+    def stop(self) -> None:
+        """Deactivate everything (actuators neutral) and release resources. Never raises."""
+        for slot in reversed(self.order):
+            if slot.active:
+                try:
+                    slot.plugin.deactivate()
+                except Exception:
+                    log.exception("plugins.%s: deactivate failed", slot.name)
+                slot.active = False
+        for sig in self.signals:
+            if sig.plane == "cmd":
+                sig.invalidate(self.tick * self.period)
+        for slot in reversed(self.order):
+            try:
+                slot.plugin.close()
+            except Exception:
+                log.exception("plugins.%s: close failed", slot.name)
+        gc.unfreeze()
+
+    # ---------------------------------------------------------------- faults
+    def _fail(self, slot: Slot, code: str, exc: BaseException | None, message: str | None = None) -> None:
+        if message is None:
+            where = traceback.extract_tb(exc.__traceback__)[-1] if exc is not None and exc.__traceback__ else None
+            at = f" ({os.path.basename(where.filename)}:{where.lineno})" if where else ""
+            message = f"{type(exc).__name__}: {exc}{at}"
+        t = self.tick * self.period
+        slot.failed = True
+        if slot.active:
+            slot.active = False
+            try:
+                slot.plugin.deactivate()
+            except Exception:
+                log.exception("plugins.%s: deactivate after failure failed", slot.name)
+        for sig in slot.outputs:
+            sig.invalidate(t)  # commands take their safe value now, before the write phase
+        self.faults.raise_fault(slot.name, code, message)
+        if self.bus is not None:
+            self.bus.plugin_down(slot.name)
+        fb = slot.fallback
+        if fb and fb in self.slots and not self.slots[fb].failed and not self.slots[fb].active:
+            log.warning("plugins.%s failed; activating fallback plugins.%s", slot.name, fb)
+            self._activate(self.slots[fb])
+
+    # ---------------------------------------------------------------- params at run time
+    def request_params(self, plugin: str, params: Any) -> None:
+        """Queue validated params; applied at the start of the next tick (thread-safe append)."""
+        self._pending_params.append((plugin, params))
+
+    def _apply_params(self) -> None:
+        while self._pending_params:
+            name, params = self._pending_params.pop(0)
+            slot = self.slots.get(name)
+            if slot is None:
+                continue
+            try:
+                slot.plugin.on_params(params)
+            except Exception as exc:
+                self._fail(slot, "plugin.params", exc)
+
+    # ---------------------------------------------------------------- run
+    def step(self, k: int) -> None:
+        """Run tick k (time k x period)."""
+        t = k * self.period
+        self.tick = k
+        self.faults.tick = k
+        self.faults.t = t
+        if self._pending_params:
+            self._apply_params()
+        clock_ns = time.perf_counter_ns
+        t0 = clock_ns()
+        for slot in self.order:
+            if not slot.active or k % slot.divider:
+                continue
+            s0 = clock_ns()
+            try:
+                ok = slot.plugin.update(t, slot.divider * self.period)
+            except Exception as exc:
+                slot.stats.add(clock_ns() - s0)
+                self._fail(slot, "plugin.exception", exc)
+                continue
+            slot.stats.add(clock_ns() - s0)
+            if ok is False:
+                self._fail(slot, "plugin.error", None, "update() returned an error")
+        if self.bus is not None:
+            self.bus.publish(k, t)
+        for fn in self.after_tick:
+            fn(k, t)
+        self.tick_stats.add(clock_ns() - t0)
+
+    def run(self, n_ticks: int, clock: SteppedClock | WallClock | None = None, first_tick: int = 0) -> None:
+        """Run ticks first_tick .. first_tick + n_ticks - 1 (a wall clock may skip some)."""
+        clock = clock or SteppedClock(self.period)
+        clock.start()
+        k = first_tick
+        end = first_tick + n_ticks
+        while k < end and not self._stop:
+            k2, late = clock.wait_tick(k - first_tick)
+            if k2 != k - first_tick:
+                self.overruns += 1
+                self.skipped += k2 - (k - first_tick)
+                k = k2 + first_tick
+                if k >= end:
+                    break
+            self.lateness_stats.add(int(late * 1e9))
+            self.step(k)
+            k += 1
+        self.tick = k
+
+    def request_stop(self) -> None:
+        self._stop = True
+
+    # ---------------------------------------------------------------- introspection
+    def plugin_stats(self) -> dict[str, dict[str, Any]]:
+        out = {}
+        for slot in self.order:
+            s = slot.stats.summary_us()
+            out[slot.name] = {"type": slot.type, "failed": slot.failed,
+                              "rate_hz": self.rate_hz / slot.divider,
+                              "p50_us": s["p50"], "p99_us": s["p99"], "max_us": s["max"], "calls": s["count"]}
+        return out
+
+    def catalogue(self) -> list[dict[str, Any]]:
+        """The signal catalogue (fel/{machine}/meta): name, unit, plane, writer, rate."""
+        dec = self.cfg.bus.decimation
+        out = []
+        for sig in self.signals:
+            slot = self.slots[sig.writer]
+            rate = self.rate_hz / slot.divider
+            out.append({"name": sig.name, "unit": sig.unit, "plane": sig.plane, "writer": sig.writer,
+                        "rate_hz": rate / dec.get(sig.name, 1), "description": sig.description})
+        return out

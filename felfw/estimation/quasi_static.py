@@ -1,0 +1,254 @@
+"""The quasi-static payload model (eq. 5.1-5.2), its calibration (Paper C) and the offline
+payload estimate, with the pressure-based friction of Paper D (felfw.estimation.friction).
+
+At constant boom speed the measured lift torque balances gravity and friction:
+
+    tau1 = G1(theta, m) + tau_fr1                                   (eq. 5.1 + friction)
+
+G1 is linear in the payload m: G1 = G1_tool(theta) + G1_boom(theta) + m r(theta), with
+r = g (FM s1 + cx s12 + cy c12) for a payload at (cx, cy) in the tool frame. The boom part is
+eq. 5.2's (M1 MX1, M1 MY1) columns; the tool's own mass properties come from the config
+("the bucket COGs are correct", Paper C).
+
+Methods:
+  paper-c   boom COG calibrated from lifts with known payloads, no friction (Paper C).
+  friction  paper-c + the pressure-based friction, and a constant cylinder-force bias when the
+            calibration holds both lifting and lowering (it absorbs pressure-sensor offsets;
+            with one direction only it cannot be told from the Coulomb term).
+  moment    uses tau1 - tau2 = G1 - G2 + friction: the tilt cylinder carries the tool's
+            moment about M, so the difference no longer depends on where the payload sits in
+            the implement (G1 - G2 = g (M2 FM s1 + boom terms)). Needs the tilt pressures.
+
+The calibration fits the unknown columns by least squares; standard deviations are
+heteroscedasticity- and autocorrelation-consistent (Newey-West, statsmodels), because the
+residuals of a pressure signal sampled at 100 Hz are far from white.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Sequence
+
+import numpy as np
+import statsmodels.api as sm
+
+from felfw.errors import DataError
+from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns
+from felfw.estimation.loader_terms import LoaderTerms
+
+METHODS = ("paper-c", "friction", "moment")
+DEFAULT_METHOD = "friction"
+# A tilt joint slower than this is taken as still (its friction is inside the static band).
+TILT_STILL_RAD_S = math.radians(0.5)
+# Newey-West lag window, s: pressure oscillations and the sensors' filtering correlate
+# residuals over a few tenths of a second.
+HAC_WINDOW_S = 0.3
+
+
+@dataclass(frozen=True)
+class MotionSamples:
+    """Samples of a motion, SI units. theta*_dot in rad/s; pitch/roll of the tractor in rad."""
+
+    theta1: np.ndarray
+    theta2: np.ndarray
+    p1a: np.ndarray
+    p1b: np.ndarray
+    p2a: np.ndarray
+    p2b: np.ndarray
+    theta1_dot: np.ndarray
+    theta2_dot: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    dt_s: float = 0.01  # sample period, for the HAC lag window
+
+    def __len__(self) -> int:
+        return int(np.size(self.theta1))
+
+    def select(self, index) -> "MotionSamples":
+        return replace(self, **{f.name: getattr(self, f.name)[index] for f in fields(self) if f.name != "dt_s"})
+
+    @staticmethod
+    def concat(parts: Sequence["MotionSamples"]) -> "MotionSamples":
+        names = [f.name for f in fields(MotionSamples) if f.name != "dt_s"]
+        return MotionSamples(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names}, dt_s=parts[0].dt_s)
+
+
+@dataclass
+class LiftCalibration:
+    """Calibrated parameters of one method. theta/cov are in the order of names."""
+
+    method: str
+    names: list[str]
+    theta: np.ndarray
+    cov: np.ndarray
+    directions: list[int]  # motion directions present in the calibration (+1 lift, -1 lower)
+    rms_residual_Nm: float
+    n_samples: int
+    viscous: bool = True
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {
+            "method": self.method,
+            "parameters": {n: float(v) for n, v in zip(self.names, self.theta)},
+            "covariance": [[float(x) for x in row] for row in self.cov],
+            "directions": [int(d) for d in self.directions],
+            "rms_residual_Nm": float(self.rms_residual_Nm),
+            "n_samples": int(self.n_samples),
+            "viscous": bool(self.viscous),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str) -> "LiftCalibration":
+        try:
+            names = list(d["parameters"])
+            theta = np.array([float(d["parameters"][n]) for n in names])
+            cov = np.array(d["covariance"], dtype=float).reshape(len(names), len(names))
+            return cls(
+                method=str(d["method"]),
+                names=names,
+                theta=theta,
+                cov=cov,
+                directions=[int(x) for x in d["directions"]],
+                rms_residual_Nm=float(d["rms_residual_Nm"]),
+                n_samples=int(d["n_samples"]),
+                viscous=bool(d.get("viscous", True)),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise DataError(f"{where}: calibration of method {d.get('method', '?')!r} is malformed ({exc})") from None
+
+
+@dataclass(frozen=True)
+class PayloadEstimate:
+    mass_kg: float
+    std_kg: float
+    n_samples: int
+    direction: int
+    rms_residual_Nm: float
+
+
+class QuasiStaticModel:
+    """Regressors of one method for one loader + implement."""
+
+    def __init__(self, terms: LoaderTerms, method: str = DEFAULT_METHOD, viscous: bool = True) -> None:
+        if method not in METHODS:
+            raise DataError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
+        self.terms = terms
+        self.method = method
+        self.viscous = viscous and method != "paper-c"
+
+    # y = measured torque - known gravity of the tool = boom + friction + m r
+    def measured(self, s: MotionSamples):
+        t = self.terms
+        tau = t.lift_torque(s.theta1, s.p1a, s.p1b)
+        known = t.tool_gravity(s.theta1, s.theta2, s.pitch, s.roll)
+        if self.method == "moment":
+            tau = tau - t.tilt_torque(s.theta2, s.p2a, s.p2b)
+            known = known - t.tool_gravity_tool(s.theta1, s.theta2, s.pitch, s.roll)
+        return tau - known
+
+    def payload_regressor(self, s: MotionSamples):
+        t = self.terms
+        r = t.payload_regressor(s.theta1, s.theta2, s.pitch, s.roll)
+        if self.method == "moment":
+            r = r - t.payload_regressor_tool(s.theta1, s.theta2, s.pitch, s.roll)
+        return r
+
+    def column_names(self, directions: Sequence[int]) -> list[str]:
+        names = ["M1MX1_kgm", "M1MY1_kgm"]
+        if self.method == "paper-c":
+            return names
+        if len(set(directions)) > 1:
+            names.append("lift_force_bias_N")
+        fr = list(FRICTION_PARAMETERS if self.viscous else FRICTION_PARAMETERS[:-1])
+        names += [f"lift_{p}" for p in fr]
+        if self.method == "moment":
+            names += [f"tilt_{p}" for p in fr]
+        return names
+
+    def columns(self, s: MotionSamples, directions: Sequence[int]) -> np.ndarray:
+        t = self.terms
+        cols = [t.boom_regressors(s.theta1, s.pitch, s.roll)]
+        if self.method != "paper-c":
+            lever1 = t.lift_lever_arm(s.theta1)
+            if len(set(directions)) > 1:
+                cols.append(np.asarray(lever1)[..., None])
+            c = t.lift
+            cols.append(
+                friction_columns(
+                    lever1, c.count * c.area_piston_m2 * s.p1a, c.count * c.area_rod_side_m2 * s.p1b, s.theta1_dot, self.viscous
+                )
+            )
+            if self.method == "moment":
+                c2 = t.tilt
+                cols.append(
+                    -friction_columns(
+                        t.tilt_lever_arm(s.theta2),
+                        c2.count * c2.area_rod_side_m2 * s.p2a,
+                        c2.count * c2.area_piston_m2 * s.p2b,
+                        s.theta2_dot,
+                        self.viscous,
+                        TILT_STILL_RAD_S,
+                    )
+                )
+        return np.concatenate(cols, axis=-1)  # (N, k) for arrays, (k,) for one sample
+
+
+def _hac_lags(dt_s: float) -> int:
+    return max(1, int(round(HAC_WINDOW_S / dt_s)))
+
+
+def ols_hac(y: np.ndarray, X: np.ndarray, maxlags: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least squares with Newey-West covariance. Columns are scaled to unit RMS first so that
+    the pseudo-inverse treats a near-collinear pair the same whatever their units."""
+    scale = np.sqrt(np.mean(X * X, axis=0))
+    scale[scale == 0] = 1.0
+    res = sm.OLS(y, X / scale).fit(cov_type="HAC", cov_kwds={"maxlags": maxlags})
+    beta = np.asarray(res.params) / scale
+    cov = np.asarray(res.cov_params()) / np.outer(scale, scale)
+    return beta, cov, np.asarray(res.resid)
+
+
+def calibrate(
+    model: QuasiStaticModel, motions: Sequence[MotionSamples], payloads_kg: Sequence[float], directions: Sequence[Sequence[int]]
+) -> LiftCalibration:
+    """Fit the method's unknown columns to calibration motions with known payloads (Paper C).
+
+    motions: constant-velocity samples of each calibration run; directions: the motion
+    directions of each run's samples (the union decides whether the bias column exists).
+    """
+    if not motions:
+        raise DataError("calibration: no constant-velocity motion in the calibration runs")
+    dirs = sorted({int(d) for ds in directions for d in ds})
+    ys, Xs = [], []
+    for s, m in zip(motions, payloads_kg):
+        ys.append(model.measured(s) - m * model.payload_regressor(s))
+        Xs.append(model.columns(s, dirs))
+    y, X = np.concatenate(ys), np.concatenate(Xs)
+    names = model.column_names(dirs)
+    if len(y) <= 3 * len(names):
+        raise DataError(f"calibration: {len(y)} constant-velocity samples are too few for {len(names)} parameters")
+    beta, cov, resid = ols_hac(y, X, _hac_lags(motions[0].dt_s))
+    return LiftCalibration(model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous)
+
+
+def estimate(model: QuasiStaticModel, s: MotionSamples, cal: LiftCalibration, direction: int) -> PayloadEstimate:
+    """The payload (kg) of one run's constant-velocity samples, with its standard deviation:
+    the sampling part (Newey-West) and the calibration's own uncertainty, propagated."""
+    if cal.method != model.method:
+        raise DataError(f"calibration is for method {cal.method}, not {model.method}")
+    if model.method != "paper-c" and direction not in cal.directions:
+        motion = "lifting" if direction > 0 else "lowering"
+        raise DataError(
+            f"method {model.method}: the calibration holds no {motion} runs, so its friction cannot be applied to {motion}"
+        )
+    X = model.columns(s, cal.directions)
+    if X.shape[1] != len(cal.theta):
+        raise DataError(f"calibration has {len(cal.theta)} parameters, method {model.method} needs {X.shape[1]}")
+    r = model.payload_regressor(s)
+    y = model.measured(s) - X @ cal.theta
+    (m,), cov, resid = ols_hac(y, r[:, None], _hac_lags(s.dt_s))
+    grad = -(r @ X) / (r @ r)  # dm/dtheta_cal
+    var = float(cov[0, 0]) + float(grad @ cal.cov @ grad)
+    return PayloadEstimate(float(m), math.sqrt(max(var, 0.0)), len(s), direction, float(np.sqrt(np.mean(resid**2))))

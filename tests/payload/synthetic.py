@@ -1,0 +1,93 @@
+"""A small quasi-static data-set generator for unit tests of the estimators' algebra.
+
+It is deliberately not the plant simulator (sim/): gravity from loaders.md, a seal friction of a
+different form than the estimator's (Coulomb + a fraction of the larger chamber force +
+viscous, with a Stribeck-like rise at low speed), per-sensor pressure offsets and noise, and
+ramps at the start and end of each motion. The acceptance figures use the simulator's data.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from felfw.dataset import Run
+from felfw.estimation.loader_terms import G, LoaderTerms
+
+RATE_HZ = 100.0
+
+
+def trajectory(speed_deg_s: float, start_deg: float, stop_deg: float, hold_s: float = 1.0, ramp_s: float = 0.5):
+    """Boom angle (rad) for a hold, a ramp to constant speed, the move, a ramp down and a hold."""
+    span = math.radians(stop_deg - start_deg)
+    v = math.radians(speed_deg_s) * np.sign(span)
+    move_s = abs(span / v) + ramp_s  # trapezoid: the ramps eat half a ramp each
+    dt = 1.0 / RATE_HZ
+    t = np.arange(0.0, hold_s + move_s + hold_s, dt)
+    tau = np.clip(t - hold_s, 0.0, move_s)
+    vel = v * np.clip(np.minimum(tau / ramp_s, (move_s - tau) / ramp_s), 0.0, 1.0)
+    vel[(t < hold_s) | (t > hold_s + move_s)] = 0.0
+    theta1 = math.radians(start_deg) + np.cumsum(vel) * dt
+    return t, theta1, vel
+
+
+def synthetic_run(
+    terms: LoaderTerms,
+    file: str,
+    role: str,
+    payload_kg: float,
+    speed_deg_s: float = 8.0,
+    gamma_deg: float = 0.0,
+    lower: bool = False,
+    pitch_deg: float = 0.0,
+    seed: int = 0,
+    payload_cog_shift_m: tuple[float, float] = (0.0, 0.0),
+    offsets_bar: tuple[float, float, float, float] = (2.0, -1.5, 1.0, -2.0),
+    noise_bar: float = 0.5,
+    angle_noise_deg: float = 0.03,
+    friction: tuple[float, float, float] = (1500.0, 0.05, 3.0e4),
+) -> Run:
+    rng = np.random.default_rng(seed)
+    a, b = (110.0, 50.0) if lower else (50.0, 110.0)
+    t, th1, v1 = trajectory(speed_deg_s, a, b)
+    th2 = math.radians(gamma_deg) + math.pi / 2 - th1  # self-levelling holds gamma (3.14)
+    pitch = math.radians(pitch_deg)
+    t1w, t12w = th1 + pitch, th1 + th2 + pitch
+    cx, cy = terms.payload_cog_m[0] + payload_cog_shift_m[0], terms.payload_cog_m[1] + payload_cog_shift_m[1]
+    mt = terms.tool_mass_kg
+    m2 = mt + payload_kg
+    m2x = mt * terms.tool_MX2_m + payload_kg * cx
+    m2y = mt * terms.tool_MY2_m + payload_kg * cy
+    m1x, m1y = terms.boom_mass_kg * (terms.boom_MX1_m + 0.03), terms.boom_mass_kg * (terms.boom_MY1_m - 0.02)  # CAD is off
+    g1 = G * (m2 * terms.FM_m * np.sin(t1w) + m2x * np.sin(t12w) + m2y * np.cos(t12w) + m1x * np.sin(t1w) + m1y * np.cos(t1w))
+    g2 = G * (m2x * np.sin(t12w) + m2y * np.cos(t12w))
+    lc = terms.lift
+    lever1 = terms.lift_lever_arm(th1)
+    p1b = 3.0e5 + (4.0e5 if lower else 0.0) * np.abs(v1) / max(1e-9, np.max(np.abs(v1)))
+    fc, mu, visc = friction
+    stribeck = 1.0 + 0.5 * np.exp(-np.abs(v1) / math.radians(2.0))
+    # first guess of the chamber force without friction, then friction on it
+    f_grav = g1 / lever1
+    f_fric = np.tanh(v1 / 1e-3) * (fc * stribeck + mu * np.abs(f_grav)) + visc * lever1 * v1
+    f1 = f_grav + f_fric
+    p1a = (f1 / lc.count + lc.area_rod_side_m2 * p1b) / lc.area_piston_m2
+    tc = terms.tilt
+    fh2 = g2 / terms.tilt_lever_arm(th2)
+    back = 3.0e5
+    p2a = np.where(fh2 > 0, (fh2 / tc.count + tc.area_piston_m2 * back) / tc.area_rod_side_m2, back)
+    p2b = np.where(fh2 > 0, back, (tc.area_rod_side_m2 * back - fh2 / tc.count) / tc.area_piston_m2)
+    noise = lambda: rng.normal(0.0, noise_bar * 1e5, len(t))  # noqa: E731
+    ang = lambda: rng.normal(0.0, math.radians(angle_noise_deg), len(t))  # noqa: E731
+    data = {
+        "t": t,
+        "theta1": th1 + ang(),
+        "theta2": th2 + ang(),
+        "p1a": p1a + offsets_bar[0] * 1e5 + noise(),
+        "p1b": p1b + offsets_bar[1] * 1e5 + noise(),
+        "p2a": p2a + offsets_bar[2] * 1e5 + noise(),
+        "p2b": p2b + offsets_bar[3] * 1e5 + noise(),
+        "pitch": np.full(len(t), pitch) + rng.normal(0.0, math.radians(0.05), len(t)),
+        "payload_kg": np.full(len(t), float(payload_kg)),
+    }
+    return Run(file, role, float(payload_kg), data)

@@ -1,0 +1,244 @@
+"""A python-can bus carried over Zenoh: `can.Bus(interface="zenoh", channel="can0", ...)`.
+
+Registered under the `can.interface` entry point group (pyproject.toml). Every frame is one Zenoh
+sample on `fel/{machine}/can/{channel}`, so the simulator and the firmware in different processes
+(or hosts) share a CAN channel as if on one wire, and the firmware's drivers run the same code as on
+SocketCAN. Payload (little-endian, 14 + n bytes):
+
+    offset size type    field
+    0      8    float64 timestamp of the sender (s, time.time())
+    8      4    uint32  arbitration id
+    12     1    uint8   flags: 1 extended id, 2 remote, 4 error frame, 8 CAN FD, 16 BRS, 32 ESI
+    13     1    uint8   dlc
+    14     n    bytes   data (n <= 64)
+
+Buses of one process share one Zenoh session per set of connection options (opening a session per
+bus would fight over listen ports); frames between buses of the same process are handed over in
+memory, and Zenoh carries them to other processes only (publisher destination and subscriber origin
+REMOTE), so a bus never hears its own frames unless it asks for them (receive_own_messages=True),
+like a real controller. The receive queue is bounded like a controller's FIFO: overruns are counted.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import struct
+import threading
+import time
+from typing import Any
+
+import can
+
+from felfw.bus.keys import chunk, machine_prefix
+from felfw.errors import ConfigError
+
+FRAME_HEADER = struct.Struct("<dIBB")
+FLAG_EXTENDED, FLAG_REMOTE, FLAG_ERROR, FLAG_FD, FLAG_BRS, FLAG_ESI = 1, 2, 4, 8, 16, 32
+ENCODING_SCHEMA = "felfw/can/v1"
+
+
+def can_key(machine: str, channel: str) -> str:
+    return f"{machine_prefix(machine)}/can/{chunk(channel, 'CAN channel')}"
+
+
+def encode_frame(msg: can.Message) -> bytes:
+    flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
+             | (FLAG_ERROR if msg.is_error_frame else 0) | (FLAG_FD if msg.is_fd else 0)
+             | (FLAG_BRS if msg.bitrate_switch else 0) | (FLAG_ESI if msg.error_state_indicator else 0))
+    data = bytes(msg.data or b"")
+    return FRAME_HEADER.pack(msg.timestamp or time.time(), msg.arbitration_id, flags, msg.dlc) + data
+
+
+def decode_frame(payload: bytes, channel: str) -> can.Message | None:
+    """The message of a payload, None if it is not one (too short, data longer than 64 bytes)."""
+    if len(payload) < FRAME_HEADER.size or len(payload) - FRAME_HEADER.size > 64:
+        return None
+    stamp, arb_id, flags, dlc = FRAME_HEADER.unpack_from(payload)
+    return can.Message(timestamp=time.time(), arbitration_id=arb_id, is_extended_id=bool(flags & FLAG_EXTENDED),
+                       is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
+                       is_fd=bool(flags & FLAG_FD), bitrate_switch=bool(flags & FLAG_BRS),
+                       error_state_indicator=bool(flags & FLAG_ESI), dlc=dlc,
+                       data=payload[FRAME_HEADER.size:], channel=channel, is_rx=True)
+
+
+class _SharedSession:
+    """One Zenoh session of this process for a set of options, and its CAN channels."""
+
+    _registry: dict[str, "_SharedSession"] = {}
+    _registry_lock = threading.Lock()
+
+    def __init__(self, options_key: str, conf) -> None:
+        import zenoh
+
+        from felfw.bus.session import open_session
+
+        self.options_key = options_key
+        self.session = open_session(conf)
+        self.lock = threading.Lock()
+        self.channels: dict[str, dict[str, Any]] = {}  # key -> {"buses", "publisher", "subscriber"}
+        self.users = 0
+        self._zenoh = zenoh
+
+    @classmethod
+    def acquire(cls, options: dict[str, Any]) -> "_SharedSession":
+        from felfw.bus.session import make_config
+
+        key = json.dumps(options, sort_keys=True)
+        with cls._registry_lock:
+            shared = cls._registry.get(key)
+            if shared is None:
+                conf = make_config(options["mode"], options["listen"], options["connect"],
+                                   options["multicast_scouting"], options["zenoh_config"])
+                shared = cls(key, conf)
+                cls._registry[key] = shared
+            shared.users += 1
+            return shared
+
+    def release(self) -> None:
+        with self._registry_lock:
+            self.users -= 1
+            if self.users > 0:
+                return
+            self._registry.pop(self.options_key, None)
+        try:
+            self.session.close()
+        except Exception:  # closing at exit must not raise
+            pass
+
+    def attach(self, key: str, bus: "ZenohCanBus") -> None:
+        z = self._zenoh
+        with self.lock:
+            ch = self.channels.get(key)
+            if ch is None:
+                ch = {"buses": []}
+                ch["publisher"] = self.session.declare_publisher(
+                    key, encoding=z.Encoding.APPLICATION_OCTET_STREAM.with_schema(ENCODING_SCHEMA),
+                    congestion_control=z.CongestionControl.BLOCK, priority=z.Priority.REAL_TIME, express=True,
+                    reliability=z.Reliability.RELIABLE, allowed_destination=z.Locality.REMOTE)
+                ch["subscriber"] = self.session.declare_subscriber(
+                    key, lambda sample, _key=key: self._from_remote(_key, sample), allowed_origin=z.Locality.REMOTE)
+                self.channels[key] = ch
+            ch["buses"] = ch["buses"] + [bus]  # copy on write: readers iterate without the lock
+
+    def detach(self, key: str, bus: "ZenohCanBus") -> None:
+        with self.lock:
+            ch = self.channels.get(key)
+            if ch is None:
+                return
+            ch["buses"] = [b for b in ch["buses"] if b is not bus]
+            if not ch["buses"]:
+                for ent in ("subscriber", "publisher"):
+                    try:
+                        ch[ent].undeclare()
+                    except Exception:
+                        pass
+                del self.channels[key]
+
+    def _from_remote(self, key: str, sample) -> None:
+        ch = self.channels.get(key)
+        if ch is None:
+            return
+        payload = sample.payload.to_bytes()
+        for bus in ch["buses"]:
+            bus._deliver_payload(payload)
+
+    def send(self, key: str, sender: "ZenohCanBus", msg: can.Message) -> None:
+        ch = self.channels[key]
+        payload = encode_frame(msg)
+        for bus in ch["buses"]:
+            if bus is not sender or bus.receive_own_messages:
+                bus._deliver_payload(payload)
+        ch["publisher"].put(payload)
+
+    def remote_matching(self, key: str) -> bool:
+        ch = self.channels.get(key)
+        return bool(ch and ch["publisher"].matching_status.matching)
+
+
+class ZenohCanBus(can.BusABC):
+    """python-can bus over Zenoh.
+
+    kwargs (also from python-can config files): machine ("demo"), mode ("peer" | "client"),
+    listen / connect (lists of Zenoh endpoints, or one string), multicast_scouting (False),
+    zenoh_config (a JSON5 file that replaces the above), receive_own_messages (False),
+    rx_queue_size (frames held for recv before the oldest are dropped, 4096).
+    """
+
+    def __init__(self, channel: Any = "can0", can_filters=None, machine: str = "demo", mode: str = "peer",
+                 listen: Any = None, connect: Any = None, multicast_scouting: bool = False,
+                 zenoh_config: str | None = None, receive_own_messages: bool = False,
+                 rx_queue_size: int = 4096, **kwargs: Any) -> None:
+        channel = str(channel)
+        super().__init__(channel=channel, can_filters=can_filters, **kwargs)
+        if rx_queue_size < 1:
+            raise ConfigError(f"zenoh CAN bus {channel}: rx_queue_size = {rx_queue_size}: expected >= 1")
+        self.key = can_key(machine, channel)
+        self.channel = channel
+        self.channel_info = f"Zenoh CAN channel {self.key}"
+        self.receive_own_messages = bool(receive_own_messages)
+        self.rx_overruns = 0
+        self._rx: queue.Queue[can.Message] = queue.Queue(maxsize=rx_queue_size)
+        options = {"mode": mode, "listen": _as_list(listen), "connect": _as_list(connect),
+                   "multicast_scouting": bool(multicast_scouting), "zenoh_config": zenoh_config}
+        self._shared = _SharedSession.acquire(options)
+        try:
+            self._shared.attach(self.key, self)
+        except Exception:
+            self._shared.release()
+            raise
+
+    def _deliver_payload(self, payload: bytes) -> None:
+        msg = decode_frame(payload, self.channel)
+        if msg is None:
+            return
+        try:
+            self._rx.put_nowait(msg)
+        except queue.Full:
+            self.rx_overruns += 1
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        try:
+            if timeout is not None and timeout <= 0:
+                return self._rx.get_nowait(), False
+            return self._rx.get(timeout=timeout), False
+        except queue.Empty:
+            return None, False
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self._is_shutdown:
+            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+        if len(msg.data or b"") > 64:
+            raise can.CanOperationError(f"{self.channel_info}: {len(msg.data)} data bytes, at most 64")
+        try:
+            self._shared.send(self.key, self, msg)
+        except Exception as exc:
+            raise can.CanOperationError(f"{self.channel_info}: send failed: {exc}") from None
+
+    def wait_for_remote(self, timeout_s: float) -> bool:
+        """True once a bus in another process listens on this channel (frames sent before can be lost)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self._shared.remote_matching(self.key):
+                return True
+            time.sleep(0.01)
+        return self._shared.remote_matching(self.key)
+
+    def shutdown(self) -> None:
+        if self._is_shutdown:
+            return
+        super().shutdown()
+        self._shared.detach(self.key, self)
+        self._shared.release()
+
+    @staticmethod
+    def _detect_available_configs() -> list[dict]:
+        return [{"interface": "zenoh", "channel": "can0"}]
+
+
+def _as_list(value: Any) -> list[str]:
+    if value is None:
+        return []
+    if isinstance(value, str):
+        return [v.strip() for v in value.split(",") if v.strip()]
+    return [str(v) for v in value]

@@ -1,0 +1,99 @@
+"""python-can over Zenoh: in-process like the virtual bus, and across processes (spawn)."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import socket
+
+import can
+import pytest
+
+from felfw.drivers.can_codec import CanDatabase, CanReceiver, CanTransmitter
+from felfw.drivers.zenoh_can import ZenohCanBus, decode_frame, encode_frame
+
+DEG = math.pi / 180
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_can_bus_factory_finds_the_zenoh_interface_and_buses_share_a_channel():
+    a = can.Bus(interface="zenoh", channel="t1", machine="unit")
+    b = can.Bus(interface="zenoh", channel="t1", machine="unit")
+    other = can.Bus(interface="zenoh", channel="t2", machine="unit")
+    try:
+        assert isinstance(a, ZenohCanBus)
+        a.send(can.Message(arbitration_id=0x123, data=b"\x01\x02\x03", is_extended_id=False))
+        got = b.recv(1.0)
+        assert got.arbitration_id == 0x123 and bytes(got.data) == b"\x01\x02\x03" and not got.is_extended_id
+        assert a.recv(0.05) is None  # a controller does not hear itself
+        assert other.recv(0.05) is None  # another channel is another wire
+    finally:
+        a.shutdown(), b.shutdown(), other.shutdown()
+
+
+def test_frame_payload_roundtrip_keeps_flags_and_rejects_garbage():
+    msg = can.Message(arbitration_id=0x18FF0102, is_extended_id=True, data=bytes(range(12)), is_fd=True,
+                      bitrate_switch=True)
+    back = decode_frame(encode_frame(msg), "x")
+    assert back.arbitration_id == 0x18FF0102 and back.is_extended_id and back.is_fd and back.bitrate_switch
+    assert bytes(back.data) == bytes(range(12))
+    assert decode_frame(b"\x00" * 5, "x") is None
+    assert decode_frame(b"\x00" * 14 + bytes(65), "x") is None
+
+
+def _plant_side(port: int, n: int, ready, done) -> None:
+    """Another process: the sensors. Sends n angle frames with the DBC codec, then echoes the
+    valve command it receives back as a frame with id + 1."""
+    bus = can.Bus(interface="zenoh", channel="can0", machine="xproc", listen=[f"tcp/127.0.0.1:{port}"])
+    try:
+        ready.set()
+        if not bus.wait_for_remote(10.0):
+            return
+        tx = CanTransmitter(CanDatabase(), node="AngleSensors")
+        for k in range(n):
+            fid, data = tx.encode("BoomToolAngles", {"theta1": (60 + 0.1 * k) * DEG, "theta2": -5 * DEG})
+            bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+        cmd = bus.recv(10.0)
+        if cmd is not None:
+            bus.send(can.Message(arbitration_id=cmd.arbitration_id + 1, data=cmd.data, is_extended_id=False))
+        done.wait(10.0)
+    finally:
+        bus.shutdown()
+
+
+def test_cross_process_sensor_frames_arrive_complete_in_order_and_checked():
+    ctx = mp.get_context("spawn")
+    port, n = free_port(), 400
+    ready, done = ctx.Event(), ctx.Event()
+    proc = ctx.Process(target=_plant_side, args=(port, n, ready, done), daemon=True)
+    proc.start()
+    try:
+        assert ready.wait(30.0)
+        bus = can.Bus(interface="zenoh", channel="can0", machine="xproc", connect=[f"tcp/127.0.0.1:{port}"])
+        try:
+            rx = CanReceiver(CanDatabase())
+            theta1 = []
+            while len(theta1) < n:
+                msg = bus.recv(10.0)
+                assert msg is not None, f"only {len(theta1)} of {n} frames arrived"
+                assert rx.decode(msg.arbitration_id, msg.data, t=0.0) == []
+                theta1.append(rx.signals["theta1"].value / DEG)
+            assert rx.counts.lost == 0 and rx.counts.frames == n
+            assert max(abs(v - (60 + 0.1 * k)) for k, v in enumerate(theta1)) < 0.006
+            fid, data = CanTransmitter(CanDatabase(), node="FELFW").encode("ValveCommand", {"u1": 0.25, "u2": -0.5})
+            bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+            echo = bus.recv(10.0)
+            assert echo is not None and echo.arbitration_id == fid + 1 and bytes(echo.data) == data
+        finally:
+            bus.shutdown()
+    finally:
+        done.set()
+        proc.join(15.0)
+        if proc.is_alive():
+            proc.kill()
+    assert proc.exitcode == 0

@@ -1,0 +1,185 @@
+"""The logger's engine: a bounded queue in front of one background writer thread.
+
+Producers (the firmware tick, Zenoh's callback threads) only ever append to the queue; they
+never wait for the disk. When the queue is full the item is dropped and counted, never lost
+silently: the count goes into the log itself (``felfw/logger/status``, once a second and at
+the end), into :meth:`BackgroundRecorder.status`, and the sequence numbers of the dropped
+samples show up as gaps in ``felfw log info``.
+
+The writer thread owns the :class:`~felfw.logbook.writer.RotatingLog`: it opens it (so a disk
+that is full from the start delays only the thread), turns queue items into messages through
+a *handler*, closes chunks on time, rotates, and writes the status. A write error blocks the
+thread inside the retrying sink while the queue absorbs what it can.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import Any, Callable, Protocol
+
+from felfw.bus.encoding import encode_json
+from felfw.errors import UserError
+from felfw.logbook.schemas import LOGGER_STATUS_TOPIC
+from felfw.logbook.sink import SinkAborted
+from felfw.logbook.writer import RotatingLog
+
+DEFAULT_CAPACITY = 200_000  # items; ~7 s of 30 signals at 1 kHz
+BATCH = 2048  # items written between housekeeping checks
+IDLE_SLEEP_S = 0.002
+OPEN_RETRY_S = 1.0
+
+
+class ItemHandler(Protocol):
+    """Turns one queue item into log messages (runs on the writer thread)."""
+
+    def handle(self, log: RotatingLog, item: Any) -> None: ...
+
+    def counters(self) -> dict[str, int]: ...
+
+
+class BackgroundRecorder:
+    def __init__(
+        self,
+        open_log: Callable[[], RotatingLog],
+        handler: ItemHandler,
+        capacity: int = DEFAULT_CAPACITY,
+        status_interval_s: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+        wall_ns: Callable[[], int] = time.time_ns,
+    ) -> None:
+        if capacity < 1:
+            raise UserError(f"logger queue capacity {capacity}: must be at least 1")
+        self._open_log = open_log
+        self.handler = handler
+        self.capacity = capacity
+        self._queue: deque = deque()
+        self._status_interval_s = status_interval_s
+        self._clock = clock
+        self._wall_ns = wall_ns
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="felfw-logger", daemon=True)
+        self.log: RotatingLog | None = None
+        # counters: dropped is written by producers, the rest by the writer thread only
+        self.dropped_queue = 0
+        self.processed = 0
+        self.dropped_at_close = 0
+        self.internal_errors = 0
+        self.open_errors = 0
+        self.last_error: str | None = None
+        self.max_depth = 0
+        self._finished = False
+
+    # -- producer side (any thread, never blocks) -------------------------------------------
+    def offer(self, item: Any) -> bool:
+        q = self._queue
+        if len(q) >= self.capacity:
+            self.dropped_queue += 1
+            return False
+        q.append(item)
+        return True
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def start(self) -> "BackgroundRecorder":
+        self._thread.start()
+        return self
+
+    def close(self, timeout_s: float = 5.0) -> dict[str, Any]:
+        """Write what is queued, finish the file and stop. If the disk is still failing after
+        ``timeout_s`` the thread is told to give up: what is left is counted as
+        ``dropped_at_close`` and the file stays readable up to its last chunk."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
+            if self._thread.is_alive():
+                if self.log is not None:
+                    self.log.abort()
+                self._thread.join(timeout_s)
+        return self.status()
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    @property
+    def healthy(self) -> bool:
+        """False while writes fail (disk full, I/O error) or the file cannot be opened."""
+        log = self.log
+        return log is not None and not log.health.failing
+
+    def status(self) -> dict[str, Any]:
+        log = self.log
+        health = log.health if log is not None else None
+        write_errors = (health.write_errors if health else 0) + self.open_errors
+        last = (health.last_error if health and health.last_error else None) or self.last_error
+        return {
+            "received": self.processed + self.dropped_queue + len(self._queue) + self.dropped_at_close,
+            "written": self.processed,
+            "dropped_queue": self.dropped_queue,
+            "dropped_at_close": self.dropped_at_close,
+            "queue_depth": len(self._queue),
+            "max_queue_depth": self.max_depth,
+            "write_errors": write_errors,
+            "internal_errors": self.internal_errors,
+            "writing_ok": self.healthy,
+            "last_error": last,
+            "files": log.files if log is not None else [],
+            **self.handler.counters(),
+        }
+
+    # -- writer thread --------------------------------------------------------------------------
+    def _run(self) -> None:
+        if not self._open():
+            self.dropped_at_close += len(self._queue)
+            self._queue.clear()
+            return
+        log = self.log
+        q = self._queue
+        next_status = self._clock() + self._status_interval_s
+        try:
+            while True:
+                depth = len(q)
+                if depth > self.max_depth:
+                    self.max_depth = depth
+                for _ in range(min(depth, BATCH)):
+                    item = q.popleft()
+                    try:
+                        self.handler.handle(log, item)
+                    except SinkAborted:
+                        raise
+                    except Exception as exc:  # a bug must not kill the logger: count it, go on
+                        self.internal_errors += 1
+                        self.last_error = f"logger: {type(exc).__name__}: {exc}"
+                    self.processed += 1
+                now = self._clock()
+                log.housekeeping(now)
+                if now >= next_status:
+                    self._write_status(log)
+                    next_status = now + self._status_interval_s
+                if not q:
+                    if self._stop.is_set():
+                        break
+                    time.sleep(IDLE_SLEEP_S)
+            self._write_status(log)
+            log.finish()
+            self._finished = True
+        except SinkAborted as exc:
+            self.last_error = str(exc)
+            self.dropped_at_close += len(q)
+            q.clear()
+
+    def _open(self) -> bool:
+        while True:
+            try:
+                self.log = self._open_log()
+                return True
+            except (UserError, OSError) as exc:
+                self.open_errors += 1
+                self.last_error = str(exc)
+            if self._stop.wait(OPEN_RETRY_S):
+                return False
+
+    def _write_status(self, log: RotatingLog) -> None:
+        now_ns = self._wall_ns()
+        log.add(LOGGER_STATUS_TOPIC, "logger", {}, now_ns, now_ns, 0, encode_json(self.status()))

@@ -162,21 +162,6 @@ class RunEstimate:
     n_samples: int = 0
     problem: str | None = None
 
-    def as_dict(self, truth_kg: float | None, full_scale_kg: float) -> dict:
-        d: dict = {"file": self.file, "estimate_kg": _round(self.estimate_kg), "std_kg": _round(self.std_kg)}
-        if self.direction is not None:
-            d["motion"] = "lift" if self.direction > 0 else "lower"
-        if self.problem:
-            d["problem"] = self.problem
-        if truth_kg is not None and self.estimate_kg is not None:
-            d["truth_kg"] = truth_kg
-            d["error_fs_pct"] = round(100.0 * abs(self.estimate_kg - truth_kg) / full_scale_kg, 3)
-        return d
-
-
-def _round(x: float | None) -> float | None:
-    return None if x is None else round(float(x), 2)
-
 
 def estimate_run(
     run: Run,

@@ -1,0 +1,28 @@
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def felfw(*args, cwd=None, timeout=120, check=False):
+    """Run the felfw CLI in a fresh process, as a user would."""
+    proc = subprocess.run([sys.executable, "-m", "felfw.cli.main", *map(str, args)], cwd=cwd, capture_output=True,
+                          text=True, timeout=timeout)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"felfw {' '.join(map(str, args))} failed ({proc.returncode}): {proc.stderr}")
+    return proc
+
+
+@pytest.fixture
+def port():
+    return free_port()

@@ -1,0 +1,108 @@
+"""Test-only plugins, registered by type name without entry points."""
+
+from pydantic import Field
+
+from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.registry import register_type
+from felfw.signals import Output
+
+
+class Counter(Plugin):
+    """Writes how many times it ran; records the order it ran in into a shared list."""
+
+    class Params(PluginParams):
+        out: str
+        reads: list[str] = []
+        phase_name: str = "update"
+
+    log: list = []
+
+    def __init__(self, params, ctx):
+        super().__init__(params, ctx)
+        self.phase = Phase[params.phase_name.upper()]
+
+    def inputs(self):
+        return self.params.reads
+
+    def outputs(self):
+        return [Output(self.params.out, "1")]
+
+    def configure(self):
+        self.o = self.ctx.signals[self.params.out]
+        self.n = 0
+
+    def update(self, t, dt):
+        self.n += 1
+        Counter.log.append((t, self.name))
+        self.o.set(float(self.n), t)
+
+
+class ValveWriter(Plugin):
+    """Drives u2 to a fixed opening; raises (or returns an error) from a given time on."""
+
+    class Params(PluginParams):
+        command: float = 0.5
+        fail_at_s: float | None = None
+        mode: str = Field("raise", pattern="^(raise|error)$")
+
+    def outputs(self):
+        return [Output("u2", "1", plane="cmd", safe=0.0)]
+
+    def configure(self):
+        self.u2 = self.ctx.signals["u2"]
+
+    def update(self, t, dt):
+        if self.params.fail_at_s is not None and t >= self.params.fail_at_s - 1e-12:
+            if self.params.mode == "raise":
+                raise ZeroDivisionError("simulated bug")
+            return False
+        self.u2.set(self.params.command, t)
+
+
+class JoystickWriter(Plugin):
+    """The driver's boom lever at a fixed deflection; raises from a given time on (a dead CAN node)."""
+
+    class Params(PluginParams):
+        deflection: float = 0.7
+        fail_at_s: float = 1e9
+
+    phase = Phase.READ
+
+    def outputs(self):
+        return [Output("joy_boom", "1")]
+
+    def configure(self):
+        self.o = self.ctx.signals["joy_boom"]
+
+    def update(self, t, dt):
+        if t >= self.params.fail_at_s - 1e-12:
+            raise OSError("joystick node silent")
+        self.o.set(self.params.deflection, t)
+
+
+class Noise(Plugin):
+    """Seeded pseudo-random signal: the determinism check needs real floating-point work."""
+
+    class Params(PluginParams):
+        seed: int = 0
+
+    phase = Phase.READ
+
+    def outputs(self):
+        return [Output("noise", "1")]
+
+    def configure(self):
+        import numpy as np
+
+        self.rng = np.random.default_rng(self.params.seed)
+        self.o = self.ctx.signals["noise"]
+        self.x = 0.0
+
+    def update(self, t, dt):
+        self.x = 0.95 * self.x + float(self.rng.normal()) * dt
+        self.o.set(self.x, t)
+
+
+for _name, _cls in {"test.counter": Counter, "test.valve": ValveWriter, "test.noise": Noise,
+                    "test.joystick": JoystickWriter}.items():
+    register_type(_name, _cls)

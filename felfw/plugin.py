@@ -50,6 +50,7 @@ class PluginContext:
     faults: "FaultLog"
     rate_hz: float
     options: dict[str, Any] = field(default_factory=dict)  # run-level options (seed, scenario, ...)
+    session: Any = None  # the firmware's open zenoh.Session when the bus is on (set before configure())
 
     def fault(self, code: str, message: str, *, severity: str = "error") -> None:
         """Raise a published fault with a stable code, e.g. 'sensor.stale'."""

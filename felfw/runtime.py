@@ -110,6 +110,8 @@ def run(
             b = cfg.bus
             session = open_session(make_config(b.mode, b.listen, b.connect, b.scouting_multicast, b.config_file))
             fw_bus = FirmwareBus(session, sched)
+            for slot in sched.slots.values():
+                slot.plugin.ctx.session = session
         sched.start()
         if on_started is not None:
             on_started(sched)

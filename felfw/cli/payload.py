@@ -17,9 +17,9 @@ MotionOpt = typer.Option("auto", "--motion", help="auto (lifting if the run lift
 
 def _terms(ds, config):
     from felfw.cli.common import load
-    from felfw.estimation.loader_terms import LoaderTerms
+    from felfw.estimation.regressors import PayloadRegressors
 
-    return LoaderTerms.from_config(load(ds.loader, ds.implement, config))
+    return PayloadRegressors.from_config(load(ds.loader, ds.implement, config))
 
 
 def read_calibration(path: Path):

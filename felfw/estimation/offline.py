@@ -14,7 +14,7 @@ import numpy as np
 from felfw.dataset import Dataset, Run
 from felfw.errors import DataError
 from felfw.estimation.interpolation import InterpolationBaseline, effective_pressure
-from felfw.estimation.loader_terms import LoaderTerms
+from felfw.estimation.regressors import PayloadRegressors
 from felfw.estimation.motion import RegionCriteria, Region, constant_velocity_regions, derivatives, sample_period
 from felfw.estimation.quasi_static import METHODS, LiftCalibration, MotionSamples, QuasiStaticModel, calibrate, estimate
 
@@ -104,7 +104,7 @@ class PayloadCalibrationSet:
             raise DataError(f"{where}: malformed payload calibration ({exc})") from None
 
 
-def calibrate_dataset(ds: Dataset, terms: LoaderTerms, criteria: RegionCriteria = RegionCriteria()) -> PayloadCalibrationSet:
+def calibrate_dataset(ds: Dataset, terms: PayloadRegressors, criteria: RegionCriteria = RegionCriteria()) -> PayloadCalibrationSet:
     """Calibrate every method on the data set's calibration runs (never on a test run)."""
     cal_runs = ds.calibration_runs
     if not cal_runs:
@@ -137,7 +137,7 @@ def calibrate_dataset(ds: Dataset, terms: LoaderTerms, criteria: RegionCriteria 
     return PayloadCalibrationSet(ds.loader, ds.implement, terms.full_scale_kg, methods, baseline, used, notes)
 
 
-def _record_baseline(lifts: dict[str, tuple[float, MotionSamples]], terms: LoaderTerms, notes: list[str]) -> InterpolationBaseline | None:
+def _record_baseline(lifts: dict[str, tuple[float, MotionSamples]], terms: PayloadRegressors, notes: list[str]) -> InterpolationBaseline | None:
     """The first empty lift and the first lift with the heaviest known payload, as a commercial kit records them."""
     empty = [(f, s) for f, (m, s) in lifts.items() if m == 0.0]
     loaded = [(m, f, s) for f, (m, s) in lifts.items() if m > 0.0]
@@ -147,7 +147,7 @@ def _record_baseline(lifts: dict[str, tuple[float, MotionSamples]], terms: Loade
     heaviest = max(m for m, _, _ in loaded)
     _, _, sl = next(x for x in loaded if x[0] == heaviest)
     _, se = empty[0]
-    ratio = terms.lift.area_rod_side_m2 / terms.lift.area_piston_m2
+    ratio = terms.lift.area_b / terms.lift.area_a
     return InterpolationBaseline.record(
         (se.theta1, effective_pressure(se.p1a, se.p1b, ratio)), (sl.theta1, effective_pressure(sl.p1a, sl.p1b, ratio)), heaviest, ratio
     )
@@ -165,7 +165,7 @@ class RunEstimate:
 
 def estimate_run(
     run: Run,
-    terms: LoaderTerms,
+    terms: PayloadRegressors,
     cal: PayloadCalibrationSet,
     method: str,
     motion: str = "auto",

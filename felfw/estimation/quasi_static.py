@@ -35,7 +35,7 @@ import statsmodels.api as sm
 
 from felfw.errors import DataError
 from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns
-from felfw.estimation.loader_terms import LoaderTerms
+from felfw.estimation.regressors import PayloadRegressors
 
 METHODS = ("paper-c", "friction", "moment")
 DEFAULT_METHOD = "friction"
@@ -131,7 +131,7 @@ class PayloadEstimate:
 class QuasiStaticModel:
     """Regressors of one method for one loader + implement."""
 
-    def __init__(self, terms: LoaderTerms, method: str = DEFAULT_METHOD, viscous: bool = True) -> None:
+    def __init__(self, terms: PayloadRegressors, method: str = DEFAULT_METHOD, viscous: bool = True) -> None:
         if method not in METHODS:
             raise DataError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
         self.terms = terms
@@ -174,19 +174,13 @@ class QuasiStaticModel:
             lever1 = t.lift_lever_arm(s.theta1)
             if len(set(directions)) > 1:
                 cols.append(np.asarray(lever1)[..., None])
-            c = t.lift
-            cols.append(
-                friction_columns(
-                    lever1, c.count * c.area_piston_m2 * s.p1a, c.count * c.area_rod_side_m2 * s.p1b, s.theta1_dot, self.viscous
-                )
-            )
+            cols.append(friction_columns(lever1, t.lift.area_a * s.p1a, t.lift.area_b * s.p1b, s.theta1_dot, self.viscous))
             if self.method == "moment":
-                c2 = t.tilt
                 cols.append(
                     -friction_columns(
                         t.tilt_lever_arm(s.theta2),
-                        c2.count * c2.area_rod_side_m2 * s.p2a,
-                        c2.count * c2.area_piston_m2 * s.p2b,
+                        t.tilt.area_a * s.p2a,
+                        t.tilt.area_b * s.p2b,
                         s.theta2_dot,
                         self.viscous,
                         TILT_STILL_RAD_S,

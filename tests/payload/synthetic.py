@@ -13,7 +13,8 @@ import math
 import numpy as np
 
 from felfw.dataset import Run
-from felfw.estimation.loader_terms import G, LoaderTerms
+from felfw.model import GRAVITY_M_PER_S2 as G
+from felfw.model import LoaderModel
 
 RATE_HZ = 100.0
 
@@ -33,7 +34,7 @@ def trajectory(speed_deg_s: float, start_deg: float, stop_deg: float, hold_s: fl
 
 
 def synthetic_run(
-    terms: LoaderTerms,
+    model: LoaderModel,
     file: str,
     role: str,
     payload_kg: float,
@@ -53,30 +54,30 @@ def synthetic_run(
     t, th1, v1 = trajectory(speed_deg_s, a, b)
     th2 = math.radians(gamma_deg) + math.pi / 2 - th1  # self-levelling holds gamma (3.14)
     pitch = math.radians(pitch_deg)
-    t1w, t12w = th1 + pitch, th1 + th2 + pitch
-    cx, cy = terms.payload_cog_m[0] + payload_cog_shift_m[0], terms.payload_cog_m[1] + payload_cog_shift_m[1]
-    mt = terms.tool_mass_kg
-    m2 = mt + payload_kg
-    m2x = mt * terms.tool_MX2_m + payload_kg * cx
-    m2y = mt * terms.tool_MY2_m + payload_kg * cy
-    m1x, m1y = terms.boom_mass_kg * (terms.boom_MX1_m + 0.03), terms.boom_mass_kg * (terms.boom_MY1_m - 0.02)  # CAD is off
-    g1 = G * (m2 * terms.FM_m * np.sin(t1w) + m2x * np.sin(t12w) + m2y * np.cos(t12w) + m1x * np.sin(t1w) + m1y * np.cos(t1w))
-    g2 = G * (m2x * np.sin(t12w) + m2y * np.cos(t12w))
-    lc = terms.lift
-    lever1 = terms.lift_lever_arm(th1)
+    imp, boom = model.implement, model.loader.boom
+    cx, cy = imp.payload_cog_m[0] + payload_cog_shift_m[0], imp.payload_cog_m[1] + payload_cog_shift_m[1]
+    theta0 = np.array([
+        imp.mass_kg + payload_kg,
+        imp.mass_kg * imp.MX2_m + payload_kg * cx,
+        imp.mass_kg * imp.MY2_m + payload_kg * cy,
+        boom.mass_kg * (boom.MX1_m + 0.03),  # the real boom is not the CAD boom
+        boom.mass_kg * (boom.MY1_m - 0.02),
+    ])
+    phi = model.dynamics.gravity_regressor(th1, th2, pitch, 0.0)
+    g1 = theta0 @ phi
+    g2 = theta0[:3] @ phi[:3] - theta0[0] * phi[0]
+    lever1 = model.lift.lever(th1)
     p1b = 3.0e5 + (4.0e5 if lower else 0.0) * np.abs(v1) / max(1e-9, np.max(np.abs(v1)))
     fc, mu, visc = friction
     stribeck = 1.0 + 0.5 * np.exp(-np.abs(v1) / math.radians(2.0))
-    # first guess of the chamber force without friction, then friction on it
     f_grav = g1 / lever1
-    f_fric = np.tanh(v1 / 1e-3) * (fc * stribeck + mu * np.abs(f_grav)) + visc * lever1 * v1
-    f1 = f_grav + f_fric
-    p1a = (f1 / lc.count + lc.area_rod_side_m2 * p1b) / lc.area_piston_m2
-    tc = terms.tilt
-    fh2 = g2 / terms.tilt_lever_arm(th2)
+    f1 = f_grav + np.tanh(v1 / 1e-3) * (fc * stribeck + mu * np.abs(f_grav)) + visc * lever1 * v1
+    lift, tilt = model.lift, model.tilt
+    p1a = (f1 + lift.area_b * p1b) / lift.area_a
+    fh2 = -g2 / tilt.lever(th2)  # rod-side (a) force that holds the tool, eq. 3.7
     back = 3.0e5
-    p2a = np.where(fh2 > 0, (fh2 / tc.count + tc.area_piston_m2 * back) / tc.area_rod_side_m2, back)
-    p2b = np.where(fh2 > 0, back, (tc.area_rod_side_m2 * back - fh2 / tc.count) / tc.area_piston_m2)
+    p2a = np.where(fh2 > 0, (fh2 + tilt.area_b * back) / tilt.area_a, back)
+    p2b = np.where(fh2 > 0, back, (tilt.area_a * back - fh2) / tilt.area_b)
     noise = lambda: rng.normal(0.0, noise_bar * 1e5, len(t))  # noqa: E731
     ang = lambda: rng.normal(0.0, math.radians(angle_noise_deg), len(t))  # noqa: E731
     data = {

@@ -1,0 +1,80 @@
+"""What payload estimation needs from the loader model (felfw.model), arranged as regressors:
+joint torques from the cylinder pressures and the gravity columns of eq. 5.1-5.2, in the world
+frame of a tilted tractor (pitch > 0 nose up, roll: felfw.model.dynamics).
+
+Numpy-vectorised: arrays for offline runs, floats online. Angles in rad, pressures in Pa,
+torques in N m, masses in kg, lengths in m.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from felfw.model import LoaderModel
+
+
+class PayloadRegressors:
+    """Torques and gravity regressors of one loader + implement, with the payload as a point
+    mass at the implement's payload_cog_m (loaders.md "Centres of gravity")."""
+
+    def __init__(self, model: LoaderModel) -> None:
+        self.model = model
+        imp = model.implement
+        self.lift = model.lift
+        self.tilt = model.tilt
+        self.full_scale_kg = float(model.full_scale_kg)
+        self.tool_mass_kg = imp.mass_kg
+        cx, cy = imp.payload_cog_m
+        # eq. 5.2 parameter vectors [M2, M2 MX2, M2 MY2, M1 MX1, M1 MY1] of a 1 kg payload and of the empty tool
+        self._per_kg = np.array([1.0, cx, cy, 0.0, 0.0])
+        self._tool = np.array([imp.mass_kg, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
+        # the same for G2 (the tool's moment about M): no FM term
+        self._per_kg_tool = np.array([0.0, cx, cy, 0.0, 0.0])
+        self._tool_tool = np.array([0.0, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
+
+    @classmethod
+    def from_config(cls, cfg) -> "PayloadRegressors":
+        return cls(LoaderModel.from_config(cfg))
+
+    # -- cylinders -------------------------------------------------------------------------
+    def lift_lever_arm(self, theta1):
+        """dl1/dtheta1 (m/rad, > 0)."""
+        return self.lift.lever(theta1)
+
+    def tilt_lever_arm(self, theta2):
+        """|dl2/dtheta2| (m/rad)."""
+        return -self.tilt.lever(theta2)
+
+    def lift_torque(self, theta1, p1a, p1b):
+        """tau1 from the lift pressures, N m (loaders.md f1 dl1/dtheta1)."""
+        return self.lift.extending_force(p1a, p1b) * self.lift.lever(theta1)
+
+    def tilt_torque(self, theta2, p2a, p2b):
+        """tau2 from the tilt pressures, N m (fh2 |dl2/dtheta2|, eq. 3.7)."""
+        return self.tilt.extending_force(p2a, p2b) * self.tilt.lever(theta2)
+
+    # -- gravity (eq. 5.1-5.2) ---------------------------------------------------------------
+    def _phi(self, theta1, theta2, pitch, roll):
+        """phi of eq. 5.2, shape (5,) or (5, n)."""
+        return self.model.dynamics.gravity_regressor(theta1, theta2, pitch, roll)
+
+    def payload_regressor(self, theta1, theta2, pitch=0.0, roll=0.0):
+        """dG1/dm, N m/kg."""
+        return self._per_kg @ self._phi(theta1, theta2, pitch, roll)
+
+    def payload_regressor_tool(self, theta1, theta2, pitch=0.0, roll=0.0):
+        """dG2/dm, N m/kg: the payload's moment about the tool pivot M."""
+        return self._per_kg_tool @ self._phi(theta1, theta2, pitch, roll)
+
+    def tool_gravity(self, theta1, theta2, pitch=0.0, roll=0.0):
+        """G1 of the empty implement (config mass properties), N m."""
+        return self._tool @ self._phi(theta1, theta2, pitch, roll)
+
+    def tool_gravity_tool(self, theta1, theta2, pitch=0.0, roll=0.0):
+        """G2 of the empty implement, N m."""
+        return self._tool_tool @ self._phi(theta1, theta2, pitch, roll)
+
+    def boom_regressors(self, theta1, pitch=0.0, roll=0.0):
+        """The columns of eq. 5.2 multiplying (M1 MX1, M1 MY1), shape (2,) or (n, 2)."""
+        phi = self._phi(theta1, 0.0 * theta1, pitch, roll)
+        return np.moveaxis(phi[3:5], 0, -1)

@@ -192,3 +192,29 @@ def test_long_noisy_stream_one_hour_like_the_thesis_count():
     got = dec.feed(bytes(stream))
     assert [s.counter for s in got] == [k for k in range(n) if k not in hit]
     assert dec.summary()["lost"] == len(hit)
+
+
+def test_cli_imu_decode_reports_counts_and_first_last_fields(tmp_path, capsys):
+    import json
+
+    from felfw.cli.main import main
+
+    frames = [encode_mtdata2(imu_sample(k)) for k in range(50)]
+    bad = bytearray(frames[20])
+    bad[-1] ^= 0xFF
+    capture = tmp_path / "imu.bin"
+    capture.write_bytes(b"\x00\x11garbage" + b"".join(frames[:20]) + bytes(bad) + b"".join(frames[21:]) + frames[0][:9])
+    with pytest.raises(SystemExit) as e:
+        main(["imu", "decode", str(capture), "--json"])
+    out = capsys.readouterr().out
+    assert e.value.code == 0
+    rep = json.loads(out)
+    assert rep["messages"] == 49 and rep["corrupt"] == 2 and rep["resyncs"] == 2 and rep["lost"] == 1
+    assert rep["first"]["counter"] == 0 and rep["last"]["counter"] == 49
+    assert rep["last"]["kind"] == "MTData2"
+    assert len(rep["last"]["quaternion"]) == 4
+    assert rep["last"]["rate_of_turn_rad_s"][0] == pytest.approx(0.49, abs=1e-6)
+    assert rep["last"]["acceleration_m_s2"][2] == pytest.approx(9.81, abs=1e-5)
+    with pytest.raises(SystemExit) as e:
+        main(["imu", "decode", str(tmp_path / "missing.bin"), "--json"])
+    assert e.value.code == 2 and "no such file" in capsys.readouterr().err

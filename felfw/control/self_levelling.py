@@ -1,0 +1,179 @@
+"""The ESL supervisor: engage, reference, driver override, lift/lower mode selection with
+bumpless switching, feed-forward, valve map. Pure: the plugin feeds it signals. No I/O.
+
+- Engage: on the rising edge of the driver's ESL switch the reference is the gamma of that
+  moment (the implement angle the driver chose).
+- Override: while the driver holds the tilt joystick outside its dead band the joystick
+  drives the tilt section directly and the reference follows gamma, so on release ESL
+  holds the new angle. The laws keep observing the applied command meanwhile.
+- Modes: the boom motion (estimated boom rate with hysteresis) picks the law for lifting,
+  lowering and standstill; the thesis found a linear law enough while lifting (gravity
+  helps the tilt out) and the proposed law needed while lowering. All laws of the schedule
+  run every tick and track the applied command (felfw.control.tilt_controllers), and a
+  switch blends the outgoing into the incoming demand over blend_s: no bump in u2.
+- A fault (invalid input) puts the tilt section to neutral and disengages until the
+  driver switches ESL off and on again.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+from felfw.control.feedforward import FlowRatioFeedForward
+from felfw.control.tilt_controllers import TiltController
+from felfw.control.valve import TiltValveMap
+
+
+class BoomMotion(enum.IntEnum):
+    STATIONARY = 0
+    LIFTING = 1
+    LOWERING = -1
+
+
+class MotionDetector:
+    """Boom motion from the estimated boom rate (rad/s) with hysteresis, so that noise on a
+    standing boom or a slow creep never toggles the law."""
+
+    def __init__(self, on_rate: float, off_rate: float) -> None:
+        if not 0.0 < off_rate < on_rate:
+            raise ValueError(f"boom motion thresholds: expected 0 < off ({off_rate!r}) < on ({on_rate!r}) rad/s")
+        self.on_rate, self.off_rate = on_rate, off_rate
+        self.state = BoomMotion.STATIONARY
+
+    def update(self, theta1_dot: float) -> BoomMotion:
+        if self.state == BoomMotion.STATIONARY:
+            if theta1_dot > self.on_rate:
+                self.state = BoomMotion.LIFTING
+            elif theta1_dot < -self.on_rate:
+                self.state = BoomMotion.LOWERING
+        elif abs(theta1_dot) < self.off_rate:
+            self.state = BoomMotion.STATIONARY
+        elif self.state == BoomMotion.LIFTING and theta1_dot < -self.on_rate:
+            self.state = BoomMotion.LOWERING
+        elif self.state == BoomMotion.LOWERING and theta1_dot > self.on_rate:
+            self.state = BoomMotion.LIFTING
+        return self.state
+
+
+@dataclass
+class ModeSchedule:
+    """Which law runs in which boom motion (names of the laws given to SelfLevelling)."""
+
+    lowering: str = "proposed"
+    lifting: str = "proposed"
+    stationary: str = "proposed"
+    on_rate: float = math.radians(1.0)  # rad/s
+    off_rate: float = math.radians(0.4)  # rad/s
+    blend_s: float = 0.2  # s
+
+    def law_for(self, motion: BoomMotion) -> str:
+        return {BoomMotion.LOWERING: self.lowering, BoomMotion.LIFTING: self.lifting}.get(motion, self.stationary)
+
+    def names(self) -> list[str]:
+        return list(dict.fromkeys([self.lowering, self.lifting, self.stationary]))
+
+
+class SelfLevelling:
+    def __init__(
+        self,
+        laws: Mapping[str, TiltController],
+        schedule: ModeSchedule,
+        valve: TiltValveMap,
+        dt: float,
+        feedforward: FlowRatioFeedForward | None = None,
+        joystick_deadband: float = 0.05,
+    ) -> None:
+        missing = [n for n in schedule.names() if n not in laws]
+        if missing:
+            raise ValueError(f"ESL schedule names {missing} but the laws are {sorted(laws)}")
+        if not 0.0 <= joystick_deadband < 1.0:
+            raise ValueError(f"joystick dead band {joystick_deadband!r}: expected 0..1 (normalised)")
+        self.laws = {n: laws[n] for n in schedule.names()}
+        self.schedule = schedule
+        self.valve = valve
+        self.dt = float(dt)
+        self.feedforward = feedforward
+        self.deadband = float(joystick_deadband)
+        self.detector = MotionDetector(schedule.on_rate, schedule.off_rate)
+        self.engaged = False
+        self.faulted = False  # latched until the driver switches ESL off
+        self.overriding = False
+        self.gamma_ref = math.nan
+        self.active = schedule.stationary
+        self._previous = self.active
+        self._blend = 1.0  # 0 -> 1 while switching from _previous to active
+        self.rate = 0.0  # applied tilt rate demand, rad/s
+        self.r_ff = 0.0  # feed-forward part, rad/s
+        self.flow_ratio = math.nan  # r_ref of eq. 4.4 at the current pose
+        self.u2 = 0.0
+
+    @property
+    def motion(self) -> BoomMotion:
+        return self.detector.state
+
+    def fault(self) -> float:
+        """An input went bad: neutral now, and stay off until the driver re-engages."""
+        self.faulted = True
+        self.engaged = False
+        self.overriding = False
+        self.u2 = 0.0
+        self.rate = 0.0
+        return 0.0
+
+    def step(self, gamma: float, theta1: float, theta2: float, theta1_dot: float, enabled: bool, joy_tool: float) -> float:
+        """One control period; returns the tilt current u2 (normalised, + = tilt in)."""
+        joy = min(1.0, max(-1.0, joy_tool))
+        if not enabled:
+            self.engaged = False
+            self.faulted = False
+            self.overriding = False
+            self.u2 = joy  # ESL off: the driver's tilt joystick as in manual control
+            return self.u2
+        if self.faulted:
+            self.u2 = 0.0
+            return 0.0
+        if self.feedforward is not None:
+            self.r_ff = self.feedforward.rate(theta1, theta2, theta1_dot)
+            self.flow_ratio = self.feedforward.required_flow_ratio(theta1, theta2)
+        else:
+            self.r_ff = 0.0
+        if not self.engaged:
+            self._engage(gamma)
+        motion = self.detector.update(theta1_dot)
+        self.overriding = abs(joy) > self.deadband
+        if self.overriding:
+            self.gamma_ref = gamma  # the driver moves the reference
+        target = self.schedule.law_for(motion)
+        if target != self.active:
+            self._previous, self.active, self._blend = self.active, target, 0.0
+        demands = {name: law.step(gamma, self.gamma_ref, self.r_ff) for name, law in self.laws.items()}
+        if self._blend < 1.0:
+            self._blend = min(1.0, self._blend + self.dt / self.schedule.blend_s) if self.schedule.blend_s > 0 else 1.0
+            demand = (1.0 - self._blend) * demands[self._previous] + self._blend * demands[self.active]
+        else:
+            demand = demands[self.active]
+        g_in, g_out = self.valve.rate_gains(theta2)
+        if self.overriding:
+            u2 = joy
+            applied = self.valve.rate_of_current(u2, theta2)
+        else:
+            applied = min(g_in, max(-g_out, demand))  # full opening is all the valve can do
+            u2 = self.valve.command(applied, theta2)
+        delivered = self.valve.rate_of_current(u2, theta2)
+        for law in self.laws.values():
+            law.track(applied, delivered)
+        self.rate = applied
+        self.u2 = u2
+        return u2
+
+    def _engage(self, gamma: float) -> None:
+        self.engaged = True
+        self.gamma_ref = gamma
+        self.detector.state = BoomMotion.STATIONARY
+        for law in self.laws.values():
+            law.reset(gamma, self.r_ff)
+        self.active = self._previous = self.schedule.stationary
+        self._blend = 1.0

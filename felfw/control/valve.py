@@ -1,0 +1,89 @@
+"""The tilt section as the controllers see it: rate demand <-> normalised solenoid current.
+
+Every ESL law computes a demanded tilt joint rate r = d(theta2)/dt (rad/s, + = tilt in).
+This map turns it into the current u2 (normalised, + = tilt in) and back:
+
+- geometry, known exactly: the tilt cylinder retracts at |dl2/dtheta2| m per rad of
+  theta2 (h2, felfw.model);
+- hydraulics, known only within bounds (eq. 3.10-3.12): a nominal cylinder speed per unit
+  spool opening for tilt in (supply to the rod side, chamber a) and for tilt out (supply to
+  the piston side, chamber b); the two differ (thesis 4.1: phi is larger in tilt out). They
+  come from felfw.control.tuning;
+- the input nonlinearity Psi of Fig. 3.1: no opening inside the dead zone [bl, br], then
+  linear to full opening at +-1. Dead-zone compensation inverts it: opening v > 0 is sent
+  as br + (1 - br) v, v < 0 as bl + (1 + bl) v. A narrow band around v = 0 is bridged
+  linearly so the current is continuous: a jump from br to bl on every sign change of a
+  small demand would make the spool cross the whole dead zone on sensor noise.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+
+class TiltValveMap:
+    def __init__(
+        self,
+        lever: Callable[[float], float],
+        speed_in_m_per_s: float,
+        speed_out_m_per_s: float,
+        dead_zone: tuple[float, float],
+        compensate_dead_zone: bool = True,
+        bridge_opening: float = 0.02,
+    ) -> None:
+        """lever(theta2): dl2/dtheta2 in m/rad (sign ignored); speeds: nominal cylinder speed
+        at full opening (m/s), tilt in and tilt out; dead_zone: (bl, br) normalised current."""
+        bl, br = float(dead_zone[0]), float(dead_zone[1])
+        if not -1.0 < bl <= 0.0 <= br < 1.0:
+            raise ValueError(f"dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
+        if not (speed_in_m_per_s > 0 and speed_out_m_per_s > 0):
+            raise ValueError("tilt valve speeds per unit opening must be > 0 m/s")
+        if not 0.0 <= bridge_opening < 0.5:
+            raise ValueError(f"dead-zone bridge {bridge_opening!r}: expected 0 <= v < 0.5 (normalised opening)")
+        self._lever = lever
+        self.speed_in = float(speed_in_m_per_s)
+        self.speed_out = float(speed_out_m_per_s)
+        self.bl, self.br = bl, br
+        self.compensate = bool(compensate_dead_zone)
+        self.bridge = float(bridge_opening)
+
+    # -- gains ------------------------------------------------------------------------
+    def rate_gains(self, theta2: float) -> tuple[float, float]:
+        """(tilt in, tilt out) joint rate at full opening, rad/s, at tool angle theta2 (rad)."""
+        arm = abs(self._lever(theta2))
+        return self.speed_in / arm, self.speed_out / arm
+
+    # -- Psi (Fig. 3.1) and its inverse -----------------------------------------------
+    def opening(self, u: float) -> float:
+        """Spool opening (-1..1) the plant gives for the normalised current u."""
+        if u > self.br:
+            return min(1.0, (u - self.br) / (1.0 - self.br))
+        if u < self.bl:
+            return max(-1.0, (u - self.bl) / (1.0 + self.bl))
+        return 0.0
+
+    def current(self, v: float) -> float:
+        """Normalised current for a demanded opening v (-1..1)."""
+        v = min(1.0, max(-1.0, v))
+        if not self.compensate:
+            return v
+        b = self.bridge
+        if v >= b:
+            return self.br + (1.0 - self.br) * v
+        if v <= -b:
+            return self.bl + (1.0 + self.bl) * v
+        hi = self.br + (1.0 - self.br) * b
+        lo = self.bl - (1.0 + self.bl) * b
+        return lo + (hi - lo) * (v + b) / (2.0 * b)
+
+    # -- rate domain --------------------------------------------------------------------
+    def command(self, rate: float, theta2: float) -> float:
+        """Normalised current u2 for a demanded tilt rate (rad/s, + = tilt in)."""
+        g_in, g_out = self.rate_gains(theta2)
+        return self.current(rate / g_in if rate >= 0.0 else rate / g_out)
+
+    def rate_of_current(self, u: float, theta2: float) -> float:
+        """Nominal tilt rate (rad/s) that the current u gives: what the observers are told."""
+        g_in, g_out = self.rate_gains(theta2)
+        v = self.opening(u)
+        return v * (g_in if v >= 0.0 else g_out)

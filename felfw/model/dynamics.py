@@ -103,12 +103,18 @@ class LoaderDynamics:
 
     def gravity(self, theta1, theta2, payload_kg: float = 0.0, pitch=0.0, roll=0.0):
         """(G1, G2), N m: the joint torques the cylinders must give to hold the loader still."""
-        b, t = self.boom, self.tool_mass(payload_kg)
         gz, gx = gravity_components(pitch, roll)
-        theta12 = theta1 + theta2
-        G2 = point_mass_gravity_torque(t.M, t.MX, t.MY, theta12, gz, gx)
-        G1 = G2 + point_mass_gravity_torque(t.M, self.FM, 0.0, theta1, gz, gx) + point_mass_gravity_torque(
-            b.M, b.MX, b.MY, theta1, gz, gx
+        return self.gravity_in(theta1, theta2, self.tool_mass(payload_kg), gz, gx)
+
+    def gravity_in(self, theta1, theta2, tool: LinkMass, gz, gx):
+        """gravity() for a given implement+payload `tool` and in-plane gravity (gz, gx) from
+        gravity_components(): the form for loops that keep those fixed."""
+        b = self.boom
+        G2 = point_mass_gravity_torque(tool.M, tool.MX, tool.MY, theta1 + theta2, gz, gx)
+        G1 = (
+            G2
+            + point_mass_gravity_torque(tool.M, self.FM, 0.0, theta1, gz, gx)
+            + point_mass_gravity_torque(b.M, b.MX, b.MY, theta1, gz, gx)
         )
         return G1, G2
 

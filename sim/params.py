@@ -1,0 +1,79 @@
+"""The plant's own parameters: friction, hidden effects, end stops and numerics.
+
+These are properties of the simulated machine that the reference sheet does not give (friction,
+hoses): the defaults are plausible choices documented in docs/simulator.md, and a scenario's
+`plant:` section or the sim.plant plugin's params override them.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class CylinderFriction(_Strict):
+    """Friction of one cylinder group (all cylinders together), acting along the rod."""
+
+    coulomb_N: float = Field(ge=0, description="Coulomb friction force [N]")
+    viscous_N_s_per_m: float = Field(ge=0, description="viscous friction at the reference temperature [N s/m]")
+    seal_F0_N: float = Field(ge=0, description="seal friction at zero pressure [N]")
+    seal_k_m2: float = Field(ge=0, description="seal friction per Pa of (pa + pb) [N/Pa = m^2]")
+
+
+class FrictionParams(_Strict):
+    coulomb: bool = Field(True, description="Coulomb friction on")
+    viscous: bool = Field(True, description="viscous friction on")
+    seal: bool = Field(False, description="pressure-dependent seal friction F0 + k (pa + pb) on (a hidden effect)")
+    zero_crossing_m_per_s: float = Field(
+        0.005, gt=0, description="rod speed over which Coulomb and seal friction change sign (tanh width) [m/s]"
+    )
+    lift: CylinderFriction = CylinderFriction(coulomb_N=1000.0, viscous_N_s_per_m=20000.0, seal_F0_N=300.0, seal_k_m2=1.5e-4)
+    tilt: CylinderFriction = CylinderFriction(coulomb_N=600.0, viscous_N_s_per_m=10000.0, seal_F0_N=200.0, seal_k_m2=1.0e-4)
+
+
+class OilTemperatureEffect(_Strict):
+    """Hidden effect: viscous friction scales with exp(-per_degC (T - reference_degC))."""
+
+    enabled: bool = False
+    reference_degC: float = Field(40.0, ge=-40, le=120)
+    per_degC: float = Field(0.03, ge=0, le=0.2, description="relative change of viscous friction per degC [1/degC]")
+
+
+class BoomExtraMass(_Strict):
+    """Hidden effect: hoses and oil on the boom, a point mass whose COG moves with the lift cylinder."""
+
+    enabled: bool = False
+    mass_kg: float = Field(45.0, ge=0, le=1000)
+    along_m: float = Field(0.7, description="COG along F->M with the lift cylinder retracted [m]")
+    across_m: float = Field(0.05, description="COG perpendicular to F->M [m]")
+    along_per_m_x1: float = Field(0.6, description="COG shift along the boom per metre of lift-cylinder extension [m/m]")
+
+
+class PlantParams(_Strict):
+    friction: FrictionParams = FrictionParams()
+    oil_temperature: OilTemperatureEffect = OilTemperatureEffect()
+    boom_extra_mass: BoomExtraMass = BoomExtraMass()
+    end_stops: bool = Field(True, description="hard stops at the boom and tool angle ranges")
+    substep_s: float = Field(0.001, gt=0, le=0.005, description="integrator step [s]; the scheduler period is split into these")
+
+    def without_hidden_effects(self) -> "PlantParams":
+        """The plant the firmware's model describes: no seal friction, temperature effect or extra mass."""
+        return self.model_copy(
+            update={
+                "friction": self.friction.model_copy(update={"seal": False}),
+                "oil_temperature": self.oil_temperature.model_copy(update={"enabled": False}),
+                "boom_extra_mass": self.boom_extra_mass.model_copy(update={"enabled": False}),
+            }
+        )
+
+    def with_hidden_effects(self) -> "PlantParams":
+        return self.model_copy(
+            update={
+                "friction": self.friction.model_copy(update={"seal": True}),
+                "oil_temperature": self.oil_temperature.model_copy(update={"enabled": True}),
+                "boom_extra_mass": self.boom_extra_mass.model_copy(update={"enabled": True}),
+            }
+        )

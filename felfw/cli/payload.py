@@ -22,35 +22,9 @@ def _terms(ds, config):
     return PayloadRegressors.from_config(load(ds.loader, ds.implement, config))
 
 
-def read_calibration(path: Path):
-    import yaml
-
-    from felfw.estimation.offline import PayloadCalibrationSet
-
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: cannot read: {exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise DataError(f"{path}:{f' line {mark.line + 1}:' if mark else ''} not valid YAML") from None
-    return PayloadCalibrationSet.from_dict(doc, str(path))
-
-
-def write_calibration(path: Path, calset) -> None:
-    import yaml
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text("# felfw payload calibration (felfw payload calibrate); SI units\n" + yaml.safe_dump(calset.as_dict(), sort_keys=False))
-    tmp.replace(path)
-
-
 def calibration_for(ds, terms, calibration: Optional[Path]):
     """The given calibration file (checked against the data set), or one made from the data set's calibration runs."""
+    from felfw.estimation.calibration_file import read_calibration
     from felfw.estimation.offline import calibrate_dataset
 
     if calibration is None:
@@ -94,6 +68,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Calibrate every method on the data set's calibration runs only."""
         from felfw.dataset import read_dataset
+        from felfw.estimation.calibration_file import write_calibration
         from felfw.estimation.offline import calibrate_dataset
 
         ds = read_dataset(dataset)

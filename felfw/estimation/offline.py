@@ -131,6 +131,11 @@ def calibrate_dataset(ds: Dataset, terms: PayloadRegressors, criteria: RegionCri
     for method in METHODS:
         model = QuasiStaticModel(terms, method)
         methods[method] = calibrate(model, motions, payloads, directions)
+        if "rank" in methods[method].extra:
+            notes.append(
+                f"{method}: the calibration runs determine only {methods[method].extra['rank']} of "
+                f"{len(methods[method].names)} parameters (vary speed, tool angle and load more)"
+            )
     if -1 not in {d for ds_ in directions for d in ds_}:
         notes.append("calibration runs hold no steady lowering: friction methods cannot estimate in lowering")
     baseline = _record_baseline(lifts, terms, notes)

@@ -27,6 +27,7 @@ residuals of a pressure signal sampled at 100 Hz are far from white.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, fields, replace
 from typing import Sequence
 
@@ -164,7 +165,7 @@ class QuasiStaticModel:
         fr = list(FRICTION_PARAMETERS if self.viscous else FRICTION_PARAMETERS[:-1])
         names += [f"lift_{p}" for p in fr]
         if self.method == "moment":
-            names += [f"tilt_{p}" for p in fr]
+            names += ["tilt_force_bias_N"] + [f"tilt_{p}" for p in fr]
         return names
 
     def columns(self, s: MotionSamples, directions: Sequence[int]) -> np.ndarray:
@@ -176,9 +177,11 @@ class QuasiStaticModel:
                 cols.append(np.asarray(lever1)[..., None])
             cols.append(friction_columns(lever1, t.lift.area_a * s.p1a, t.lift.area_b * s.p1b, s.theta1_dot, self.viscous))
             if self.method == "moment":
+                lever2 = t.tilt_lever_arm(s.theta2)
+                cols.append(-np.asarray(lever2)[..., None])  # tilt pressure offsets seen through h2
                 cols.append(
                     -friction_columns(
-                        t.tilt_lever_arm(s.theta2),
+                        lever2,
                         t.tilt.area_a * s.p2a,
                         t.tilt.area_b * s.p2b,
                         s.theta2_dot,
@@ -198,7 +201,9 @@ def ols_hac(y: np.ndarray, X: np.ndarray, maxlags: int) -> tuple[np.ndarray, np.
     the pseudo-inverse treats a near-collinear pair the same whatever their units."""
     scale = np.sqrt(np.mean(X * X, axis=0))
     scale[scale == 0] = 1.0
-    res = sm.OLS(y, X / scale).fit(cov_type="HAC", cov_kwds={"maxlags": maxlags})
+    with warnings.catch_warnings():  # rank deficiency is reported by the caller (calibrate)
+        warnings.simplefilter("ignore")
+        res = sm.OLS(y, X / scale).fit(cov_type="HAC", cov_kwds={"maxlags": maxlags})
     beta = np.asarray(res.params) / scale
     cov = np.asarray(res.cov_params()) / np.outer(scale, scale)
     return beta, cov, np.asarray(res.resid)
@@ -224,7 +229,11 @@ def calibrate(
     if len(y) <= 3 * len(names):
         raise DataError(f"calibration: {len(y)} constant-velocity samples are too few for {len(names)} parameters")
     beta, cov, resid = ols_hac(y, X, _hac_lags(motions[0].dt_s))
-    return LiftCalibration(model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous)
+    scale = np.sqrt(np.mean(X * X, axis=0))
+    scale[scale == 0] = 1.0
+    rank = int(np.linalg.matrix_rank(X / scale, tol=1e-8 * math.sqrt(len(y))))
+    extra = {"rank": rank} if rank < len(names) else {}
+    return LiftCalibration(model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous, extra)
 
 
 def estimate(model: QuasiStaticModel, s: MotionSamples, cal: LiftCalibration, direction: int) -> PayloadEstimate:

@@ -1,0 +1,183 @@
+"""Online payload estimation: the calibrated quasi-static model (felfw.estimation.quasi_static)
+fed sample by sample into a scalar RLS with forgetting (felfw.estimation.rls).
+
+Per tick: the boom speed decides whether the motion is steady (the quasi-static model holds);
+only steady samples update the estimate, so holds, starts and stops cannot wind the covariance
+up. A new fill resets the estimate: entering the fill zone at the bottom of the boom stroke
+(where the implement meets the pile and the ground pushes on it), tipping the load out
+(the world tool angle falling well below where it was weighed), or an explicit reset.
+
+The regression is normalised by the calibration's residual RMS sigma, y/sigma = m r/sigma + e,
+so P is the payload variance in kg^2 for white residuals; residuals at 100 Hz are correlated
+over ~correlation_s, which the standard deviation accounts for with the number of correlated
+samples. The calibration's own parameter uncertainty is propagated on top.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel
+from felfw.estimation.rls import RecursiveLeastSquares
+
+
+@dataclass(frozen=True)
+class OnlineSettings:
+    """forgetting: RLS lambda per sample (0.998 at 100 Hz remembers ~5 s).
+    window_s: speed history that judges steadiness (first half vs second half).
+    settle_s: steady this long before the first update (pressures settle after the speed).
+    min_speed_rad_s, max_speed_spread: as the offline RegionCriteria.
+    fill_zone_deg: the lowest part of the boom stroke where the implement fills (reset, no updates).
+    dump_deg: a world tool-angle drop (gamma) this large below the weighing angle means the load was tipped out.
+    min_steady_s: steady updates since the reset before the estimate is trusted.
+    max_std_fs_pct: ... and its standard deviation below this (% of full scale).
+    correlation_s: residual correlation time used by the standard deviation.
+    """
+
+    forgetting: float = 0.998
+    window_s: float = 0.3
+    settle_s: float = 0.3
+    min_speed_rad_s: float = math.radians(1.5)
+    max_speed_spread: float = 0.25
+    fill_zone_deg: float = 6.0
+    dump_deg: float = 30.0
+    min_steady_s: float = 1.0
+    max_std_fs_pct: float = 0.5
+    correlation_s: float = 0.1
+
+
+class SteadyMotionDetector:
+    """Steady boom motion from a speed stream: the mean speeds of the two halves of the last
+    window agree within max_speed_spread, share a sign and exceed min_speed."""
+
+    def __init__(self, dt: float, s: OnlineSettings) -> None:
+        self.n = max(4, int(round(s.window_s / dt)))
+        self.buf: deque[float] = deque(maxlen=self.n)
+        self.min_speed = s.min_speed_rad_s
+        self.spread = s.max_speed_spread
+        self.settle_ticks = int(round(s.settle_s / dt))
+        self.steady_ticks = 0
+
+    def reset(self) -> None:
+        self.buf.clear()
+        self.steady_ticks = 0
+
+    def update(self, speed: float) -> int:
+        """+1 / -1 when steady lifting / lowering has lasted settle_s, else 0."""
+        self.buf.append(speed)
+        direction = 0
+        if len(self.buf) == self.n:
+            h = self.n // 2
+            arr = np.fromiter(self.buf, float, self.n)
+            a, b = float(arr[:h].mean()), float(arr[h:].mean())
+            mean = 0.5 * (a + b)
+            if a * b > 0 and abs(mean) >= self.min_speed and abs(a - b) <= self.spread * abs(mean):
+                direction = 1 if mean > 0 else -1
+        if direction == 0 or (self.steady_ticks and direction != self._dir):
+            self.steady_ticks = 0
+        if direction:
+            self._dir = direction
+            self.steady_ticks += 1
+        return direction if self.steady_ticks > self.settle_ticks else 0
+
+
+@dataclass
+class OnlineState:
+    estimate_kg: float
+    std_kg: float
+    valid: bool
+    steady: int  # +1 lifting, -1 lowering, 0 not steady
+    resets: int
+
+
+class OnlinePayloadEstimator:
+    """One calibrated method, updated per sample. Pure: no I/O, no clock of its own."""
+
+    def __init__(
+        self,
+        model: QuasiStaticModel,
+        calibration: LiftCalibration,
+        dt: float,
+        boom_min_rad: float,
+        settings: OnlineSettings = OnlineSettings(),
+    ) -> None:
+        self.model = model
+        self.cal = calibration
+        self.s = settings
+        self.dt = dt
+        self.sigma = max(calibration.rms_residual_Nm, 1.0)
+        fs = model.terms.full_scale_kg
+        self.full_scale_kg = fs
+        self.rls = RecursiveLeastSquares(1, settings.forgetting, p0=fs * fs, p_max=fs * fs)
+        self.detector = SteadyMotionDetector(dt, settings)
+        self.fill_below = boom_min_rad + math.radians(settings.fill_zone_deg)
+        self.n_corr = max(1.0, settings.correlation_s / dt)
+        self.resets = 0
+        self._alpha = dt / 1.0  # residual variance memory ~1 s
+        self.reset()
+
+    def reset(self) -> None:
+        """A new fill: forget the payload."""
+        self.rls.reset()
+        self.detector.reset()
+        self.var_e = 1.0
+        self.steady_updates = 0
+        self.sum_rX = np.zeros(len(self.cal.theta))
+        self.sum_rr = 0.0
+        self.gamma_weighed: float | None = None
+        self.in_fill_zone = False
+        self.resets += 1
+
+    def _std(self) -> float:
+        if self.steady_updates == 0:
+            return self.full_scale_kg
+        var = float(self.rls.P[0, 0]) * self.var_e * self.n_corr
+        if self.sum_rr > 0:
+            g = -self.sum_rX / self.sum_rr
+            var += float(g @ self.cal.cov @ g)
+        return math.sqrt(var)
+
+    def step(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch=0.0, roll=0.0) -> OnlineState:
+        gamma = theta1 + theta2 + pitch
+        if theta1 < self.fill_below:
+            if not self.in_fill_zone:
+                self.reset()
+                self.in_fill_zone = True
+            return self._state(0)
+        self.in_fill_zone = False
+        if self.gamma_weighed is not None and gamma < self.gamma_weighed - math.radians(self.s.dump_deg):
+            self.reset()
+            return self._state(0)
+        direction = self.detector.update(theta1_dot)
+        if direction and (direction in self.cal.directions or self.model.method == "paper-c"):
+            one = lambda v: np.array([float(v)])  # noqa: E731
+            sample = MotionSamples(one(theta1), one(theta2), one(p1a), one(p1b), one(p2a), one(p2b),
+                                   one(theta1_dot), one(theta2_dot), one(pitch), one(roll), self.dt)
+            X = self.model.columns(sample, self.cal.directions)[0]
+            r = float(self.model.payload_regressor(sample)[0])
+            y = float(self.model.measured(sample)[0]) - float(X @ self.cal.theta)
+            phi, yn = r / self.sigma, y / self.sigma
+            innovation = yn - phi * float(self.rls.x[0])
+            if self.rls.update([phi], yn):
+                lam = self.s.forgetting
+                self.sum_rX = lam * self.sum_rX + r * X
+                self.sum_rr = lam * self.sum_rr + r * r
+                self.steady_updates += 1
+                if self.steady_updates > 1:  # the first innovation is the whole payload
+                    self.var_e += self._alpha * (min(innovation * innovation, 25.0 * self.var_e) - self.var_e)
+                self.gamma_weighed = gamma if self.gamma_weighed is None else max(self.gamma_weighed, gamma)
+        return self._state(direction)
+
+    def _state(self, direction: int) -> OnlineState:
+        std = self._std()
+        valid = (
+            self.steady_updates * self.dt >= self.s.min_steady_s
+            and std <= self.s.max_std_fs_pct * self.full_scale_kg / 100.0
+            and not self.in_fill_zone
+        )
+        m = float(self.rls.x[0]) if self.steady_updates else math.nan
+        return OnlineState(m, std, bool(valid), direction, self.resets)

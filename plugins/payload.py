@@ -1,0 +1,183 @@
+"""payload.rls: online payload estimate (felfw.estimation.online) and the weighing features
+(felfw.estimation.weighing) on the bus.
+
+Reads the angles and cylinder pressures; the boom and tool speeds come from a differentiator
+plugin when one writes theta1_dot / theta2_dot, else from an internal high-gain observer
+(eq. 6.2-6.3). Pitch and roll are used when an IMU plugin writes them (slope correction).
+
+Driver commands are optional boolean inputs acted on at their rising edge: weigh_tare (zero
+with the empty implement), weigh_store (add the current load to the total), weigh_undo,
+weigh_clear. Each is refused while payload_valid is 0.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import Field
+
+from felfw.control.differentiators import HighGainObserver
+from felfw.errors import ConfigError, DataError
+from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.signals import Output
+
+COMMANDS = ("weigh_tare", "weigh_store", "weigh_undo", "weigh_clear")
+MEASUREMENTS = ("theta1", "theta2", "p1a", "p1b", "p2a", "p2b")
+
+
+class PayloadRls(Plugin):
+    class Params(PluginParams):
+        calibration_file: str = Field(description="payload calibration from `felfw payload calibrate` (YAML)")
+        method: Literal["paper-c", "friction", "moment"] = Field("friction", description="calibrated model to run online")
+        forgetting: float = Field(0.998, gt=0.9, le=1.0, description="RLS forgetting factor per sample")
+        settle_s: float = Field(0.3, ge=0, le=5, description="steady motion before the first update [s]")
+        fill_zone_deg: float = Field(6.0, ge=0, le=45, description="bottom of the boom stroke where a new fill starts [deg]")
+        dump_deg: float = Field(30.0, gt=0, le=180, description="world tool-angle drop that means the load was tipped out [deg]")
+        min_steady_s: float = Field(1.0, ge=0, le=30, description="steady updates before the estimate is trusted [s]")
+        max_std_fs_pct: float = Field(0.5, gt=0, le=10, description="largest std (% FS) of a trusted estimate")
+        differentiator_k1: float = Field(20.0, gt=0, le=500, description="internal HGO k1 when no theta*_dot is published [1/s]")
+        target_kg: float | None = Field(None, ge=0, description="weighing target; payload_remaining_kg counts down to it [kg]")
+
+    phase = Phase.UPDATE
+
+    def inputs(self):
+        return list(MEASUREMENTS)
+
+    def optional_inputs(self):
+        return ["theta1_dot", "theta2_dot", "pitch", "roll", *COMMANDS]
+
+    def outputs(self):
+        return [
+            Output("payload_est_kg", "kg", description="payload in the implement after the tare"),
+            Output("payload_std_kg", "kg", description="its standard deviation"),
+            Output("payload_valid", "bool", description="1 when the estimate can be trusted now"),
+            Output("payload_total_kg", "kg", description="sum of the stored loads"),
+            Output("payload_loads", "1", description="number of stored loads"),
+            Output("payload_remaining_kg", "kg", description="target minus total (invalid without a target)"),
+        ]
+
+    def configure(self):
+        from felfw.estimation.calibration_file import read_calibration
+        from felfw.estimation.online import OnlinePayloadEstimator, OnlineSettings
+        from felfw.estimation.quasi_static import QuasiStaticModel
+        from felfw.estimation.regressors import PayloadRegressors
+        from felfw.estimation.weighing import Weigher
+
+        p = self.params
+        cfg = self.ctx.machine
+        where = f"plugins.{self.name}.params.calibration_file"
+        try:
+            calset = read_calibration(p.calibration_file)
+        except DataError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        if (calset.loader, calset.implement) != (cfg.loader.model, cfg.implement.name):
+            raise ConfigError(
+                f"{where}: calibrated for {calset.loader} + {calset.implement}, this machine is {cfg.loader.model} + {cfg.implement.name}"
+            )
+        if p.method not in calset.methods:
+            raise ConfigError(f"{where}: holds no calibration of method {p.method}")
+        regs = PayloadRegressors.from_config(cfg)
+        settings = OnlineSettings(
+            forgetting=p.forgetting,
+            settle_s=p.settle_s,
+            fill_zone_deg=p.fill_zone_deg,
+            dump_deg=p.dump_deg,
+            min_steady_s=p.min_steady_s,
+            max_std_fs_pct=p.max_std_fs_pct,
+        )
+        cal = calset.methods[p.method]
+        self.dt = 1.0 / self.ctx.rate_hz
+        self.estimator = OnlinePayloadEstimator(QuasiStaticModel(regs, p.method, cal.viscous), cal, self.dt, regs.model.boom_range[0], settings)
+        self.weigher = Weigher(p.target_kg)
+        s = self.ctx.signals
+        self.meas = [s[n] for n in MEASUREMENTS]
+        self.speed_in = [s.get("theta1_dot"), s.get("theta2_dot")]
+        self.attitude = [s.get("pitch"), s.get("roll")]
+        self.commands = {n: s.get(n) for n in COMMANDS}
+        self.hgo = [HighGainObserver(p.differentiator_k1, self.dt), HighGainObserver(p.differentiator_k1, self.dt)]
+        self.out_est, self.out_std, self.out_valid = s["payload_est_kg"], s["payload_std_kg"], s["payload_valid"]
+        self.out_total, self.out_loads, self.out_remaining = s["payload_total_kg"], s["payload_loads"], s["payload_remaining_kg"]
+        self._last_cmd = {n: False for n in COMMANDS}
+        self.state = None
+
+    def activate(self):
+        self.estimator.reset()
+        for h in self.hgo:
+            h.value = math.nan  # restart on the next sample
+
+    def update(self, t, dt):
+        if not all(m.valid for m in self.meas):
+            self.out_est.invalidate(t)
+            self.out_std.invalidate(t)
+            self.out_valid.set(0.0, t)
+            self._publish_totals(t)
+            return
+        th1, th2, p1a, p1b, p2a, p2b = (m.value for m in self.meas)
+        speeds = []
+        for k, (sig, hgo, angle) in enumerate(zip(self.speed_in, self.hgo, (th1, th2))):
+            own = hgo.update(angle)
+            speeds.append(sig.value if sig is not None and sig.valid else own)
+        pitch, roll = (a.value if a is not None and a.valid else 0.0 for a in self.attitude)
+        st = self.estimator.step(th1, th2, p1a, p1b, p2a, p2b, speeds[0], speeds[1], pitch, roll)
+        self.state = st
+        w = self.weigher
+        if math.isfinite(st.estimate_kg):
+            self.out_est.set(w.net(st.estimate_kg), t)
+            self.out_std.set(w.net_std(st.std_kg), t)
+        else:
+            self.out_est.invalidate(t)
+            self.out_std.invalidate(t)
+        self.out_valid.set(1.0 if st.valid else 0.0, t)
+        self._commands(st)
+        self._publish_totals(t)
+
+    def _commands(self, st) -> None:
+        for name, sig in self.commands.items():
+            if sig is None:
+                continue
+            on = bool(sig.valid and sig.value > 0.5)
+            if on and not self._last_cmd[name]:
+                if not self._act(name, st):
+                    why = "no stored load to undo" if name == "weigh_undo" else "the estimate is not trusted now"
+                    self.ctx.fault("payload.refused", f"{name}: refused, {why}", severity="warning")
+            self._last_cmd[name] = on
+
+    def _act(self, name: str, st) -> bool:
+        w = self.weigher
+        if name == "weigh_tare":
+            return w.tare(st.estimate_kg, st.std_kg, st.valid)
+        if name == "weigh_store":
+            return w.store(st.estimate_kg, st.std_kg, st.valid)
+        if name == "weigh_undo":
+            return w.undo_last()
+        w.clear()
+        return True
+
+    def _publish_totals(self, t) -> None:
+        w = self.weigher
+        self.out_total.set(w.total_kg, t)
+        self.out_loads.set(float(w.count), t)
+        if w.remaining_kg is None:
+            self.out_remaining.invalidate(t)
+        else:
+            self.out_remaining.set(w.remaining_kg, t)
+
+    def on_params(self, params):
+        old = self.params
+        self.params = params
+        self.weigher.target_kg = params.target_kg
+        if params.model_dump(exclude={"target_kg"}) != old.model_dump(exclude={"target_kg"}):
+            self.configure()  # a different model or tuning: start a fresh estimate
+
+    def report(self):
+        st = self.state
+        out = {"method": self.params.method, **self.weigher.summary()}
+        if st is not None:
+            out.update(
+                estimate_kg=None if not math.isfinite(st.estimate_kg) else round(st.estimate_kg, 2),
+                std_kg=round(st.std_kg, 2),
+                valid=st.valid,
+                resets=st.resets,
+            )
+        return out

@@ -61,19 +61,14 @@ class PlantParams(_Strict):
 
     def without_hidden_effects(self) -> "PlantParams":
         """The plant the firmware's model describes: no seal friction, temperature effect or extra mass."""
-        return self.model_copy(
-            update={
-                "friction": self.friction.model_copy(update={"seal": False}),
-                "oil_temperature": self.oil_temperature.model_copy(update={"enabled": False}),
-                "boom_extra_mass": self.boom_extra_mass.model_copy(update={"enabled": False}),
-            }
-        )
+        return self.with_hidden_effects(False)
 
-    def with_hidden_effects(self) -> "PlantParams":
+    def with_hidden_effects(self, on: bool = True) -> "PlantParams":
+        """Seal friction, the oil-temperature viscosity and the extra boom mass all on (or all off)."""
         return self.model_copy(
             update={
-                "friction": self.friction.model_copy(update={"seal": True}),
-                "oil_temperature": self.oil_temperature.model_copy(update={"enabled": True}),
-                "boom_extra_mass": self.boom_extra_mass.model_copy(update={"enabled": True}),
+                "friction": self.friction.model_copy(update={"seal": on}),
+                "oil_temperature": self.oil_temperature.model_copy(update={"enabled": on}),
+                "boom_extra_mass": self.boom_extra_mass.model_copy(update={"enabled": on}),
             }
         )

@@ -130,26 +130,20 @@ class ValveStack:
         self.q_lift_supply, self.q_tilt_supply = q1, q2
         self.q_bypass = q_pump - q1 - q2
 
-        # chamber flows; the tank side of an open section drains through its own orifice
-        q1a = q1b = g1a = g1b = 0.0
-        if S1 > 0.0:
-            q1a, g1a = q1, dd1
-            out, g = orifice(self.c_bt * S1, p1b - pt)
-            q1b, g1b = -out, -g
-        elif S1 < 0.0:
-            q1b, g1b = q1, dd1
-            out, g = orifice(-self.c_at * S1, p1a - pt)
-            q1a, g1a = -out, -g
-        q2a = q2b = g2a = g2b = 0.0
-        if S2 > 0.0:
-            q2a, g2a = q2, dd2
-            out, g = orifice(self.c_bt * S2, p2b - pt)
-            q2b, g2b = -out, -g
-        elif S2 < 0.0:
-            q2b, g2b = q2, dd2
-            out, g = orifice(-self.c_at * S2, p2a - pt)
-            q2a, g2a = -out, -g
+        q1a, q1b, g1a, g1b = self._chamber_flows(S1, q1, dd1, p1a, p1b)
+        q2a, q2b, g2a, g2b = self._chamber_flows(S2, q2, dd2, p2a, p2b)
         return q1a, q1b, q2a, q2b, g1a, g1b, g2a, g2b
+
+    def _chamber_flows(self, S: float, q_in: float, g_in: float, pa: float, pb: float):
+        """(qa, qb, dqa/dpa, dqb/dpb): the supply flow into one chamber, the other draining to
+        tank through its own orifice (which also refills it from the tank if it drops below)."""
+        if S > 0.0:
+            out, g = orifice(self.c_bt * S, pb - self.pt)
+            return q_in, -out, g_in, -g
+        if S < 0.0:
+            out, g = orifice(-self.c_at * S, pa - self.pt)
+            return -out, q_in, -g, g_in
+        return 0.0, 0.0, 0.0, 0.0
 
     @property
     def p_power_beyond(self) -> float:

@@ -13,11 +13,11 @@ import math
 import struct
 import threading
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 from felfw.bus.encoding import SIGNAL_SIZE
-from felfw.bus.keys import chunk, machine_prefix, meta_key
-from felfw.errors import UserError
+from felfw.bus.keys import PREFIX, chunk
+from felfw.bus.session import open_session
 from felfw.logbook.recorder import DEFAULT_CAPACITY, BackgroundRecorder
 from felfw.logbook.schemas import Route, route_for_key, signal_message
 from felfw.logbook.writer import LogOptions, RotatingLog, check_log_path
@@ -38,11 +38,10 @@ def stamp_ns(stamp: float) -> int:
 class BusSampleHandler:
     """Queue items ``(key, payload, encoding, recv_ns)`` -> log messages."""
 
-    def __init__(self, machine: str) -> None:
-        self.machine = machine
+    def __init__(self) -> None:
         self.units: dict[str, str] = {}
-        self.catalogue: dict[str, Any] | None = None
-        self._routes: dict[str, Route | None] = {}
+        # key -> (route, channel metadata); rebuilt when a catalogue brings units
+        self._routes: dict[str, tuple[Route, dict[str, str]] | None] = {}
         self.malformed = 0
         self.ignored = 0
         self.signals = 0
@@ -51,78 +50,65 @@ class BusSampleHandler:
     def counters(self) -> dict[str, int]:
         return {"malformed": self.malformed, "ignored": self.ignored, "signals": self.signals, "events": self.events}
 
-    def handle(self, log: RotatingLog, item: tuple[str, bytes, str, int]) -> None:
-        key, payload, encoding, recv_ns = item
-        try:
-            route = self._routes[key]
-        except KeyError:
-            route = self._routes[key] = route_for_key(key)
+    def _route(self, key: str, encoding: str) -> tuple[Route, dict[str, str]] | None:
+        route = route_for_key(key)
         if route is None:
             if not encoding.startswith("application/json"):
-                self.ignored += 1
-                return
+                return None
             route = Route("event")
+        parts = key.split("/")
+        meta = {"machine": parts[1]} if len(parts) > 1 else {}
+        if route.kind == "signal":
+            meta.update(name=route.name, plane=route.plane)
+            if route.name in self.units:
+                meta["unit"] = self.units[route.name]
+        elif route.name:
+            meta["source"] = route.name
+        return route, meta
+
+    def handle(self, log: RotatingLog, item: tuple[str, bytes, str, int]) -> int:
+        key, payload, encoding, recv_ns = item
+        try:
+            found = self._routes[key]
+        except KeyError:
+            found = self._routes[key] = self._route(key, encoding)
+        if found is None:
+            self.ignored += 1
+            return 0
+        route, meta = found
         if route.kind == "signal":
             if len(payload) != SIGNAL_SIZE:
                 self.malformed += 1
-                return
-            meta = {"name": route.name, "plane": route.plane, "machine": self.machine}
-            unit = self.units.get(route.name)
-            if unit is not None:
-                meta["unit"] = unit
+                return 0
             seq = _SEQ.unpack_from(payload, 16)[0]
             pub = stamp_ns(_STAMP.unpack_from(payload, 0)[0])
             log.add(key, "signal", meta, recv_ns, pub, seq & 0xFFFFFFFF, signal_message(payload))
             self.signals += 1
-            return
+            return 1
         try:
             doc = json.loads(payload)
         except (ValueError, UnicodeDecodeError):
             self.malformed += 1
-            return
+            return 0
         if not isinstance(doc, dict):
             self.malformed += 1
-            return
+            return 0
         if route.kind == "meta":
             self._take_catalogue(doc)
-        meta = {"machine": self.machine}
-        if route.name:
-            meta["source"] = route.name
         log.add(key, route.kind, meta, recv_ns, recv_ns, 0, payload)
         self.events += 1
+        return 1
 
     def _take_catalogue(self, doc: dict[str, Any]) -> None:
-        self.catalogue = doc
         for entry in doc.get("signals", []):
             if isinstance(entry, dict) and isinstance(entry.get("name"), str) and isinstance(entry.get("unit"), str):
                 self.units[entry["name"]] = entry["unit"]
-
-
-def zenoh_config(connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "peer",
-                 multicast_scouting: bool = False, config_file: str | None = None):
-    """A zenoh.Config for the logger's own session."""
-    import zenoh
-
-    if config_file:
-        try:
-            conf = zenoh.Config.from_file(config_file)
-        except Exception as exc:  # zenoh raises its own error type for a bad file
-            raise UserError(f"{config_file}: not a valid Zenoh config: {exc}") from None
-    else:
-        conf = zenoh.Config()
-    if mode not in ("peer", "client"):
-        raise UserError(f"zenoh mode {mode!r}: expected peer or client")
-    conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("scouting/multicast/enabled", "true" if multicast_scouting else "false")
-    if connect:
-        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    if listen:
-        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    return conf
+        self._routes.clear()  # channels opened from now on (e.g. after rotation) carry the units
 
 
 class BusRecorder:
-    """Record one machine's bus to an MCAP file (or a rotating series) until closed.
+    """Record a machine's bus (``machine="*"``: every machine's) to an MCAP file or a
+    rotating series until closed.
 
     Use as a context manager, or call :meth:`start` then :meth:`close` (always: an open Zenoh
     session with a subscriber keeps the process from exiting).
@@ -132,18 +118,20 @@ class BusRecorder:
         self,
         out: str,
         machine: str,
-        zconf: Any,
+        zconf: Any,  # a zenoh.Config, e.g. felfw.bus.session.make_config(connect=[...])
         options: LogOptions | None = None,
         capacity: int = DEFAULT_CAPACITY,
         wall_ns: Callable[[], int] = time.time_ns,
     ) -> None:
-        chunk(machine, "machine name")
+        if machine != "*":
+            chunk(machine, "machine name")
         self.out = str(check_log_path(out))
         self.machine = machine
+        self.subscription = f"{PREFIX}/{machine}/**"
         self._zconf = zconf
         self.options = options or LogOptions()
-        self.handler = BusSampleHandler(machine)
-        meta = {"machine": machine, "source": "bus", "subscription": f"{machine_prefix(machine)}/**"}
+        self.handler = BusSampleHandler()
+        meta = {"machine": machine, "source": "bus", "subscription": self.subscription}
         self.recorder = BackgroundRecorder(
             lambda: RotatingLog(self.out, self.options, meta), self.handler, capacity=capacity, wall_ns=wall_ns
         )
@@ -154,18 +142,16 @@ class BusRecorder:
         self._closing = threading.Event()
 
     def start(self) -> "BusRecorder":
-        import zenoh
-
         self.recorder.start()
         try:
-            self._session = zenoh.open(self._zconf)
+            self._session = open_session(self._zconf)
             offer, wall_ns = self.recorder.offer, self._wall_ns
 
             def on_sample(sample) -> None:  # on a Zenoh thread: copy and enqueue, nothing else
                 offer((str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding), wall_ns()))
 
-            self._subscriber = self._session.declare_subscriber(f"{machine_prefix(self.machine)}/**", on_sample)
-        except Exception:
+            self._subscriber = self._session.declare_subscriber(self.subscription, on_sample)
+        except BaseException:
             self.close()
             raise
         self._catalogue_thread = threading.Thread(target=self._ask_catalogue, name="felfw-logger-meta", daemon=True)
@@ -173,25 +159,31 @@ class BusRecorder:
         return self
 
     def _ask_catalogue(self) -> None:
-        key = meta_key(self.machine)
+        key = f"{PREFIX}/{self.machine}/meta"
         while not self._closing.is_set():
+            answered = False
             try:
                 for reply in self._session.get(key, timeout=CATALOGUE_TIMEOUT_S):
                     if reply.ok is not None:
-                        self.recorder.offer((key, reply.ok.payload.to_bytes(), str(reply.ok.encoding), self._wall_ns()))
-                        return
-            except Exception:  # session closing under us, or no route yet: ask again later
+                        sample = reply.ok
+                        self.recorder.offer((str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding),
+                                             self._wall_ns()))
+                        answered = True
+            except Exception:  # the session closing under us, or no route yet: ask again later
                 pass
+            if answered:
+                return
             self._closing.wait(CATALOGUE_RETRY_S)
 
     def wait(self, duration_s: float | None, stop: threading.Event | None = None) -> None:
-        """Record for ``duration_s`` (None: until ``stop`` is set)."""
+        """Record for ``duration_s`` or until ``stop`` is set, whichever comes first."""
         stop = stop or threading.Event()
-        if duration_s is None:
-            while not stop.wait(0.5):
-                pass
-        else:
-            stop.wait(duration_s)
+        deadline = None if duration_s is None else time.monotonic() + duration_s
+        while not stop.is_set():
+            left = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
+            if left <= 0:
+                return
+            stop.wait(left)
 
     def close(self, timeout_s: float = 10.0) -> dict[str, Any]:
         """Stop receiving, write what is queued, finish the file; returns the logger status."""

@@ -26,7 +26,9 @@ from felfw.logbook.sink import SinkAborted
 from felfw.logbook.writer import RotatingLog
 
 DEFAULT_CAPACITY = 200_000  # items; ~7 s of 30 signals at 1 kHz
-BATCH = 2048  # items written between housekeeping checks
+# Items written between GIL releases: ~0.3-1 ms of work, so the tick thread never waits
+# for the writer for long (CPython would only force a switch after 5 ms).
+BATCH = 128
 IDLE_SLEEP_S = 0.002
 OPEN_RETRY_S = 1.0
 
@@ -34,7 +36,8 @@ OPEN_RETRY_S = 1.0
 class ItemHandler(Protocol):
     """Turns one queue item into log messages (runs on the writer thread)."""
 
-    def handle(self, log: RotatingLog, item: Any) -> None: ...
+    def handle(self, log: RotatingLog, item: Any) -> int:
+        """Write the item; returns how many messages it wrote."""
 
     def counters(self) -> dict[str, int]: ...
 
@@ -61,10 +64,10 @@ class BackgroundRecorder:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="felfw-logger", daemon=True)
         self.log: RotatingLog | None = None
-        # counters: dropped is written by producers, the rest by the writer thread only
+        # counters (samples): dropped_queue is written by producers, the rest by the writer thread
         self.dropped_queue = 0
-        self.processed = 0
-        self.dropped_at_close = 0
+        self.processed = 0  # messages written
+        self.dropped_at_close = 0  # queue items left when the disk still failed at shutdown
         self.internal_errors = 0
         self.open_errors = 0
         self.last_error: str | None = None
@@ -72,10 +75,11 @@ class BackgroundRecorder:
         self._finished = False
 
     # -- producer side (any thread, never blocks) -------------------------------------------
-    def offer(self, item: Any) -> bool:
+    def offer(self, item: Any, samples: int = 1) -> bool:
+        """Queue ``item`` (holding ``samples`` samples, counted if it has to be dropped)."""
         q = self._queue
         if len(q) >= self.capacity:
-            self.dropped_queue += 1
+            self.dropped_queue += samples
             return False
         q.append(item)
         return True
@@ -114,7 +118,6 @@ class BackgroundRecorder:
         write_errors = (health.write_errors if health else 0) + self.open_errors
         last = (health.last_error if health and health.last_error else None) or self.last_error
         return {
-            "received": self.processed + self.dropped_queue + len(self._queue) + self.dropped_at_close,
             "written": self.processed,
             "dropped_queue": self.dropped_queue,
             "dropped_at_close": self.dropped_at_close,
@@ -145,13 +148,12 @@ class BackgroundRecorder:
                 for _ in range(min(depth, BATCH)):
                     item = q.popleft()
                     try:
-                        self.handler.handle(log, item)
+                        self.processed += self.handler.handle(log, item)
                     except SinkAborted:
                         raise
                     except Exception as exc:  # a bug must not kill the logger: count it, go on
                         self.internal_errors += 1
                         self.last_error = f"logger: {type(exc).__name__}: {exc}"
-                    self.processed += 1
                 now = self._clock()
                 log.housekeeping(now)
                 if now >= next_status:
@@ -161,6 +163,8 @@ class BackgroundRecorder:
                     if self._stop.is_set():
                         break
                     time.sleep(IDLE_SLEEP_S)
+                else:
+                    time.sleep(0)  # hand the GIL to the tick if it is waiting
             self._write_status(log)
             log.finish()
             self._finished = True

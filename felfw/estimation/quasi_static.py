@@ -42,6 +42,10 @@ METHODS = ("paper-c", "friction", "moment")
 DEFAULT_METHOD = "friction"
 # A tilt joint slower than this is taken as still (its friction is inside the static band).
 TILT_STILL_RAD_S = math.radians(0.5)
+# The tilt cylinder moves with the boom under self-levelling (dtheta2 = -dtheta1), so its
+# pressure-proportional friction columns are nearly collinear with the lift's: only its
+# Coulomb and viscous parts are fitted.
+TILT_FRICTION = ("coulomb_N", "viscous_Ns_per_m")
 # Newey-West lag window, s: pressure oscillations and the sensors' filtering correlate
 # residuals over a few tenths of a second.
 HAC_WINDOW_S = 0.3
@@ -156,16 +160,19 @@ class QuasiStaticModel:
             r = r - t.payload_regressor_tool(s.theta1, s.theta2, s.pitch, s.roll)
         return r
 
+    def _friction_names(self) -> list[str]:
+        return list(FRICTION_PARAMETERS if self.viscous else FRICTION_PARAMETERS[:-1])
+
     def column_names(self, directions: Sequence[int]) -> list[str]:
         names = ["M1MX1_kgm", "M1MY1_kgm"]
         if self.method == "paper-c":
             return names
         if len(set(directions)) > 1:
             names.append("lift_force_bias_N")
-        fr = list(FRICTION_PARAMETERS if self.viscous else FRICTION_PARAMETERS[:-1])
+        fr = self._friction_names()
         names += [f"lift_{p}" for p in fr]
         if self.method == "moment":
-            names += ["tilt_force_bias_N"] + [f"tilt_{p}" for p in fr]
+            names += ["tilt_force_bias_N"] + [f"tilt_{p}" for p in fr if p in TILT_FRICTION]
         return names
 
     def columns(self, s: MotionSamples, directions: Sequence[int]) -> np.ndarray:
@@ -176,19 +183,15 @@ class QuasiStaticModel:
             if len(set(directions)) > 1:
                 cols.append(np.asarray(lever1)[..., None])
             cols.append(friction_columns(lever1, t.lift.area_a * s.p1a, t.lift.area_b * s.p1b, s.theta1_dot, self.viscous))
+            fr = self._friction_names()
             if self.method == "moment":
                 lever2 = t.tilt_lever_arm(s.theta2)
                 cols.append(-np.asarray(lever2)[..., None])  # tilt pressure offsets seen through h2
-                cols.append(
-                    -friction_columns(
-                        lever2,
-                        t.tilt.area_a * s.p2a,
-                        t.tilt.area_b * s.p2b,
-                        s.theta2_dot,
-                        self.viscous,
-                        TILT_STILL_RAD_S,
-                    )
+                tilt = -friction_columns(
+                    lever2, t.tilt.area_a * s.p2a, t.tilt.area_b * s.p2b, s.theta2_dot, self.viscous, TILT_STILL_RAD_S
                 )
+                keep = [i for i, p in enumerate(fr) if p in TILT_FRICTION]
+                cols.append(tilt[..., keep])
         return np.concatenate(cols, axis=-1)  # (N, k) for arrays, (k,) for one sample
 
 

@@ -1,0 +1,117 @@
+"""Online RLS estimator, its windup guards and the weighing features (synthetic data)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from felfw.control.differentiators import HighGainObserver
+from felfw.estimation.online import OnlinePayloadEstimator
+from felfw.estimation.quasi_static import QuasiStaticModel
+from felfw.estimation.rls import RecursiveLeastSquares
+from felfw.estimation.weighing import Weigher
+
+from .synthetic import synthetic_run
+
+
+def test_rls_recovers_a_linear_model_and_forgets_a_change():
+    rng = np.random.default_rng(1)
+    rls = RecursiveLeastSquares(2, forgetting=0.99, p0=1e4)
+    x_true = np.array([3.0, -2.0])
+    for k in range(2000):
+        if k == 1000:
+            x_true = np.array([1.0, 0.5])
+        phi = rng.normal(size=2)
+        rls.update(phi, phi @ x_true + rng.normal(0, 0.01))
+    assert np.allclose(rls.x, x_true, atol=0.01)
+
+
+def test_rls_covariance_is_bounded_without_excitation():
+    """Forgetting with an uninformative regressor: P would grow as lambda^-k without the bound."""
+    rls = RecursiveLeastSquares(2, forgetting=0.99, p0=10.0, p_max=20.0)
+    for _ in range(5000):
+        rls.update([1.0, 0.0], 1.0)  # excites only the first direction
+    assert np.trace(rls.P) <= 20.0 + 1e-9
+    assert rls.update([0.0, 0.0], 5.0) is False  # no information: refused
+
+
+def _online(regs, model, cal, **kw):
+    return OnlinePayloadEstimator(QuasiStaticModel(regs, "friction"), cal.methods["friction"], 0.01, model.boom_range[0], **kw)
+
+
+def _feed(est, run, k1=20.0, start=0, stop=None):
+    h1, h2 = HighGainObserver(k1, 0.01), HighGainObserver(k1, 0.01)
+    d = run.data
+    out = []
+    for i in range(start, len(d["t"]) if stop is None else stop):
+        v1, v2 = h1.update(d["theta1"][i]), h2.update(d["theta2"][i])
+        st = est.step(d["theta1"][i], d["theta2"][i], d["p1a"][i], d["p1b"][i], d["p2a"][i], d["p2b"][i], v1, v2, d["pitch"][i], 0.0)
+        out.append(st)
+    return out
+
+
+@pytest.mark.parametrize("payload,speed,gamma", [(300.0, 3.0, -15.0), (700.0, 15.0, 20.0), (1000.0, 6.0, 5.0)])
+def test_online_within_one_percent_after_two_seconds_of_steady_lifting(rl80_bucket, payload, speed, gamma):
+    model, regs, _, cal = rl80_bucket
+    run = synthetic_run(model, "x.csv", "test", payload, speed_deg_s=speed, gamma_deg=gamma, seed=42)
+    states = _feed(_online(regs, model, cal), run)
+    steady_s = np.cumsum([0.01 if s.steady else 0.0 for s in states])
+    after = [s for s, ts in zip(states, steady_s) if ts >= 2.0]
+    assert after, "the run never had 2 s of steady lifting"
+    err = max(abs(s.estimate_kg - payload) for s in after) / regs.full_scale_kg * 100
+    assert err <= 1.0, err
+    assert states[-1].valid
+
+
+def test_covariance_frozen_during_a_long_hold(rl80_bucket):
+    model, regs, _, cal = rl80_bucket
+    run = synthetic_run(model, "x.csv", "test", 600.0, seed=3)
+    est = _online(regs, model, cal)
+    _feed(est, run)
+    p_before, x_before, n_before = est.rls.P.copy(), est.rls.x.copy(), est.rls.updates
+    d = run.data
+    i = len(d["t"]) - 1  # hold at the top for 120 s with sensor noise
+    rng = np.random.default_rng(0)
+    for _ in range(12000):
+        st = est.step(d["theta1"][i] + rng.normal(0, 5e-4), d["theta2"][i] + rng.normal(0, 5e-4),
+                      d["p1a"][i] + rng.normal(0, 5e4), d["p1b"][i], d["p2a"][i], d["p2b"][i], rng.normal(0, 0.005), 0.0)
+    assert est.rls.updates == n_before
+    assert np.array_equal(est.rls.P, p_before) and np.array_equal(est.rls.x, x_before)
+    assert st.valid and abs(st.estimate_kg - 600.0) <= 0.01 * regs.full_scale_kg
+
+
+def test_new_fill_and_dump_reset_the_estimate(rl80_bucket):
+    model, regs, _, cal = rl80_bucket
+    est = _online(regs, model, cal)
+    run = synthetic_run(model, "x.csv", "test", 900.0, seed=4)
+    states = _feed(est, run)
+    assert states[-1].valid
+    resets = states[-1].resets
+    d = run.data
+    i = len(d["t"]) - 1
+    # tip the load out: the world tool angle drops by 40 deg
+    st = est.step(d["theta1"][i], d["theta2"][i] - math.radians(40), d["p1a"][i], d["p1b"][i], d["p2a"][i], d["p2b"][i], 0.0, -0.5)
+    assert st.resets == resets + 1 and not st.valid and math.isnan(st.estimate_kg)
+    # lowering into the fill zone resets once more, a new lift weighs the new load
+    st = est.step(model.boom_range[0] + 0.01, d["theta2"][0], d["p1a"][0], d["p1b"][0], d["p2a"][0], d["p2b"][0], 0.0, 0.0)
+    assert st.resets == resets + 2
+    states = _feed(est, synthetic_run(model, "y.csv", "test", 200.0, seed=5))
+    assert states[-1].valid and abs(states[-1].estimate_kg - 200.0) <= 0.01 * regs.full_scale_kg
+
+
+def test_weigher_tare_accumulate_target():
+    w = Weigher(target_kg=2000.0)
+    assert not w.tare(35.0, 2.0, valid=False)  # an untrusted estimate never zeroes the scale
+    assert w.tare(35.0, 2.0, valid=True)
+    assert w.net(835.0) == pytest.approx(800.0)
+    assert w.store(835.0, 3.0, True) and w.store(735.0, 3.0, True)
+    assert not w.store(1000.0, 3.0, False)
+    assert w.count == 2 and w.total_kg == pytest.approx(1500.0)
+    assert w.remaining_kg == pytest.approx(500.0)
+    # two loads share one tare error: 2 x 2 kg linearly, their own 3 kg errors in quadrature
+    assert w.total_std_kg == pytest.approx(math.sqrt(2 * 3.0**2 + (2 * 2.0) ** 2))
+    assert w.undo_last() and w.count == 1
+    w.clear()
+    assert w.total_kg == 0.0 and w.remaining_kg == 2000.0

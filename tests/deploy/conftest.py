@@ -1,0 +1,100 @@
+"""Shared pieces of the deploy tests: the deploy/ scripts as modules, a router process, clients."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+DEPLOY = REPO / "deploy"
+
+
+def deploy_module(relpath: str):
+    """Import a script under deploy/ (not a package: it is copied to the cab computer as is)."""
+    path = DEPLOY / relpath
+    name = "felfw_deploy_" + relpath.replace("/", "_").removesuffix(".py")
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(pred, timeout: float = 10.0, step: float = 0.02) -> bool:
+    """Poll pred() until true; the deadline only bounds a hang, nothing asserts on the time."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(step)
+    return bool(pred())
+
+
+class RouterProcess:
+    """deploy/router.py in its own process, as systemd runs it."""
+
+    def __init__(self, config: Path, listen: list[str] | None = None, netns: str | None = None) -> None:
+        cmd = [sys.executable, str(DEPLOY / "router.py"), "--config", str(config)]
+        for ep in listen or []:
+            cmd += ["--listen", ep]
+        if netns:
+            cmd = ["ip", "netns", "exec", netns, *cmd]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline()
+        if not line:
+            err = self.proc.stderr.read()
+            raise RuntimeError(f"router did not start: {err.strip()}")
+        self.info = json.loads(line)
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode
+
+
+@pytest.fixture
+def zenoh_configs(tmp_path):
+    """Rendered configs for every role, the router on a free loopback port."""
+    render = deploy_module("zenoh/render.py")
+    listen = f"tcp/127.0.0.1:{free_port()}"
+    written = render.render_all(tmp_path / "zenoh", list(render.ROLES), listen)
+    written["listen"] = listen
+    return written
+
+
+@pytest.fixture
+def router(zenoh_configs):
+    r = RouterProcess(zenoh_configs["router"])
+    try:
+        yield r
+    finally:
+        r.stop()
+
+
+def open_client(config: Path, overrides: dict | None = None):
+    import zenoh
+
+    conf = zenoh.Config.from_file(str(config))
+    for key, value in (overrides or {}).items():
+        conf.insert_json5(key, json.dumps(value))
+    return zenoh.open(conf)

@@ -17,7 +17,7 @@ import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 from mcap.exceptions import EndOfFile, McapError
@@ -61,6 +61,7 @@ class FileReport:
     corrupt_chunks: int
     compression: list[str]
     metadata: dict[str, str]
+    largest_chunk_bytes: int = 0  # on disk, with its message indexes
 
 
 @dataclass
@@ -109,11 +110,13 @@ class LogData:
 # ---------------------------------------------------------------------------------------------
 
 
-def complete_prefix(f: io.BufferedReader, size: int) -> tuple[int, bool]:
-    """(end offset of the last complete record, whether the file ends with footer + magic;
-    then the offset includes the closing magic).
-    ``f`` must hold an MCAP magic at offset 0."""
+def complete_prefix(f: io.BufferedReader, size: int) -> tuple[int, bool, int]:
+    """Walk the record framing of an MCAP file (magic at offset 0). Returns the end offset of
+    the last complete record (including the closing magic when there is one), whether the file
+    ends with footer + magic, and the most bytes one chunk took on disk with its message indexes
+    (what one chunk closing adds to the file: the most a cut can take from the data)."""
     pos = len(MAGIC)
+    largest = span = 0
     while pos + _RECORD_HEAD.size <= size:
         f.seek(pos)
         opcode, length = _RECORD_HEAD.unpack(f.read(_RECORD_HEAD.size))
@@ -122,13 +125,18 @@ def complete_prefix(f: io.BufferedReader, size: int) -> tuple[int, bool]:
         end = pos + _RECORD_HEAD.size + length
         if end > size:
             break  # torn record
+        if opcode == Opcode.CHUNK:
+            span = end - pos
+        elif opcode == Opcode.MESSAGE_INDEX:
+            span += end - pos
+        largest = max(largest, span)
         pos = end
         if opcode == Opcode.FOOTER:
             f.seek(pos)
             if f.read(len(MAGIC)) == MAGIC:
-                return pos + len(MAGIC), True
-            return pos, False
-    return pos, False
+                return pos + len(MAGIC), True, largest
+            return pos, False, largest
+    return pos, False, largest
 
 
 class _Prefix(io.RawIOBase):
@@ -157,7 +165,11 @@ class _Accumulator:
         self.malformed = 0
 
 
-def _read_file(path: Path, acc: _Accumulator) -> FileReport:
+def iter_records(path: str | os.PathLike) -> Iterator[Any]:
+    """Every usable record of an MCAP file in order, chunks opened (CRC-checked; a corrupt one
+    is skipped), stopping at the last complete record. Returns (as the generator's value) a
+    :class:`FileReport`; the report's ``metadata`` is the file's ``felfw.log`` record."""
+    path = Path(path)
     try:
         size = path.stat().st_size
         fh = open(path, "rb")
@@ -168,35 +180,43 @@ def _read_file(path: Path, acc: _Accumulator) -> FileReport:
     with fh:
         if fh.read(len(MAGIC)) != MAGIC:
             raise DataError(f"{path}: not an MCAP file (no MCAP magic at its start)")
-        end, complete = complete_prefix(fh, size)
+        end, complete, largest = complete_prefix(fh, size)
         fh.seek(0)
         reader = StreamReader(io.BufferedReader(_Prefix(fh, end)), skip_magic=False, emit_chunks=True)
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        metadata: dict[str, str] = {}
-        chunks = corrupt = 0
+        report = FileReport(str(path), size, complete, 0 if complete else size - end, 0, 0, [], {}, largest)
         compression: set[str] = set()
         try:
             for record in reader.records:
                 if isinstance(record, Chunk):
-                    chunks += 1
+                    report.chunks += 1
                     compression.add(record.compression or "none")
                     try:
                         inner = breakup_chunk(record, validate_crc=True)
                     except (McapError, ValueError, EOFError, struct.error, RuntimeError):
-                        corrupt += 1
+                        report.corrupt_chunks += 1
                         continue
-                    for r in inner:
-                        _take(r, schemas, channels, acc)
-                elif isinstance(record, Metadata):
-                    if record.name == RUN_METADATA_NAME:
-                        metadata = dict(record.metadata)
-                elif not isinstance(record, Statistics):
-                    _take(record, schemas, channels, acc)
+                    yield from inner
+                else:
+                    if isinstance(record, Metadata) and record.name == RUN_METADATA_NAME:
+                        report.metadata = dict(record.metadata)
+                    yield record
         except EndOfFile:
             pass  # the prefix ends without a footer: a cut-short file, read as far as it goes
-    return FileReport(str(path), size, complete, size - end if not complete else 0, chunks, corrupt,
-                      sorted(compression), metadata)
+        report.compression = sorted(compression)
+    return report
+
+
+def _read_file(path: Path, acc: _Accumulator) -> FileReport:
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    records = iter_records(path)
+    while True:
+        try:
+            record = next(records)
+        except StopIteration as done:
+            return done.value
+        if not isinstance(record, (Metadata, Statistics)):
+            _take(record, schemas, channels, acc)
 
 
 def _take(record: Any, schemas: dict[int, Schema], channels: dict[int, Channel], acc: _Accumulator) -> None:

@@ -1,0 +1,102 @@
+"""felfw payload calibrate / estimate: the JSON contract and one clear error line per bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from felfw.cli.main import main
+from felfw.dataset import write_dataset
+
+from .conftest import synthetic_dataset
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(tmp_path_factory):
+    ds = synthetic_dataset("RL-80", "bucket-200")
+    root = tmp_path_factory.mktemp("payload") / "ds"
+    write_dataset(root, ds.loader, ds.implement, ds.runs)
+    return root
+
+
+def _felfw(capsys, *args):
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    out = capsys.readouterr()
+    return exc.value.code, out.out, out.err
+
+
+def test_estimate_json_contract(dataset_dir, capsys):
+    code, out, err = _felfw(capsys, "payload", "estimate", str(dataset_dir), "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert set(doc) == {"full_scale_kg", "method", "runs"}
+    assert doc["full_scale_kg"] == 1200.0 and doc["method"] == "friction"
+    assert [r["file"] for r in doc["runs"]] == [f"lift-{i:02d}.csv" for i in range(6)]  # test runs only
+    for r in doc["runs"]:
+        assert set(r) == {"file", "estimate_kg", "std_kg", "error_fs_pct"}
+        assert r["error_fs_pct"] <= 1.0 and r["std_kg"] > 0
+
+
+def test_calibrate_then_estimate_with_the_file(dataset_dir, tmp_path, capsys):
+    cal = tmp_path / "cal.yaml"
+    code, out, err = _felfw(capsys, "payload", "calibrate", str(dataset_dir), "-o", str(cal), "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["calibration_runs"] == [f"cal-{i:02d}.csv" for i in range(8)]
+    code, out, err = _felfw(capsys, "payload", "estimate", str(dataset_dir), "--calibration", str(cal), "--method", "paper-c", "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["method"] == "paper-c" and max(r["error_fs_pct"] for r in doc["runs"]) > 1.0
+    code, out, _ = _felfw(capsys, "payload", "compare", str(dataset_dir), "--calibration", str(cal), "--json")
+    methods = json.loads(out)["methods"]
+    assert methods["friction"]["max_error_fs_pct"] < methods["paper-c"]["max_error_fs_pct"]
+    assert methods["interpolation"]["n"] == 6
+
+
+def _rewrite_column(path, column, fn):
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    j = header.index(column)
+    for i in range(1, len(lines)):
+        f = lines[i].split(",")
+        f[j] = fn(i, f[j])
+        lines[i] = ",".join(f)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _drop_column(path, column):
+    lines = path.read_text().splitlines()
+    j = lines[0].split(",").index(column)
+    path.write_text("\n".join(",".join(x for k, x in enumerate(ln.split(",")) if k != j) for ln in lines) + "\n")
+
+
+BAD = {
+    "missing column": (lambda p: _drop_column(p, "p2b"), "missing required column p2b"),
+    "nan": (lambda p: _rewrite_column(p, "p1a", lambda i, v: "nan" if i == 120 else v), "line 121: p1a is nan"),
+    "time backwards": (lambda p: _rewrite_column(p, "t", lambda i, v: "0.5" if i == 300 else v), "line 301: t = 0.5 s is not after"),
+    "bar": (lambda p: _rewrite_column(p, "p1a", lambda i, v: repr(float(v) / 1e5)), "p1a: max"),
+    "degrees": (lambda p: _rewrite_column(p, "theta1", lambda i, v: repr(math.degrees(float(v)))), "degrees instead of radians"),
+}
+
+
+@pytest.mark.parametrize("case", [*BAD, "missing file"])
+def test_bad_data_gives_one_line_and_nonzero_exit(dataset_dir, tmp_path, capsys, case):
+    import shutil
+
+    root = tmp_path / "bad"
+    shutil.copytree(dataset_dir, root)
+    if case == "missing file":
+        (root / "lift-03.csv").unlink()
+        expect = "file lift-03.csv does not exist"
+    else:
+        edit, expect = BAD[case]
+        edit(root / "lift-03.csv")
+    code, out, err = _felfw(capsys, "payload", "estimate", str(root), "--json")
+    assert code != 0 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and expect in lines[0] and "Traceback" not in err, err
+    if case == "bar":
+        assert "looks like bar" in lines[0]

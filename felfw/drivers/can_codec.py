@@ -197,12 +197,14 @@ class CanReceiver:
     """Checks and decodes the frames a node receives; keeps each signal's value and freshness."""
 
     def __init__(self, db: CanDatabase, node: str = FELFW_NODE, start_s: float = 0.0,
-                 ignore_ids: tuple[int, ...] = ()) -> None:
+                 ignore_ids: tuple[int, ...] = (), watch: tuple[str, ...] | None = None) -> None:
         self.db = db
         self.node = node
         self.frames = {f.frame_id: f for f in db.frames_for(node)}
         self.ignore_ids = frozenset(ignore_ids)
         self.signals = {s.name: SignalState(s, since=start_s) for f in self.frames.values() for s in f.signals}
+        # the signals whose timeouts count: a sensor that is not fitted (x1, rpm) is not missing
+        self.watched = [self.signals[n] for n in (watch if watch is not None else self.signals)]
         self._last_counter: dict[int, int] = {}
         self.counts = ReceiverCounts()
 
@@ -256,7 +258,7 @@ class CanReceiver:
     def expire(self, t: float) -> list[FrameFault]:
         """Mark values older than their timeout stale; a fault for each signal that just timed out."""
         faults = []
-        for st in self.signals.values():
+        for st in self.watched:
             if t - st.since > st.spec.timeout_s + 1e-9:
                 st.fresh = False
                 if not st.timed_out:
@@ -267,7 +269,7 @@ class CanReceiver:
         return faults
 
     def timed_out(self) -> list[str]:
-        return [name for name, st in self.signals.items() if st.timed_out]
+        return [st.spec.name for st in self.watched if st.timed_out]
 
 
 class CanTransmitter:

@@ -21,6 +21,7 @@ like a real controller. The receive queue is bounded like a controller's FIFO: o
 
 from __future__ import annotations
 
+import atexit
 import json
 import queue
 import struct
@@ -88,12 +89,29 @@ class _SharedSession:
         with cls._registry_lock:
             shared = cls._registry.get(key)
             if shared is None:
+                if not cls._registry:
+                    # A process whose callback subscriber's session is still open hangs at exit:
+                    # close what is left. Registered before any user of the bus registers its own
+                    # exit handler (valves to neutral), so it runs after them.
+                    atexit.register(cls.close_all)
                 conf = make_config(options["mode"], options["listen"], options["connect"],
                                    options["multicast_scouting"], options["zenoh_config"])
                 shared = cls(key, conf)
                 cls._registry[key] = shared
             shared.users += 1
             return shared
+
+    @classmethod
+    def close_all(cls) -> None:
+        with cls._registry_lock:
+            sessions = list(cls._registry.values())
+            cls._registry.clear()
+        for shared in sessions:
+            shared.users = 0
+            try:
+                shared.session.close()
+            except Exception:  # at exit: nothing may raise
+                pass
 
     def release(self) -> None:
         with self._registry_lock:
@@ -116,8 +134,11 @@ class _SharedSession:
                     key, encoding=z.Encoding.APPLICATION_OCTET_STREAM.with_schema(ENCODING_SCHEMA),
                     congestion_control=z.CongestionControl.BLOCK, priority=z.Priority.REAL_TIME, express=True,
                     reliability=z.Reliability.RELIABLE, allowed_destination=z.Locality.REMOTE)
-                ch["subscriber"] = self.session.declare_subscriber(
-                    key, lambda sample, _key=key: self._from_remote(_key, sample), allowed_origin=z.Locality.REMOTE)
+                # indirect=False: the callback runs on Zenoh's own thread. The default (a Python
+                # thread per callback subscriber, not a daemon) keeps a process from exiting until
+                # the session closes, and would keep the valves' exit handler from ever running.
+                handler = z.handlers.Callback(lambda sample, _key=key: self._from_remote(_key, sample), indirect=False)
+                ch["subscriber"] = self.session.declare_subscriber(key, handler, allowed_origin=z.Locality.REMOTE)
                 self.channels[key] = ch
             ch["buses"] = ch["buses"] + [bus]  # copy on write: readers iterate without the lock
 

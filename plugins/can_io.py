@@ -1,0 +1,297 @@
+"""CAN drivers: `can.sensors` (phase READ) and `can.valves` (phase WRITE), on python-can.
+
+The interface and channel come from params: socketcan on the cab computer, virtual in tests,
+zenoh (felfw.drivers.zenoh_can) for sim-in-the-loop. The frames, units, counters, checksums and
+timeouts are those of the DBC (deploy/can/felfw.dbc, docs/can.md); the checks are
+felfw.drivers.can_codec's. Neither plugin raises on a bad frame: it counts it and raises a fault.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+from typing import Any
+
+import can
+from pydantic import Field, field_validator
+
+from felfw.drivers.can_codec import (
+    DEFAULT_DBC,
+    FAULT_CODES,
+    FAULT_RANGE,
+    FAULT_TIMEOUT,
+    FELFW_NODE,
+    CanDatabase,
+    CanReceiver,
+    CanTransmitter,
+)
+from felfw.errors import ConfigError
+from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.signals import Output
+
+SI_UNITS = {"theta1": "rad", "theta2": "rad", "p1a": "Pa", "p1b": "Pa", "p2a": "Pa", "p2b": "Pa", "ps": "Pa",
+            "ppb": "Pa", "x1": "m", "x2": "m", "joy_boom": "1", "joy_tool": "1", "esl_enable": "bool",
+            "rpm": "rpm", "u1": "1", "u2": "1"}
+REQUIRED_SENSORS = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "ps", "ppb", "joy_boom", "joy_tool", "esl_enable"]
+# A bad frame is discarded and the value ages towards its timeout: a warning. A signal that is
+# unusable (timed out, out of range) is an error: its readers must stop using it.
+FAULT_SEVERITY = {code: "warning" for code in FAULT_CODES} | {FAULT_TIMEOUT: "error", FAULT_RANGE: "error"}
+
+
+class CanBusParams(PluginParams):
+    interface: str = Field("socketcan", description="python-can interface: socketcan, virtual, zenoh, ...")
+    channel: str = Field("can0", description="python-can channel (can0, a virtual channel name, a Zenoh channel)")
+    bus_options: dict[str, Any] = Field(default_factory=dict,
+                                        description="extra can.Bus kwargs (zenoh: machine, listen, connect, ...)")
+    dbc: str | None = Field(None, description="DBC file; default deploy/can/felfw.dbc")
+
+
+def open_bus(p: CanBusParams, who: str) -> can.BusABC:
+    """A python-can bus from params, or a one-line ConfigError naming the plugin and the bus."""
+    try:
+        return can.Bus(interface=p.interface, channel=p.channel, **p.bus_options)
+    except Exception as exc:  # python-can raises many types (CanInterfaceNotImplementedError, OSError, ...)
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"plugins.{who}: cannot open CAN bus {p.interface}:{p.channel}: {msg}") from None
+
+
+def load_database(p: CanBusParams) -> CanDatabase:
+    return CanDatabase(p.dbc or DEFAULT_DBC)
+
+
+class FaultHold:
+    """Event faults (a bad frame) stay raised while they recur and clear after `hold_s` without one,
+    so a recurrence is published again and a one-off does not stay active forever."""
+
+    def __init__(self, ctx, hold_s: float) -> None:
+        self.ctx = ctx
+        self.hold_s = hold_s
+        self.last: dict[str, float] = {}
+
+    def raise_(self, code: str, message: str, t: float) -> None:
+        self.last[code] = t
+        self.ctx.fault(code, message, severity=FAULT_SEVERITY.get(code, "error"))
+
+    def clear_now(self, code: str) -> None:
+        self.ctx.clear_fault(code)
+        self.last.pop(code, None)
+
+    def clear_quiet(self, t: float, keep: set[str] = frozenset()) -> None:
+        for code, t_last in list(self.last.items()):
+            if code not in keep and t - t_last >= self.hold_s:
+                self.ctx.clear_fault(code)
+                del self.last[code]
+
+
+class CanSensors(Plugin):
+    """Decodes the sensor frames into signals. Only a value that passed every check and is within
+    its timeout is valid; a timed-out or out-of-range value is invalidated, never fed on as fresh.
+    The machine's calibration layer is applied: theta_i + offset_i, gain_i x_i + offset_i (eq. 6.1)."""
+
+    class Params(CanBusParams):
+        signals: list[str] = Field(default_factory=lambda: list(REQUIRED_SENSORS),
+                                   description="DBC signals to publish; add x1, x2, rpm where fitted")
+        apply_calibration: bool = Field(True, description="apply the calibration section to angles and extensions")
+        ignore_ids: list[int] = Field(default_factory=list, description="frame ids of other devices on the bus (not faults)")
+        max_frames_per_tick: int = Field(2000, ge=1, description="bound on the frames drained in one tick")
+        fault_hold_s: float = Field(1.0, gt=0, description="a frame fault clears after this long without a recurrence [s]")
+
+        @field_validator("signals")
+        @classmethod
+        def _known(cls, v: list[str]) -> list[str]:
+            bad = [s for s in v if s not in SI_UNITS or s in ("u1", "u2")]
+            if bad or len(set(v)) != len(v) or not v:
+                raise ValueError(f"expected distinct sensor signals of the DBC ({', '.join(SI_UNITS)}); got {v}")
+            return v
+
+    phase = Phase.READ
+
+    def outputs(self):
+        return [Output(name, SI_UNITS[name], description="from CAN (deploy/can/felfw.dbc)") for name in self.params.signals]
+
+    def configure(self):
+        p = self.params
+        self.db = load_database(p)
+        known = set(self.db.signal_names(self.db.frames_for(FELFW_NODE)))
+        missing = [s for s in p.signals if s not in known]
+        if missing:
+            raise ConfigError(f"plugins.{self.name}.params.signals: {', '.join(missing)} not received by "
+                              f"{FELFW_NODE} in {self.db.path}")
+        self.out = {name: self.ctx.signals[name] for name in p.signals}
+        cal = self.ctx.machine.calibration
+        self.calib = {name: (1.0, 0.0) for name in p.signals}
+        if p.apply_calibration:
+            for i in ("1", "2"):
+                if f"theta{i}" in self.calib:
+                    self.calib[f"theta{i}"] = (1.0, math.radians(getattr(cal, f"theta{i}_offset_deg")))
+                if f"x{i}" in self.calib:
+                    self.calib[f"x{i}"] = (getattr(cal, f"x{i}_gain"), getattr(cal, f"x{i}_offset_m"))
+        self.bus = open_bus(p, self.name)
+        self.error_frames = 0
+        self.max_drained = 0
+
+    def activate(self):
+        self.rx = CanReceiver(self.db, FELFW_NODE, start_s=self._now(), ignore_ids=tuple(self.params.ignore_ids),
+                              watch=tuple(self.params.signals))
+        self.states = [(self.out[name], self.rx.signals[name], *self.calib[name]) for name in self.params.signals]
+        self.faults = FaultHold(self.ctx, self.params.fault_hold_s)
+        for sig in self.out.values():
+            sig.invalidate(self._now())
+
+    def _now(self) -> float:
+        return self.ctx.faults.t
+
+    def update(self, t, dt):
+        rx, faults = self.rx, self.faults
+        drained = 0
+        while drained < self.params.max_frames_per_tick:
+            msg = self.bus.recv(timeout=0.0)
+            if msg is None:
+                break
+            drained += 1
+            if msg.is_error_frame or msg.is_remote_frame:
+                self.error_frames += msg.is_error_frame
+                continue
+            for f in rx.decode(msg.arbitration_id, msg.data, t, msg.is_extended_id):
+                faults.raise_(f.code, f.message, t)
+        self.max_drained = max(self.max_drained, drained)
+        for f in rx.expire(t):
+            faults.raise_(f.code, f.message, t)
+        for sig, st, gain, offset in self.states:
+            if st.fresh:
+                if st.stamp != sig.stamp or not sig.valid:
+                    sig.set(gain * st.value + offset, st.stamp)
+            elif sig.valid:
+                sig.invalidate(t)
+        if FAULT_TIMEOUT in faults.last and not rx.timed_out():
+            faults.clear_now(FAULT_TIMEOUT)  # a state, not an event: it ends when every signal is back
+        faults.clear_quiet(t, keep={FAULT_TIMEOUT})
+
+    def deactivate(self):
+        t = self._now()
+        for sig in self.out.values():
+            sig.invalidate(t)
+
+    def report(self):
+        rep = self.rx.counts.as_dict() if hasattr(self, "rx") else {}
+        rep.update(error_frames=getattr(self, "error_frames", 0), max_frames_per_tick=getattr(self, "max_drained", 0),
+                   timed_out=sorted(self.rx.timed_out()) if hasattr(self, "rx") else [])
+        return rep
+
+    def close(self):
+        bus = getattr(self, "bus", None)
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except Exception:
+                pass
+            self.bus = None
+
+
+class CanValves(Plugin):
+    """Sends u1/u2 as the ValveCommand frame (alive counter, checksum) every tick.
+
+    Normal commands are slew-rate limited (the spool and the load see no steps sharper than
+    `max_slew_per_s`); neutral is immediate and is sent when an input is invalid, while any
+    error fault is active (`neutral_on_error_faults`), on deactivate, on close and at process exit.
+    """
+
+    class Params(CanBusParams):
+        frame: str = Field("ValveCommand", description="DBC frame carrying u1, u2")
+        max_slew_per_s: float = Field(20.0, gt=0, description="max change of a command, normalised current per second")
+        neutral_on_error_faults: bool = Field(True, description="neutral while any plugin has an active error fault")
+        send_timeout_s: float = Field(0.002, ge=0, description="python-can send timeout [s]")
+
+    phase = Phase.WRITE
+
+    def inputs(self):
+        return ["u1", "u2"]
+
+    def configure(self):
+        p = self.params
+        self.db = load_database(p)
+        self.tx = CanTransmitter(self.db, FELFW_NODE)
+        spec = self.db.frame(p.frame)
+        if {s.name for s in spec.signals} != {"u1", "u2"}:
+            raise ConfigError(f"plugins.{self.name}.params.frame: {p.frame} must carry exactly u1 and u2")
+        self.u1, self.u2 = self.ctx.signals["u1"], self.ctx.signals["u2"]
+        self.bus = open_bus(p, self.name)
+        self.sent = self.send_errors = self.neutral_ticks = self.limited_ticks = 0
+        self.out = [0.0, 0.0]
+        self._atexit_registered = False
+
+    def activate(self):
+        self.out = [0.0, 0.0]
+        if not self._atexit_registered:
+            atexit.register(self._neutral_at_exit)
+            self._atexit_registered = True
+        self._send(0.0, 0.0)
+
+    def _neutral_wanted(self) -> str | None:
+        if not (self.u1.valid and self.u2.valid):
+            return "input invalid"
+        if self.params.neutral_on_error_faults:
+            for f in self.ctx.faults.active():
+                if f.severity == "error" and not (f.plugin == self.name and f.code == "can.tx"):
+                    return f"fault {f.code} from {f.plugin}"
+        return None
+
+    def update(self, t, dt):
+        if self._neutral_wanted() is not None:
+            self.out = [0.0, 0.0]
+            self.neutral_ticks += 1
+        else:
+            step = self.params.max_slew_per_s * dt
+            limited = False
+            for i, u in enumerate((self.u1.value, self.u2.value)):
+                target = min(max(u, -1.0), 1.0) if math.isfinite(u) else 0.0
+                delta = target - self.out[i]
+                if abs(delta) > step:
+                    delta = math.copysign(step, delta)
+                    limited = True
+                self.out[i] += delta
+            self.limited_ticks += limited
+        if self._send(*self.out):
+            self.ctx.clear_fault("can.tx")
+
+    def _send(self, u1: float, u2: float) -> bool:
+        bus = getattr(self, "bus", None)
+        if bus is None:
+            return False
+        fid, data = self.tx.encode(self.params.frame, {"u1": u1, "u2": u2}, clamp=True)
+        try:
+            bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False), timeout=self.params.send_timeout_s)
+        except Exception as exc:  # can.CanError and the OS errors of a dead interface
+            self.send_errors += 1
+            self.ctx.fault("can.tx", f"valve command not sent on {self.params.interface}:{self.params.channel}: {exc}")
+            return False
+        self.sent += 1
+        return True
+
+    def deactivate(self):
+        self.out = [0.0, 0.0]
+        self._send(0.0, 0.0)
+
+    def _neutral_at_exit(self) -> None:
+        try:
+            self._send(0.0, 0.0)
+        except Exception:
+            pass
+
+    def report(self):
+        return {"frames_sent": getattr(self, "sent", 0), "send_errors": getattr(self, "send_errors", 0),
+                "neutral_ticks": getattr(self, "neutral_ticks", 0), "slew_limited_ticks": getattr(self, "limited_ticks", 0)}
+
+    def close(self):
+        bus = getattr(self, "bus", None)
+        if bus is None:
+            return
+        self._send(0.0, 0.0)
+        try:
+            bus.shutdown()
+        except Exception:
+            pass
+        self.bus = None
+        if self._atexit_registered:
+            atexit.unregister(self._neutral_at_exit)
+            self._atexit_registered = False

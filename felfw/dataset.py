@@ -118,30 +118,29 @@ class Dataset:
 # known loaders / implements: the config layers in deploy/ are the catalogue
 
 
-def _deploy_dir() -> Path | None:
-    here = Path(__file__).resolve().parent.parent / "deploy"
-    return here if here.is_dir() else None
-
-
 def known_loaders() -> list[str]:
-    d = _deploy_dir()
-    return sorted(p.stem for p in (d / "loaders").glob("*.yaml")) if d else []
+    from felfw.config.loader import available
+
+    return available("loaders")
 
 
 def known_implements() -> list[str]:
-    d = _deploy_dir()
-    return sorted(p.stem for p in (d / "implements").glob("*.yaml")) if d else []
+    from felfw.config.loader import available
+
+    return available("implements")
 
 
 def _loader_angle_ranges(loader: str | None) -> dict[str, tuple[float, float]]:
     """Boom and tool angle ranges (rad) of a known loader, widened by the offset margin."""
-    d = _deploy_dir()
-    if not loader or d is None or not (d / "loaders" / f"{loader}.yaml").is_file():
+    from felfw.config.loader import deploy_dir
+
+    path = deploy_dir() / "loaders" / f"{loader}.yaml"
+    if not loader or not path.is_file():
         return {}
     import yaml
 
     try:
-        doc = yaml.safe_load((d / "loaders" / f"{loader}.yaml").read_text()) or {}
+        doc = yaml.safe_load(path.read_text()) or {}
         sec = doc.get("loader", {})
         out = {}
         for col, key in (("theta1", "boom_angle_range_deg"), ("theta2", "tool_angle_range_deg")):

@@ -55,6 +55,15 @@ def open_bus(p: CanBusParams, who: str) -> can.BusABC:
         raise ConfigError(f"plugins.{who}: cannot open CAN bus {p.interface}:{p.channel}: {msg}") from None
 
 
+def shutdown_bus(bus: can.BusABC | None) -> None:
+    """Release a bus at close; never raises."""
+    if bus is not None:
+        try:
+            bus.shutdown()
+        except Exception:
+            pass
+
+
 def load_database(p: CanBusParams) -> CanDatabase:
     return CanDatabase(p.dbc or DEFAULT_DBC)
 
@@ -179,13 +188,8 @@ class CanSensors(Plugin):
         return rep
 
     def close(self):
-        bus = getattr(self, "bus", None)
-        if bus is not None:
-            try:
-                bus.shutdown()
-            except Exception:
-                pass
-            self.bus = None
+        shutdown_bus(getattr(self, "bus", None))
+        self.bus = None
 
 
 class CanValves(Plugin):
@@ -287,10 +291,7 @@ class CanValves(Plugin):
         if bus is None:
             return
         self._send(0.0, 0.0)
-        try:
-            bus.shutdown()
-        except Exception:
-            pass
+        shutdown_bus(bus)
         self.bus = None
         if self._atexit_registered:
             atexit.unregister(self._neutral_at_exit)

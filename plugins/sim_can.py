@@ -23,7 +23,7 @@ from felfw.drivers.can_codec import FELFW_NODE, CanReceiver, CanTransmitter
 from felfw.errors import ConfigError
 from felfw.plugin import Phase, Plugin
 from felfw.signals import Output
-from plugins.can_io import CanBusParams, FaultHold, load_database, open_bus
+from plugins.can_io import CanBusParams, FaultHold, load_database, open_bus, shutdown_bus
 
 VALVE_NODE = "Valves"
 
@@ -131,10 +131,5 @@ class SimCanBridge(Plugin):
         return rep
 
     def close(self):
-        bus = getattr(self, "bus", None)
-        if bus is not None:
-            try:
-                bus.shutdown()
-            except Exception:
-                pass
-            self.bus = None
+        shutdown_bus(getattr(self, "bus", None))
+        self.bus = None

@@ -53,3 +53,42 @@ def test_missing_port_is_reported_not_raised():
         assert not reader.wait_open(0.3)
     assert reader.latest() is None
     assert "does-not-exist-imu" in reader.error and reader.reopens >= 1
+
+
+def test_imu_plugin_publishes_pitch_roll_rates_and_invalidates_when_the_stream_stops():
+    import math
+    import time
+
+    from felfw.config import load_config
+    from felfw.drivers.xsens import euler_to_quaternion
+    from felfw.scheduler import Scheduler
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    cfg = load_config("RL-80", "bucket-200", overrides={"bus": {"enabled": False}, "plugins": {
+        "imu": {"type": "imu.xsens", "params": {"port": os.ttyname(slave), "timeout_s": 0.05,
+                                                "pitch_offset_deg": 1.0}}}})
+    sched = Scheduler(cfg)
+    sched.start()
+    plugin = sched.slots["imu"].plugin
+    try:
+        assert plugin.reader.wait_open(5.0)
+        s = imu_sample(3)
+        s.quaternion = euler_to_quaternion(0.02, 0.1, 1.2)  # roll, pitch, yaw (rad)
+        os.write(master, encode_mtdata2(s))
+        deadline = time.monotonic() + 5.0
+        while plugin.reader.latest() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        sched.step(0)
+        sig = sched.signals
+        assert abs(sig["pitch"].value - (0.1 - math.radians(1.0))) < 1e-6 and sig["pitch"].valid
+        assert abs(sig["roll"].value - 0.02) < 1e-6
+        assert abs(sig["imu_wx"].value - 0.03) < 1e-6 and abs(sig["imu_az"].value - 9.81) < 1e-5
+        time.sleep(0.08)  # the IMU falls silent for longer than timeout_s
+        sched.step(1)
+        assert not sig["pitch"].valid and not sig["imu_wx"].valid
+        assert any(f.code == "imu.timeout" for f in sched.faults.active())
+    finally:
+        sched.stop()
+        os.close(master)
+        os.close(slave)

@@ -39,9 +39,14 @@ def friction_columns(
     static band, not on either side, so it gets no column (the caller keeps such samples out
     of fits where that matters).
     """
-    v = np.asarray(joint_speed_rad_s, dtype=float)
-    s = np.where(np.abs(v) > deadband_rad_s, np.sign(v), 0.0)
+    v = joint_speed_rad_s
+    if np.ndim(v) == 0:  # one sample (online): plain floats are ~10x faster than numpy here
+        s = (1.0 if v > 0 else -1.0) if abs(v) > deadband_rad_s else 0.0
+    else:
+        s = np.where(np.abs(v) > deadband_rad_s, np.sign(v), 0.0)
     cols = [s * lever_m, s * lever_m * chamber_force_a_N, s * lever_m * chamber_force_b_N]
     if viscous:
-        cols.append(lever_m * lever_m * joint_speed_rad_s)  # b v dl/dtheta, v = dl/dtheta theta_dot
+        cols.append(lever_m * lever_m * v)  # b v dl/dtheta, v = dl/dtheta theta_dot
+    if np.ndim(v) == 0:
+        return np.array(cols, dtype=float)
     return np.stack(np.broadcast_arrays(*cols), axis=-1)

@@ -154,12 +154,11 @@ class OnlinePayloadEstimator:
             return self._state(0)
         direction = self.detector.update(theta1_dot)
         if direction and (direction in self.cal.directions or self.model.method == "paper-c"):
-            one = lambda v: np.array([float(v)])  # noqa: E731
-            sample = MotionSamples(one(theta1), one(theta2), one(p1a), one(p1b), one(p2a), one(p2b),
-                                   one(theta1_dot), one(theta2_dot), one(pitch), one(roll), self.dt)
-            X = self.model.columns(sample, self.cal.directions)[0]
-            r = float(self.model.payload_regressor(sample)[0])
-            y = float(self.model.measured(sample)[0]) - float(X @ self.cal.theta)
+            # floats, not 1-element arrays: felfw.model's float path is several times faster
+            sample = MotionSamples(theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, self.dt)
+            y, X, r = self.model.regression(sample, self.cal.directions)
+            r = float(r)
+            y = float(y) - float(X @ self.cal.theta)
             phi, yn = r / self.sigma, y / self.sigma
             innovation = yn - phi * float(self.rls.x[0])
             if self.rls.update([phi], yn):

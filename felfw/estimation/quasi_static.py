@@ -143,22 +143,17 @@ class QuasiStaticModel:
         self.method = method
         self.viscous = viscous and method != "paper-c"
 
-    # y = measured torque - known gravity of the tool = boom + friction + m r
-    def measured(self, s: MotionSamples):
+    def regression(self, s: MotionSamples, directions: Sequence[int]):
+        """(y, X, r) with y = X theta_cal + m r + e: y the measured torque minus the empty
+        tool's gravity (N m), X the calibrated columns, r the payload regressor (N m/kg)."""
         t = self.terms
-        tau = t.lift_torque(s.theta1, s.p1a, s.p1b)
-        known = t.tool_gravity(s.theta1, s.theta2, s.pitch, s.roll)
+        phi = t.gravity_columns(s.theta1, s.theta2, s.pitch, s.roll)
+        y = t.lift_torque(s.theta1, s.p1a, s.p1b) - t.tool_gravity(phi)
+        r = t.payload_regressor(phi)
         if self.method == "moment":
-            tau = tau - t.tilt_torque(s.theta2, s.p2a, s.p2b)
-            known = known - t.tool_gravity_tool(s.theta1, s.theta2, s.pitch, s.roll)
-        return tau - known
-
-    def payload_regressor(self, s: MotionSamples):
-        t = self.terms
-        r = t.payload_regressor(s.theta1, s.theta2, s.pitch, s.roll)
-        if self.method == "moment":
-            r = r - t.payload_regressor_tool(s.theta1, s.theta2, s.pitch, s.roll)
-        return r
+            y = y - (t.tilt_torque(s.theta2, s.p2a, s.p2b) - t.tool_gravity_tool(phi))
+            r = r - t.payload_regressor_tool(phi)
+        return y, self._columns(s, phi, directions), r
 
     def _friction_names(self) -> list[str]:
         return list(FRICTION_PARAMETERS if self.viscous else FRICTION_PARAMETERS[:-1])
@@ -175,9 +170,9 @@ class QuasiStaticModel:
             names += ["tilt_force_bias_N"] + [f"tilt_{p}" for p in fr if p in TILT_FRICTION]
         return names
 
-    def columns(self, s: MotionSamples, directions: Sequence[int]) -> np.ndarray:
+    def _columns(self, s: MotionSamples, phi, directions: Sequence[int]) -> np.ndarray:
         t = self.terms
-        cols = [t.boom_regressors(s.theta1, s.pitch, s.roll)]
+        cols = [t.boom_regressors(phi)]
         if self.method != "paper-c":
             lever1 = t.lift_lever_arm(s.theta1)
             if len(set(directions)) > 1:
@@ -225,8 +220,9 @@ def calibrate(
     dirs = sorted({int(d) for ds in directions for d in ds})
     ys, Xs = [], []
     for s, m in zip(motions, payloads_kg):
-        ys.append(model.measured(s) - m * model.payload_regressor(s))
-        Xs.append(model.columns(s, dirs))
+        y, X, r = model.regression(s, dirs)
+        ys.append(y - m * r)
+        Xs.append(X)
     y, X = np.concatenate(ys), np.concatenate(Xs)
     names = model.column_names(dirs)
     if len(y) <= 3 * len(names):
@@ -249,11 +245,10 @@ def estimate(model: QuasiStaticModel, s: MotionSamples, cal: LiftCalibration, di
         raise DataError(
             f"method {model.method}: the calibration holds no {motion} runs, so its friction cannot be applied to {motion}"
         )
-    X = model.columns(s, cal.directions)
+    y, X, r = model.regression(s, cal.directions)
     if X.shape[1] != len(cal.theta):
         raise DataError(f"calibration has {len(cal.theta)} parameters, method {model.method} needs {X.shape[1]}")
-    r = model.payload_regressor(s)
-    y = model.measured(s) - X @ cal.theta
+    y = y - X @ cal.theta
     (m,), cov, resid = ols_hac(y, r[:, None], _hac_lags(s.dt_s))
     grad = -(r @ X) / (r @ r)  # dm/dtheta_cal
     var = float(cov[0, 0]) + float(grad @ cal.cov @ grad)

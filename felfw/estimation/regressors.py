@@ -54,27 +54,28 @@ class PayloadRegressors:
         return self.tilt.extending_force(p2a, p2b) * self.tilt.lever(theta2)
 
     # -- gravity (eq. 5.1-5.2) ---------------------------------------------------------------
-    def _phi(self, theta1, theta2, pitch, roll):
-        """phi of eq. 5.2, shape (5,) or (5, n)."""
+    # Each takes phi = gravity_columns(...), computed once per sample set and shared.
+    def gravity_columns(self, theta1, theta2, pitch=0.0, roll=0.0):
+        """phi of eq. 5.2 (felfw.model), shape (5,) or (5, n)."""
         return self.model.dynamics.gravity_regressor(theta1, theta2, pitch, roll)
 
-    def payload_regressor(self, theta1, theta2, pitch=0.0, roll=0.0):
+    def payload_regressor(self, phi):
         """dG1/dm, N m/kg."""
-        return self._per_kg @ self._phi(theta1, theta2, pitch, roll)
+        return self._per_kg @ phi
 
-    def payload_regressor_tool(self, theta1, theta2, pitch=0.0, roll=0.0):
+    def payload_regressor_tool(self, phi):
         """dG2/dm, N m/kg: the payload's moment about the tool pivot M."""
-        return self._per_kg_tool @ self._phi(theta1, theta2, pitch, roll)
+        return self._per_kg_tool @ phi
 
-    def tool_gravity(self, theta1, theta2, pitch=0.0, roll=0.0):
+    def tool_gravity(self, phi):
         """G1 of the empty implement (config mass properties), N m."""
-        return self._tool @ self._phi(theta1, theta2, pitch, roll)
+        return self._tool @ phi
 
-    def tool_gravity_tool(self, theta1, theta2, pitch=0.0, roll=0.0):
+    def tool_gravity_tool(self, phi):
         """G2 of the empty implement, N m."""
-        return self._tool_tool @ self._phi(theta1, theta2, pitch, roll)
+        return self._tool_tool @ phi
 
-    def boom_regressors(self, theta1, pitch=0.0, roll=0.0):
+    @staticmethod
+    def boom_regressors(phi):
         """The columns of eq. 5.2 multiplying (M1 MX1, M1 MY1), shape (2,) or (n, 2)."""
-        phi = self._phi(theta1, 0.0 * theta1, pitch, roll)
-        return np.moveaxis(phi[3:5], 0, -1)
+        return phi[3:5].T

@@ -1,4 +1,4 @@
-"""`sim.can_bridge` (plant side, phase READ): the simulator's sensors and valve ECU on a CAN bus.
+"""`sim.can_bridge` (plant side, phase WRITE): the simulator's sensors and valve ECU on a CAN bus.
 
 In sim-in-the-loop the plant process runs this bridge next to the plant: it puts the plant's
 sensor signals (theta1, p1a, ..., the joystick) on the bus as the DBC's frames, each at its
@@ -7,9 +7,10 @@ the valve ECU: it decodes ValveCommand frames into u1/u2 for the plant and goes 
 stop for their timeout. With `interface: zenoh` the firmware in another process reads the
 frames with `can.sensors` exactly as on the machine, so the whole driver path is exercised.
 
-Reading the plant's signals in phase READ gives the previous tick's values (the plant writes
-in UPDATE): the one-tick delay a real sensor bus has too. A sensor signal that is invalid in the
-plant (a simulated sensor failure) is not sent, so the firmware sees it time out.
+The bridge runs in phase WRITE, after the plant (phase READ) has sampled its sensors at t: it
+sends those samples, and the u1/u2 it decodes reach the plant on the next tick (a later phase's
+value is the previous tick's), the one-tick delay a real bus has too. A sensor signal that is
+invalid in the plant (a simulated sensor failure) is not sent, so the firmware sees it time out.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ class SimCanBridge(Plugin):
         clamp: bool = Field(True, description="saturate values at the DBC range, as a sensor output does")
         fault_hold_s: float = Field(1.0, gt=0, description="a frame fault clears after this long without one [s]")
 
-    phase = Phase.READ
+    phase = Phase.WRITE
 
     def _sensor_frames(self):
         frames = [f for f in self.db.frames_for(FELFW_NODE) if FELFW_NODE not in f.senders]

@@ -180,3 +180,30 @@ def test_bad_dbc_is_a_one_line_config_error(tmp_path):
         CanDatabase(bad)
     with pytest.raises(ConfigError, match="not found"):
         CanDatabase(tmp_path / "none.dbc")
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=400, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.sampled_from([0x0A0, 0x100, 0x110, 0x111, 0x112, 0x120, 0x130, 0x140, 0x7FF, 0x000]),
+                          st.binary(min_size=0, max_size=8), st.booleans()), max_size=30))
+def test_fuzz_random_frames_never_raise_and_only_checked_frames_refresh(db, frames):
+    """Random ids, lengths and bytes: the receiver never raises, and a protected signal only becomes
+    fresh from a frame whose checksum is right for its id."""
+    from felfw.drivers.can_codec import frame_checksum
+
+    rx = CanReceiver(db)
+    for k, (fid, data, ext) in enumerate(frames):
+        before = {n: s.stamp for n, s in rx.signals.items()}
+        faults = rx.decode(fid, data, t=float(k), is_extended=ext)
+        assert all(f.code.startswith("can.") for f in faults)
+        refreshed = [n for n, s in rx.signals.items() if s.stamp == float(k) and before[n] != float(k)]
+        if refreshed:
+            spec = db.by_id[fid]
+            assert not ext and len(data) == spec.length
+            if spec.checksum_byte is not None:
+                assert data[spec.checksum_byte] == frame_checksum(fid, data, spec.checksum_byte)
+    rx.expire(float(len(frames)) + 1.0)
+    assert not any(s.fresh for s in rx.signals.values())  # everything ages out

@@ -16,7 +16,6 @@ import can
 from pydantic import Field, field_validator
 
 from felfw.drivers.can_codec import (
-    DEFAULT_DBC,
     FAULT_CODES,
     FAULT_RANGE,
     FAULT_TIMEOUT,
@@ -65,7 +64,7 @@ def shutdown_bus(bus: can.BusABC | None) -> None:
 
 
 def load_database(p: CanBusParams) -> CanDatabase:
-    return CanDatabase(p.dbc or DEFAULT_DBC)
+    return CanDatabase(p.dbc)
 
 
 class FaultHold:

@@ -23,7 +23,7 @@ import cantools
 
 from felfw.errors import ConfigError
 
-DEFAULT_DBC = Path(__file__).resolve().parents[2] / "deploy" / "can" / "felfw.dbc"
+DBC_NAME = "can/felfw.dbc"  # under deploy/ (or $FELFW_DEPLOY_DIR on a cab computer)
 FELFW_NODE = "FELFW"
 COUNTER_SIGNAL = "alive_counter"
 CHECKSUM_SIGNAL = "checksum"
@@ -98,7 +98,11 @@ class FrameFault:
 class CanDatabase:
     """The DBC, checked once at load, as FrameSpecs by id and by name."""
 
-    def __init__(self, path: str | Path = DEFAULT_DBC, timeout_cycles: float = DEFAULT_TIMEOUT_CYCLES) -> None:
+    def __init__(self, path: str | Path | None = None, timeout_cycles: float = DEFAULT_TIMEOUT_CYCLES) -> None:
+        if path is None:
+            from felfw.config.loader import deploy_dir
+
+            path = deploy_dir() / DBC_NAME
         self.path = Path(path)
         try:
             self.db = cantools.database.load_file(str(self.path), strict=True)

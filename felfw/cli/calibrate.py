@@ -89,8 +89,8 @@ def register(app: typer.Typer) -> None:
     cal_app = typer.Typer(help="calibrate the machine's sensors", no_args_is_help=True)
 
     @cal_app.command("sensors")
-    def sensors(log: Path = typer.Argument(..., help="CSV run of a manual sweep over the joint range (raw or "
-                                                     "with the machine's current calibration applied)"),
+    def sensors(log: Path = typer.Argument(..., help="CSV run of a manual sweep over the joint range, recorded with "
+                                                     "the machine's current calibration (raw while uncalibrated)"),
                 loader: str = LoaderOpt, implement: str = ImplementOpt,
                 config: Optional[list[Path]] = ConfigOpt,
                 machine_config: Optional[Path] = typer.Option(

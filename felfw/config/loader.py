@@ -191,7 +191,7 @@ def load_layers(
         paths.append(layer_path("implements", implement))
     for f in files:
         p = Path(f)
-        if not p.exists() and not p.suffix and (deploy_dir() / "machines" / f"{f}.yaml").is_file():
+        if not p.is_file() and not p.suffix and (deploy_dir() / "machines" / f"{f}.yaml").is_file():
             p = deploy_dir() / "machines" / f"{f}.yaml"
         paths.append(p)
     for p in paths:

@@ -31,6 +31,17 @@ from sim.params import PlantParams
 from sim.valve import Spool, ValveStack
 
 P_FLOOR_PA = 0.0  # cavitation: a chamber cannot pull below ~atmospheric
+
+
+def _clamp_pressure(p: float, p_max: float) -> float:
+    """Cavitation floor and port relief."""
+    if p < P_FLOOR_PA:
+        return P_FLOOR_PA
+    if p > p_max:
+        return p_max
+    return p
+
+
 STATE_NAMES = ("theta1", "theta2", "w1", "w2", "p1a", "p1b", "p2a", "p2b", "s1", "s2")
 
 
@@ -66,6 +77,8 @@ class LoaderPlant:
         self.extra = params.boom_extra_mass if params.boom_extra_mass.enabled else None
         self.lo1, self.hi1 = model.boom_range
         self.lo2, self.hi2 = model.tool_range
+        self._p_max = hydraulics.p_relief  # port reliefs at the relief setting
+        self._v_floor = (0.1 * lift.dead_volume + 1e-7, 0.1 * tilt.dead_volume + 1e-7)
         self.t = 0.0
         self.theta1 = self.theta2 = self.w1 = self.w2 = 0.0
         self.p1a = self.p1b = self.p2a = self.p2b = hydraulics.p_tank
@@ -90,7 +103,8 @@ class LoaderPlant:
         self.spool1.position = self.spool2.position = 0.0
         self.inputs.payload_kg, self.inputs.pitch, self.inputs.roll = payload_kg, pitch, roll
         self._update_environment()
-        G1, G2 = self._gravity(self.theta1, self.theta2)
+        r1, r2 = self._mechanics(self.theta1, self.theta2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)[:2]
+        G1, G2 = -r1, -r2  # at rest with no pressure the residual torque is gravity alone
         pt, lift, tilt = self.hyd.p_tank, self._lift, self._tilt
         F1 = G1 / lift.lever(self.theta1)  # extending force the lift group must give
         F2 = G2 / tilt.lever(self.theta2)
@@ -114,20 +128,11 @@ class LoaderPlant:
             self._temp = inp.temperature
             self._vscale = viscous_scale(self.params.oil_temperature, inp.temperature)
 
-    def _gravity(self, th1: float, th2: float) -> tuple[float, float]:
-        dyn, gz, gx = self._dyn, self._gz, self._gx
-        G1, G2 = dyn.gravity_in(th1, th2, dyn.tool_mass(self.inputs.payload_kg), gz, gx)
-        e = self.extra
-        if e is not None:
-            along = e.along_m + e.along_per_m_x1 * self._lift.position(th1)
-            G1 += point_mass_gravity_torque(e.mass_kg, along, e.across_m, th1, gz, gx)
-        return G1, G2
-
     # -- the shared physics ------------------------------------------------------------------
     def _mechanics(self, th1, th2, w1, w2, p1a, p1b, p2a, p2b):
         """Joint-space terms: residual torques r = tau + tau_friction - C w - G, friction slopes
-        D = -d tau_friction / dw (>= 0), the mass matrix, lever arms and rod speeds."""
-        lift, tilt, dyn = self._lift, self._tilt, self._dyn
+        D = -d tau_friction / dw (>= 0), the mass matrix, lengths, lever arms and rod speeds."""
+        lift, tilt = self._lift, self._tilt
         l1, L1 = lift.length_and_lever(th1)
         l2, L2 = tilt.length_and_lever(th2)
         v1, v2 = L1 * w1, L2 * w2
@@ -135,16 +140,15 @@ class LoaderPlant:
         F2 = p2b * tilt.area_b - p2a * tilt.area_a
         f1, df1 = self.friction1.force(v1, p1a + p1b, self._vscale)
         f2, df2 = self.friction2.force(v2, p2a + p2b, self._vscale)
-        payload = self.inputs.payload_kg
-        A11, A12, A22 = dyn.mass_matrix(th2, payload)
+        dyn = self._dyn
+        A11, A12, A22, cw1, cw2, G1, G2 = dyn.joint_terms(th1, th2, w1, w2, dyn.tool_mass(self.inputs.payload_kg), self._gz, self._gx)
         e = self.extra
         if e is not None:
             along = e.along_m + e.along_per_m_x1 * (l1 - lift.length_retracted)
             A11 += e.mass_kg * (along * along + e.across_m * e.across_m)
-        c1, c2 = dyn.coriolis_torques(th2, w1, w2, payload)
-        G1, G2 = self._gravity(th1, th2)
-        r1 = (F1 + f1) * L1 - c1 - G1
-        r2 = (F2 + f2) * L2 - c2 - G2
+            G1 += point_mass_gravity_torque(e.mass_kg, along, e.across_m, th1, self._gz, self._gx)
+        r1 = (F1 + f1) * L1 - cw1 - G1
+        r2 = (F2 + f2) * L2 - cw2 - G2
         return r1, r2, -df1 * L1 * L1, -df2 * L2 * L2, A11, A12, A22, l1, L1, l2, L2, v1, v2
 
     def _chambers(self, l1, l2, v1, v2):
@@ -155,11 +159,17 @@ class LoaderPlant:
         V1b = lift.dead_volume + lift.area_b * (lift.stroke - x1)
         V2a = tilt.dead_volume + tilt.area_a * (tilt.stroke - x2)  # rod side
         V2b = tilt.dead_volume + tilt.area_b * x2  # piston side
-        floor1, floor2 = 0.1 * lift.dead_volume + 1e-7, 0.1 * tilt.dead_volume + 1e-7
-        return (
-            max(V1a, floor1), max(V1b, floor1), max(V2a, floor2), max(V2b, floor2),
-            lift.area_a * v1, -lift.area_b * v1, -tilt.area_a * v2, tilt.area_b * v2,
-        )
+        # without end stops a cylinder could pass its stroke: keep a sliver of volume
+        f1, f2 = self._v_floor
+        if V1a < f1:
+            V1a = f1
+        if V1b < f1:
+            V1b = f1
+        if V2a < f2:
+            V2a = f2
+        if V2b < f2:
+            V2b = f2
+        return V1a, V1b, V2a, V2b, lift.area_a * v1, -lift.area_b * v1, -tilt.area_a * v2, tilt.area_b * v2
 
     # -- integration -----------------------------------------------------------------------
     def advance(self, duration: float) -> None:
@@ -168,14 +178,17 @@ class LoaderPlant:
         h = duration / n
         self._update_environment()
         q_pump = self.hyd.pump_flow(self.inputs.rpm)
+        u1, u2 = self.spool1.clamp(self.inputs.u1), self.spool2.clamp(self.inputs.u2)
+        alpha = self.spool1.gain(h)
         for _ in range(n):
-            self._step(h, q_pump)
+            self._step(h, q_pump, u1, u2, alpha)
         self.t += duration
 
-    def _step(self, h: float, q_pump: float) -> None:
-        inp = self.inputs
-        S1 = self.spool1.opening(self.spool1.advance(inp.u1, h))
-        S2 = self.spool2.opening(self.spool2.advance(inp.u2, h))
+    def _step(self, h: float, q_pump: float, u1: float, u2: float, alpha: float) -> None:
+        sp1, sp2 = self.spool1, self.spool2
+        sp1.position += (u1 - sp1.position) * alpha
+        sp2.position += (u2 - sp2.position) * alpha
+        S1, S2 = sp1.opening(), sp2.opening()
         th1, th2, p1a, p1b, p2a, p2b = self.theta1, self.theta2, self.p1a, self.p1b, self.p2a, self.p2b
         r1, r2, D1, D2, A11, A12, A22, l1, L1, l2, L2, _, _ = self._mechanics(th1, th2, self.w1, self.w2, p1a, p1b, p2a, p2b)
         # (A + h D) dw = h r
@@ -202,15 +215,14 @@ class LoaderPlant:
         V1a, V1b, V2a, V2b, dV1a, dV1b, dV2a, dV2b = self._chambers(l1, l2, L1 * w1, L2 * w2)
         q1a, q1b, q2a, q2b, g1a, g1b, g2a, g2b = self.valve.flows(S1, S2, p1a, p1b, p2a, p2b, q_pump)
         hb = h * self.beta
-        relief = self.hyd.p_relief
         k = hb / V1a
-        self.p1a = min(max(p1a + k * (q1a - dV1a) / (1.0 - k * g1a), P_FLOOR_PA), relief)
+        self.p1a = _clamp_pressure(p1a + k * (q1a - dV1a) / (1.0 - k * g1a), self._p_max)
         k = hb / V1b
-        self.p1b = min(max(p1b + k * (q1b - dV1b) / (1.0 - k * g1b), P_FLOOR_PA), relief)
+        self.p1b = _clamp_pressure(p1b + k * (q1b - dV1b) / (1.0 - k * g1b), self._p_max)
         k = hb / V2a
-        self.p2a = min(max(p2a + k * (q2a - dV2a) / (1.0 - k * g2a), P_FLOOR_PA), relief)
+        self.p2a = _clamp_pressure(p2a + k * (q2a - dV2a) / (1.0 - k * g2a), self._p_max)
         k = hb / V2b
-        self.p2b = min(max(p2b + k * (q2b - dV2b) / (1.0 - k * g2b), P_FLOOR_PA), relief)
+        self.p2b = _clamp_pressure(p2b + k * (q2b - dV2b) / (1.0 - k * g2b), self._p_max)
 
     # -- the same physics as an ODE, for the fine reference (no end stops) ---------------------
     def derivatives(self, y: np.ndarray) -> np.ndarray:
@@ -231,10 +243,9 @@ class LoaderPlant:
             if (p <= P_FLOOR_PA and rate < 0.0) or (p >= self.hyd.p_relief and rate > 0.0):
                 rate = 0.0
             dp.append(rate)
-        lo, hi = self.hyd.command_range
         tau = self.hyd.spool_time_constant
-        ds1 = (min(max(self.inputs.u1, lo), hi) - s1) / tau
-        ds2 = (min(max(self.inputs.u2, lo), hi) - s2) / tau
+        ds1 = (self.spool1.clamp(self.inputs.u1) - s1) / tau
+        ds2 = (self.spool2.clamp(self.inputs.u2) - s2) / tau
         return np.array([w1, w2, a1, a2, *dp, ds1, ds2])
 
     def state(self) -> np.ndarray:

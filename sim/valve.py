@@ -41,12 +41,19 @@ class Spool:
         self._h = -1.0
         self._alpha = 0.0
 
-    def advance(self, command: float, h: float) -> float:
-        """Move the spool over h seconds with the command held (exact for a first-order lag)."""
+    def clamp(self, command: float) -> float:
+        """The command limited to the command range (the driver electronics saturate)."""
+        return self.u_lo if command < self.u_lo else (self.u_hi if command > self.u_hi else command)
+
+    def gain(self, h: float) -> float:
+        """The fraction of the way to the command the spool moves in h seconds (exact first-order lag)."""
         if h != self._h:
             self._h, self._alpha = h, 1.0 - math.exp(-h / self.tau)
-        u = min(max(command, self.u_lo), self.u_hi)
-        self.position += (u - self.position) * self._alpha
+        return self._alpha
+
+    def advance(self, command: float, h: float) -> float:
+        """Move the spool over h seconds with the command held."""
+        self.position += (self.clamp(command) - self.position) * self.gain(h)
         return self.position
 
     def opening(self, s: float | None = None) -> float:
@@ -98,7 +105,9 @@ class ValveStack:
             pl2, k2 = p2b, -self.c_sb * S2
         else:
             pl2, k2 = -1.0, 0.0
-        p_load = max(pt, pl1, pl2)
+        p_load = pl1 if pl1 > pl2 else pl2
+        if p_load < pt:
+            p_load = pt
         ps = p_load + margin
         capped = ps > self.relief
         if capped:

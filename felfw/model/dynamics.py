@@ -44,7 +44,11 @@ def point_mass_gravity_torque(mass, along, across, angle, gz, gx):
     """dV/d(angle), N m, of a point mass (kg) at (along, across) m in a link frame at `angle` rad.
     gz, gx from gravity_components()."""
     m = ops(angle)
-    s, c = m.sin(angle), m.cos(angle)
+    return _moment(mass, along, across, m.sin(angle), m.cos(angle), gz, gx)
+
+
+def _moment(mass, along, across, s, c, gz, gx):
+    """point_mass_gravity_torque with the link angle's sine and cosine given."""
     return mass * (gz * (along * s + across * c) + gx * (along * c - across * s))
 
 
@@ -80,20 +84,13 @@ class LoaderDynamics:
     # -- eq. 3.15 terms --------------------------------------------------------------------
     def mass_matrix(self, theta2, payload_kg: float = 0.0):
         """(A11, A12, A22) in kg m^2 (A21 = A12), eq. 3.15."""
-        b, t, FM = self.boom, self.tool_mass(payload_kg), self.FM
         m = ops(theta2)
-        c2, s2 = m.cos(theta2), m.sin(theta2)
-        tool_own = t.M * (t.MX * t.MX + t.MY * t.MY) + t.ZZ
-        coupling = t.M * FM * (t.MX * c2 - t.MY * s2)
-        A11 = t.M * FM * FM + 2.0 * coupling + b.M * (b.MX * b.MX + b.MY * b.MY) + b.ZZ + tool_own
-        A12 = tool_own + coupling
-        return A11, A12, tool_own
+        return self._inertia(m.cos(theta2), m.sin(theta2), self.tool_mass(payload_kg))
 
     def coriolis_matrix(self, theta2, dtheta1, dtheta2, payload_kg: float = 0.0):
         """((C11, C12), (C21, C22)) in kg m^2/s, eq. 3.15."""
-        t = self.tool_mass(payload_kg)
         m = ops(theta2)
-        h = -t.M * self.FM * (t.MY * m.cos(theta2) + t.MX * m.sin(theta2))
+        h = self._coriolis_h(m.cos(theta2), m.sin(theta2), self.tool_mass(payload_kg))
         return (h * dtheta2, h * (dtheta1 + dtheta2)), (-h * dtheta1, 0.0 * dtheta1)
 
     def coriolis_torques(self, theta2, dtheta1, dtheta2, payload_kg: float = 0.0):
@@ -109,13 +106,34 @@ class LoaderDynamics:
     def gravity_in(self, theta1, theta2, tool: LinkMass, gz, gx):
         """gravity() for a given implement+payload `tool` and in-plane gravity (gz, gx) from
         gravity_components(): the form for loops that keep those fixed."""
+        m = ops(theta1, theta2)
+        th12 = theta1 + theta2
+        return self._gravity(m.sin(theta1), m.cos(theta1), m.sin(th12), m.cos(th12), tool, gz, gx)
+
+    def joint_terms(self, theta1: float, theta2: float, dtheta1: float, dtheta2: float, tool: LinkMass, gz: float, gx: float):
+        """Everything eq. 3.15 needs at one state, for float inputs, with one evaluation of the
+        trigonometry (the simulator's hot path): (A11, A12, A22, (C dtheta)_1, (C dtheta)_2, G1, G2)."""
+        s2, c2 = math.sin(theta2), math.cos(theta2)
+        th12 = theta1 + theta2
+        A11, A12, A22 = self._inertia(c2, s2, tool)
+        h = self._coriolis_h(c2, s2, tool)
+        G1, G2 = self._gravity(math.sin(theta1), math.cos(theta1), math.sin(th12), math.cos(th12), tool, gz, gx)
+        return A11, A12, A22, h * (dtheta2 * dtheta1 + (dtheta1 + dtheta2) * dtheta2), -h * dtheta1 * dtheta1, G1, G2
+
+    def _inertia(self, c2, s2, t: LinkMass):
+        b, FM = self.boom, self.FM
+        tool_own = t.M * (t.MX * t.MX + t.MY * t.MY) + t.ZZ
+        coupling = t.M * FM * (t.MX * c2 - t.MY * s2)
+        A11 = t.M * FM * FM + 2.0 * coupling + b.M * (b.MX * b.MX + b.MY * b.MY) + b.ZZ + tool_own
+        return A11, tool_own + coupling, tool_own
+
+    def _coriolis_h(self, c2, s2, t: LinkMass):
+        return -t.M * self.FM * (t.MY * c2 + t.MX * s2)
+
+    def _gravity(self, s1, c1, s12, c12, tool: LinkMass, gz, gx):
         b = self.boom
-        G2 = point_mass_gravity_torque(tool.M, tool.MX, tool.MY, theta1 + theta2, gz, gx)
-        G1 = (
-            G2
-            + point_mass_gravity_torque(tool.M, self.FM, 0.0, theta1, gz, gx)
-            + point_mass_gravity_torque(b.M, b.MX, b.MY, theta1, gz, gx)
-        )
+        G2 = _moment(tool.M, tool.MX, tool.MY, s12, c12, gz, gx)
+        G1 = G2 + _moment(tool.M, self.FM, 0.0, s1, c1, gz, gx) + _moment(b.M, b.MX, b.MY, s1, c1, gz, gx)
         return G1, G2
 
     def gravity_regressor(self, theta1, theta2, pitch=0.0, roll=0.0):

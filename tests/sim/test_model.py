@@ -191,3 +191,19 @@ def test_bad_sections_name_the_key():
     skew = dict(lo, boom_angle_range_deg=[130, 40])
     with pytest.raises(ConfigError, match=r"boom_angle_range_deg"):
         LoaderModel.from_sections(skew, im)
+
+
+def test_fused_joint_terms_equal_the_separate_terms(model):
+    from felfw.model import gravity_components
+
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        th1, th2 = rng.uniform(*model.boom_range), rng.uniform(*model.tool_range)
+        w1, w2 = rng.normal(size=2)
+        pitch, roll = rng.normal(scale=0.1, size=2)
+        payload = float(rng.uniform(0, model.full_scale_kg))
+        gz, gx = gravity_components(pitch, roll)
+        got = model.dynamics.joint_terms(th1, th2, w1, w2, model.dynamics.tool_mass(payload), gz, gx)
+        want = (*model.dynamics.mass_matrix(th2, payload), *model.dynamics.coriolis_torques(th2, w1, w2, payload),
+                *model.dynamics.gravity(th1, th2, payload, pitch, roll))
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-9)

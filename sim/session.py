@@ -1,0 +1,148 @@
+"""One simulated run: the plant, the scenario's driver and environment, and the sensors, stepped
+tick by tick. The sim.plant plugin, the remote plant and the recorder all drive this class.
+
+tick(k, u1, u2): the valve commands u1, u2 (held since the previous tick) act over
+[t_{k-1}, t_k]; the environment (rpm, payload, slope, oil temperature) is held at its value at
+t_{k-1} over that interval; then the sensors sample the plant at t_k and the driver's joystick is
+read at t_k.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from felfw.config.schema import MachineConfig
+from felfw.errors import ConfigError
+from felfw.model import GRAVITY_M_PER_S2
+from sim.params import PlantParams
+from sim.plant import LoaderPlant
+from sim.scenario import Scenario, load_scenario
+from sim.sensors import SensorSpec, build_sensors, sensor_specs
+
+Effects = Literal["scenario", "none", "all"]
+JOYSTICK = ("joy_boom", "joy_tool", "esl_enable")
+# the plant's true values published as <name>_true (plus payload_kg)
+TRUTH = ("theta1", "theta2", "theta1_dot", "theta2_dot", "gamma", "p1a", "p1b", "p2a", "p2b", "ps", "ppb", "x1", "x2",
+         "pitch", "roll", "rpm", "temperature")
+
+
+class SimSession:
+    def __init__(
+        self,
+        cfg: MachineConfig,
+        scenario: Scenario | str,
+        *,
+        seed: int = 0,
+        tick_hz: float | None = None,
+        payload: Any = None,
+        effects: Effects = "scenario",
+        plant_params: PlantParams | None = None,
+        cylinder_extensions: bool = True,
+        rpm_sensor: bool = True,
+    ) -> None:
+        self.cfg = cfg
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.tick_hz = float(tick_hz or cfg.scheduler.rate_hz)
+        self.dt = 1.0 / self.tick_hz
+        spec = self.scenario.spec
+        params = plant_params or spec.plant
+        errors = dict(spec.sensors)
+        if effects == "none":
+            params = params.without_hidden_effects()
+            errors = {n: e.model_copy(update={"offset": 0.0, "gain": 0.0, "delay_s": 0.0}) for n, e in errors.items()}
+        elif effects == "all":
+            params = params.with_hidden_effects()
+        self.effects = effects
+        self.plant = LoaderPlant.from_config(cfg, params)
+        model = self.plant.model
+        self.profiles = self.scenario.profiles(model.full_scale_kg, payload)
+        self.specs: dict[str, SensorSpec] = sensor_specs(cfg.section_dict("sensors"))
+        self.measured = [n for n in self.specs if (cylinder_extensions or n not in ("x1", "x2")) and (rpm_sensor or n != "rpm")]
+        self.sensors = build_sensors(self.specs, errors, self.tick_hz, seed, self.measured)
+        js = self.cfg.sensors.joystick.rate_hz
+        self.joy_every = max(1, int(round(self.tick_hz / js)))
+        self.readings: dict[str, float | None] = {}
+        self.joystick: dict[str, float | None] = {}
+        self.truth: dict[str, float] = {}
+        self.k = -1
+        self.t = 0.0
+        self._pitch_prev = self._roll_prev = 0.0
+
+    # ------------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Put the plant at the scenario's initial pose, at rest, and take the t = 0 samples."""
+        p, plant = self.profiles, self.plant
+        pitch, roll = p.pitch.value(0.0), p.roll.value(0.0)
+        th1, th2, gamma = self.scenario.initial_angles(pitch)
+        if th2 is None:
+            th2 = plant.model.kinematics.theta2_for_gamma(gamma, th1, pitch)
+        lo, hi = plant.model.tool_range
+        if not lo <= th2 <= hi:
+            raise ConfigError(
+                f"{self.scenario.source}: initial tool angle theta2 = {math.degrees(th2):.1f} deg is outside the "
+                f"tool range {math.degrees(lo):.0f}..{math.degrees(hi):.0f} deg of {plant.model.loader.model}"
+            )
+        self._set_environment(0.0)
+        plant.reset(th1, th2, payload_kg=p.payload_kg.value(0.0), pitch=pitch, roll=roll)
+        self._pitch_prev, self._roll_prev = pitch, roll
+        self.k, self.t = 0, 0.0
+        self._sample(0, 0.0)
+
+    def _set_environment(self, t: float) -> None:
+        p, inp = self.profiles, self.plant.inputs
+        inp.rpm = p.rpm.value(t)
+        inp.payload_kg = max(0.0, p.payload_kg.value(t))
+        inp.pitch = p.pitch.value(t)
+        inp.roll = p.roll.value(t)
+        inp.temperature = p.temperature.value(t)
+
+    def tick(self, k: int, u1: float, u2: float) -> None:
+        """Advance to tick k (k = previous + 1) with the commands held over the interval."""
+        if k != self.k + 1:
+            raise RuntimeError(f"sim tick {k} after {self.k}: ticks must follow each other")
+        t_prev = self.t
+        self._set_environment(t_prev)
+        inp = self.plant.inputs
+        inp.u1 = u1 if math.isfinite(u1) else 0.0
+        inp.u2 = u2 if math.isfinite(u2) else 0.0
+        self.plant.advance(self.dt)
+        self.k, self.t = k, k * self.dt
+        self._sample(k, self.t)
+
+    # ------------------------------------------------------------------------------------
+    def _sample(self, k: int, t: float) -> None:
+        p = self.profiles
+        truth = self.plant.truth()
+        pitch, roll = p.pitch.value(t), p.roll.value(t)
+        truth["pitch"], truth["roll"] = pitch, roll
+        # a standing tractor: the IMU feels gravity only; rates from the ground profile
+        g = GRAVITY_M_PER_S2
+        truth["imu_ax"] = g * math.sin(pitch)
+        truth["imu_ay"] = g * math.cos(pitch) * math.sin(roll)
+        truth["imu_az"] = g * math.cos(pitch) * math.cos(roll)
+        truth["imu_wx"] = (roll - self._roll_prev) * self.tick_hz if k else 0.0
+        truth["imu_wy"] = -(pitch - self._pitch_prev) * self.tick_hz if k else 0.0  # nose up is -y (y to the left)
+        truth["imu_wz"] = 0.0
+        self._pitch_prev, self._roll_prev = pitch, roll
+        self.truth = truth
+        self.readings = {n: s.sample(k, t, truth[n]) for n, s in self.sensors.items()}
+        if k % self.joy_every == 0:
+            esl = p.esl_enable.value(t)
+            self.joystick = {
+                "joy_boom": min(1.0, max(-1.0, p.joy_boom.value(t))),
+                "joy_tool": min(1.0, max(-1.0, p.joy_tool.value(t))),
+                "esl_enable": 1.0 if esl >= 0.5 else 0.0,
+            }
+        else:
+            self.joystick = {}
+
+    def report(self) -> dict[str, Any]:
+        return {
+            "scenario": self.scenario.name,
+            "effects": self.effects,
+            "sim_s": round(self.t, 6),
+            "sensor_samples": {n: s.sent for n, s in self.sensors.items()},
+            "dropped": {n: s.dropped for n, s in self.sensors.items() if s.dropped},
+        }
+

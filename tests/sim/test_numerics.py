@@ -1,0 +1,86 @@
+"""The integrator choice, proved: the fixed-step semi-implicit scheme (1 ms) against a fine
+reference (scipy LSODA, rtol 1e-8, on the same physics as an ODE) over a 20 s run that lifts,
+tilts both ways, lowers (with cavitation on the rod side) and pulses the boom, for both loaders.
+Acceptance: angle error < 0.1 deg, pressure error < 1 bar RMS."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from sim.params import PlantParams
+from tests.sim.conftest import PAIRS, plant_for
+
+DEG = math.pi / 180.0
+TICK = 0.01
+
+
+def commands(t: float) -> tuple[float, float]:
+    u1 = u2 = 0.0
+    if 2.0 <= t < 8.0:
+        u1 = 0.9
+    if 3.0 <= t < 5.0:
+        u2 = -0.5
+    if 10.0 <= t < 16.0:
+        u1 = -0.7
+    if 11.0 <= t < 13.0:
+        u2 = 0.6
+    if 16.0 <= t < 20.0 and (t - 16.0) % 1.0 < 0.5:
+        u1 = -1.0
+    return u1, u2
+
+
+def _plant(loader, implement, payload, **params):
+    plant = plant_for(loader, implement, PlantParams(**params))
+    plant.reset(80 * DEG, 10 * DEG, payload_kg=payload)
+    plant.inputs.rpm = 2000.0
+    return plant
+
+
+def stepped(loader, implement, payload, substep_s):
+    plant = _plant(loader, implement, payload, substep_s=substep_s)
+    out = []
+    for k in range(2000):
+        plant.inputs.u1, plant.inputs.u2 = commands(k * TICK)
+        plant.advance(TICK)
+        out.append(plant.state())
+    return np.array(out)
+
+
+def reference(loader, implement, payload):
+    plant = _plant(loader, implement, payload, end_stops=False)
+    y = plant.state()
+    atol = np.array([1e-10, 1e-10, 1e-9, 1e-9, 0.1, 0.1, 0.1, 0.1, 1e-10, 1e-10])
+    out = []
+    for k in range(2000):
+        plant.inputs.u1, plant.inputs.u2 = commands(k * TICK)  # held over the tick, as in the firmware
+        sol = solve_ivp(lambda t, y: plant.derivatives(y), (0.0, TICK), y, method="LSODA", rtol=1e-8, atol=atol)
+        assert sol.success, sol.message
+        y = sol.y[:, -1]
+        out.append(y)
+    return np.array(out), plant
+
+
+@pytest.mark.parametrize("loader,implement", PAIRS, ids=[f"{a}+{b}" for a, b in PAIRS])
+def test_semi_implicit_1ms_matches_the_fine_reference(loader, implement):
+    ref, plant = reference(loader, implement, payload=0.0)  # empty: the stiffest tilt (lightest tool)
+    lo1, hi1 = plant.model.boom_range
+    lo2, hi2 = plant.model.tool_range
+    # the run stays clear of the end stops (which the ODE form leaves out) and really moves
+    assert lo1 + 1 * DEG < ref[:, 0].min() and ref[:, 0].max() < hi1 - 1 * DEG
+    assert lo2 + 1 * DEG < ref[:, 1].min() and ref[:, 1].max() < hi2 - 1 * DEG
+    assert np.ptp(ref[:, 0]) > 40 * DEG and np.ptp(ref[:, 1]) > 10 * DEG
+    assert ref[:, 5].min() < 0.5e5  # the lowering does cavitate the lift rod side
+    y = stepped(loader, implement, 0.0, 0.001)
+    angle_err = np.max(np.abs(y[:, :2] - ref[:, :2])) / DEG
+    pressure_rms = np.sqrt(np.mean((y[:, 4:8] - ref[:, 4:8]) ** 2, axis=0)) / 1e5
+    assert angle_err < 0.1, angle_err
+    assert np.all(pressure_rms < 1.0), pressure_rms
+    # first order: halving the step halves the error, so the bounds hold with a margin at 1 ms
+    y2 = stepped(loader, implement, 0.0, 0.002)
+    angle_err2 = np.max(np.abs(y2[:, :2] - ref[:, :2])) / DEG
+    assert 1.5 < angle_err2 / angle_err < 2.8
+    assert angle_err < 0.025 and np.all(pressure_rms < 0.25)

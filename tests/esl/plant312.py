@@ -32,6 +32,8 @@ class Plant312:
     dead_zone: tuple[float, float] = DEAD_ZONE
     gamma: float = 0.0
     spool: float = 0.0
+    gain: Callable[[float], float] = lambda t: 1.0  # time-varying factor on both rates (gain drift)
+    t: float = 0.0
 
     def opening(self) -> float:
         bl, br = self.dead_zone
@@ -49,7 +51,8 @@ class Plant312:
         for _ in range(n):
             self.spool += h * (u2 - self.spool) / self.tau
             v = self.opening()
-            self.gamma += h * (theta1_dot + (self.rate_in if v >= 0 else self.rate_out) * v)
+            self.gamma += h * (theta1_dot + self.gain(self.t) * (self.rate_in if v >= 0 else self.rate_out) * v)
+            self.t += h
 
 
 def boom_profile(t: float, speed: float, t_on: float = 1.0, t_off: float = 9.0, ramp: float = 0.3) -> float:

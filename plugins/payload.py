@@ -88,7 +88,7 @@ class PayloadRls(Plugin):
         )
         cal = calset.methods[p.method]
         self.dt = 1.0 / self.ctx.rate_hz
-        self.estimator = OnlinePayloadEstimator(QuasiStaticModel(regs, p.method, cal.viscous), cal, self.dt, regs.model.boom_range[0], settings)
+        self.estimator = OnlinePayloadEstimator(QuasiStaticModel(regs, p.method, cal.viscous, cal.inertia), cal, self.dt, regs.model.boom_range[0], settings)
         self.weigher = Weigher(p.target_kg)
         s = self.ctx.signals
         self.meas = [s[n] for n in MEASUREMENTS]

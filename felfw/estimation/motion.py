@@ -22,21 +22,25 @@ from felfw.errors import DataError
 class RegionCriteria:
     """What counts as constant-velocity lifting or lowering.
 
-    min_speed_rad_s: slower than this the friction sign and the stiction band are unsure.
-    max_accel_rad_s2: above this inertia (A theta_ddot) matters. At 0.1 rad/s^2 the boom +
-        1.2 t payload inertia torque is ~1 % of the payload torque.
-    max_speed_spread: relative speed variation allowed inside a region.
+    min_speed_rad_s: slower than this the friction is near its zero crossing and its sign unsure.
+    max_accel_rad_s2: a limit on unmodelled inertia: A11 of a loaded RL-80 is ~1.2e4 kg m^2, so
+        0.05 rad/s^2 is ~600 N m, ~25 kg of payload torque for the quasi-static Paper C model;
+        the friction and moment methods subtract eq. 3.15's inertia and Coriolis terms. Lifts
+        stay far below (~0.005 rad/s^2); lowering decelerates through its stroke at ~0.01-0.07.
+        A constant cylinder speed gives a boom speed that drifts slowly through the lever arm;
+        that is steady, so there is no limit on the speed's spread, only on the acceleration.
+    window_s: Savitzky-Golay window for the speed (0.4 s: 0.04 deg/s noise from 0.03 deg).
+    accel_window_s: longer window for the acceleration test (1 s: ~0.0015 rad/s^2 noise).
     min_duration_s: shorter regions carry too little information.
     trim_s: cut from both ends of a region: the pressures settle after the speed does.
-    window_s: Savitzky-Golay window for the derivatives.
     """
 
-    min_speed_rad_s: float = math.radians(1.5)
-    max_accel_rad_s2: float = 0.1
-    max_speed_spread: float = 0.25
-    min_duration_s: float = 0.6
-    trim_s: float = 0.25
+    min_speed_rad_s: float = math.radians(1.0)
+    max_accel_rad_s2: float = 0.05
     window_s: float = 0.4
+    accel_window_s: float = 1.0
+    min_duration_s: float = 1.0
+    trim_s: float = 0.3
 
 
 def sample_period(t: np.ndarray, where: str = "run") -> float:
@@ -74,12 +78,11 @@ class Region:
 
 
 def constant_velocity_regions(
-    t: np.ndarray, theta1: np.ndarray, criteria: RegionCriteria = RegionCriteria(), theta1_dot: np.ndarray | None = None
+    t: np.ndarray, theta1: np.ndarray, criteria: RegionCriteria = RegionCriteria()
 ) -> tuple[list[Region], np.ndarray]:
-    """Regions of steady boom motion, and the boom speed used (rad/s) for every sample."""
-    v, a = derivatives(t, theta1, criteria.window_s)
-    if theta1_dot is not None:
-        v = theta1_dot
+    """Regions of steady boom motion, and the boom speed (rad/s) of every sample."""
+    v, _ = derivatives(t, theta1, criteria.window_s)
+    _, a = derivatives(t, theta1, criteria.accel_window_s)
     dt = sample_period(t)
     moving = (np.abs(v) >= criteria.min_speed_rad_s) & (np.abs(a) <= criteria.max_accel_rad_s2)
     direction = np.sign(v).astype(int)
@@ -96,26 +99,6 @@ def constant_velocity_regions(
             j += 1
         lo, hi = i + trim, j - trim
         if hi - lo >= min_len:
-            regions.extend(_split_by_speed(v, lo, hi, direction[i], criteria.max_speed_spread, min_len))
+            regions.append(Region(lo, hi, int(direction[i]), float(np.mean(v[lo:hi]))))
         i = j
     return regions, v
-
-
-def _split_by_speed(v: np.ndarray, lo: int, hi: int, direction: int, spread: float, min_len: int) -> list[Region]:
-    """Keep the parts of [lo, hi) whose speed stays within +-spread of the part's median."""
-    seg = v[lo:hi]
-    med = float(np.median(seg))
-    ok = np.abs(seg - med) <= spread * abs(med)
-    out: list[Region] = []
-    k = 0
-    while k < len(seg):
-        if not ok[k]:
-            k += 1
-            continue
-        m = k
-        while m < len(seg) and ok[m]:
-            m += 1
-        if m - k >= min_len:
-            out.append(Region(lo + k, lo + m, int(direction), float(np.mean(seg[k:m]))))
-        k = m
-    return out

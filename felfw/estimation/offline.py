@@ -28,6 +28,8 @@ def run_samples(run: Run, criteria: RegionCriteria = RegionCriteria()) -> tuple[
     t = run.t
     regions, v1 = constant_velocity_regions(t, run["theta1"], criteria)
     v2, _ = derivatives(t, run["theta2"], criteria.window_s)
+    _, a1 = derivatives(t, run["theta1"], criteria.accel_window_s)
+    _, a2 = derivatives(t, run["theta2"], criteria.accel_window_s)
     zeros = np.zeros(len(t))
     s = MotionSamples(
         theta1=run["theta1"],
@@ -38,6 +40,8 @@ def run_samples(run: Run, criteria: RegionCriteria = RegionCriteria()) -> tuple[
         p2b=run["p2b"],
         theta1_dot=v1,
         theta2_dot=v2,
+        theta1_ddot=a1,
+        theta2_ddot=a2,
         pitch=run.data.get("pitch", zeros),
         roll=run.data.get("roll", zeros),
         dt_s=sample_period(t, run.file),
@@ -130,7 +134,10 @@ def calibrate_dataset(ds: Dataset, terms: PayloadRegressors, criteria: RegionCri
     methods = {}
     for method in METHODS:
         model = QuasiStaticModel(terms, method)
-        methods[method] = calibrate(model, motions, payloads, directions)
+        use = range(len(motions))
+        if method == "paper-c":  # no friction: lifting and lowering torques differ by twice the friction
+            use = [i for i in use if directions[i] == [1]] or list(use)
+        methods[method] = calibrate(model, [motions[i] for i in use], [payloads[i] for i in use], [directions[i] for i in use])
         if "rank" in methods[method].extra:
             notes.append(
                 f"{method}: the calibration runs determine only {methods[method].extra['rank']} of "
@@ -199,7 +206,8 @@ def estimate_run(
             return RunEstimate(run.file, m, sd, direction, n)
         if method not in cal.methods:
             raise DataError(f"the calibration holds no method {method!r}")
-        est = estimate(QuasiStaticModel(terms, method, cal.methods[method].viscous), sel, cal.methods[method], direction)
+        c = cal.methods[method]
+        est = estimate(QuasiStaticModel(terms, method, c.viscous, c.inertia), sel, c, direction)
         return RunEstimate(run.file, est.mass_kg, est.std_kg, direction, est.n_samples)
     except DataError as exc:
         return RunEstimate(run.file, None, None, direction, problem=str(exc))

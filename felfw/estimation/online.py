@@ -155,7 +155,8 @@ class OnlinePayloadEstimator:
         direction = self.detector.update(theta1_dot)
         if direction and (direction in self.cal.directions or self.model.method == "paper-c"):
             # floats, not 1-element arrays: felfw.model's float path is several times faster
-            sample = MotionSamples(theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, self.dt)
+            # accelerations are ~0 in steady motion: the inertia terms online are the Coriolis ones
+            sample = MotionSamples(theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, 0.0, 0.0, pitch, roll, self.dt)
             y, X, r = self.model.regression(sample, self.cal.directions)
             r = float(r)
             y = float(y) - float(X @ self.cal.theta)

@@ -27,12 +27,11 @@ residuals of a pressure signal sampled at 100 Hz are far from white.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field, fields, replace
 from typing import Sequence
 
 import numpy as np
-import statsmodels.api as sm
+from statsmodels.stats.sandwich_covariance import S_hac_simple
 
 from felfw.errors import DataError
 from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns
@@ -42,6 +41,8 @@ METHODS = ("paper-c", "friction", "moment")
 DEFAULT_METHOD = "friction"
 # A tilt joint slower than this is taken as still (its friction is inside the static band).
 TILT_STILL_RAD_S = math.radians(0.5)
+# Relative ridge of the calibration fit (least_squares_hac).
+CALIBRATION_RIDGE = 1e-6
 # The tilt cylinder moves with the boom under self-levelling (dtheta2 = -dtheta1), so its
 # pressure-proportional friction columns are nearly collinear with the lift's: only its
 # Coulomb and viscous parts are fitted.
@@ -53,7 +54,8 @@ HAC_WINDOW_S = 0.3
 
 @dataclass(frozen=True)
 class MotionSamples:
-    """Samples of a motion, SI units. theta*_dot in rad/s; pitch/roll of the tractor in rad."""
+    """Samples of a motion, SI units: theta*_dot in rad/s, theta*_ddot in rad/s^2 (zero where
+    unknown, e.g. online), pitch/roll of the tractor in rad."""
 
     theta1: np.ndarray
     theta2: np.ndarray
@@ -63,6 +65,8 @@ class MotionSamples:
     p2b: np.ndarray
     theta1_dot: np.ndarray
     theta2_dot: np.ndarray
+    theta1_ddot: np.ndarray
+    theta2_ddot: np.ndarray
     pitch: np.ndarray
     roll: np.ndarray
     dt_s: float = 0.01  # sample period, for the HAC lag window
@@ -91,6 +95,7 @@ class LiftCalibration:
     rms_residual_Nm: float
     n_samples: int
     viscous: bool = True
+    inertia: bool = True
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -102,6 +107,7 @@ class LiftCalibration:
             "rms_residual_Nm": float(self.rms_residual_Nm),
             "n_samples": int(self.n_samples),
             "viscous": bool(self.viscous),
+            "inertia": bool(self.inertia),
         }
 
     @classmethod
@@ -119,6 +125,7 @@ class LiftCalibration:
                 rms_residual_Nm=float(d["rms_residual_Nm"]),
                 n_samples=int(d["n_samples"]),
                 viscous=bool(d.get("viscous", True)),
+                inertia=bool(d.get("inertia", True)),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise DataError(f"{where}: calibration of method {d.get('method', '?')!r} is malformed ({exc})") from None
@@ -136,12 +143,15 @@ class PayloadEstimate:
 class QuasiStaticModel:
     """Regressors of one method for one loader + implement."""
 
-    def __init__(self, terms: PayloadRegressors, method: str = DEFAULT_METHOD, viscous: bool = True) -> None:
+    def __init__(self, terms: PayloadRegressors, method: str = DEFAULT_METHOD, viscous: bool = True, inertia: bool = True) -> None:
         if method not in METHODS:
             raise DataError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
         self.terms = terms
         self.method = method
         self.viscous = viscous and method != "paper-c"
+        # Paper C is quasi-static; the others add eq. 3.15's inertia and Coriolis terms
+        # (they matter in lowering, which decelerates through the whole stroke)
+        self.inertia = inertia and method != "paper-c"
 
     def regression(self, s: MotionSamples, directions: Sequence[int]):
         """(y, X, r) with y = X theta_cal + m r + e: y the measured torque minus the empty
@@ -150,9 +160,14 @@ class QuasiStaticModel:
         phi = t.gravity_columns(s.theta1, s.theta2, s.pitch, s.roll)
         y = t.lift_torque(s.theta1, s.p1a, s.p1b) - t.tool_gravity(phi)
         r = t.payload_regressor(phi)
+        if self.inertia:
+            d1, d2, d1_kg, d2_kg = t.dynamic_torques(s.theta2, s.theta1_dot, s.theta2_dot, s.theta1_ddot, s.theta2_ddot)
+            y, r = y - d1, r + d1_kg
         if self.method == "moment":
             y = y - (t.tilt_torque(s.theta2, s.p2a, s.p2b) - t.tool_gravity_tool(phi))
             r = r - t.payload_regressor_tool(phi)
+            if self.inertia:
+                y, r = y + d2, r - d2_kg
         return y, self._columns(s, phi, directions), r
 
     def _friction_names(self) -> list[str]:
@@ -194,17 +209,24 @@ def _hac_lags(dt_s: float) -> int:
     return max(1, int(round(HAC_WINDOW_S / dt_s)))
 
 
-def ols_hac(y: np.ndarray, X: np.ndarray, maxlags: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Least squares with Newey-West covariance. Columns are scaled to unit RMS first so that
-    the pseudo-inverse treats a near-collinear pair the same whatever their units."""
+def least_squares_hac(y: np.ndarray, X: np.ndarray, maxlags: int, ridge: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(beta, cov, residuals) of y = X beta + e with a Newey-West (HAC) covariance.
+
+    Columns are scaled to unit RMS first, so that a relative ridge (Tikhonov) term treats each
+    parameter alike whatever its unit: ridge * n on the diagonal of X'X. A small ridge only
+    settles the directions the data barely determine (near-collinear friction columns) and
+    leaves the well-determined ones as they are.
+    """
+    n, k = X.shape
     scale = np.sqrt(np.mean(X * X, axis=0))
     scale[scale == 0] = 1.0
-    with warnings.catch_warnings():  # rank deficiency is reported by the caller (calibrate)
-        warnings.simplefilter("ignore")
-        res = sm.OLS(y, X / scale).fit(cov_type="HAC", cov_kwds={"maxlags": maxlags})
-    beta = np.asarray(res.params) / scale
-    cov = np.asarray(res.cov_params()) / np.outer(scale, scale)
-    return beta, cov, np.asarray(res.resid)
+    Xs = X / scale
+    bread = np.linalg.pinv(Xs.T @ Xs + ridge * n * np.eye(k))
+    beta_s = bread @ (Xs.T @ y)
+    resid = y - Xs @ beta_s
+    meat = S_hac_simple(Xs * resid[:, None], nlags=maxlags)  # sum over samples, Bartlett weights
+    cov_s = bread @ meat @ bread
+    return beta_s / scale, cov_s / np.outer(scale, scale), resid
 
 
 def calibrate(
@@ -227,12 +249,14 @@ def calibrate(
     names = model.column_names(dirs)
     if len(y) <= 3 * len(names):
         raise DataError(f"calibration: {len(y)} constant-velocity samples are too few for {len(names)} parameters")
-    beta, cov, resid = ols_hac(y, X, _hac_lags(motions[0].dt_s))
+    beta, cov, resid = least_squares_hac(y, X, _hac_lags(motions[0].dt_s), CALIBRATION_RIDGE)
     scale = np.sqrt(np.mean(X * X, axis=0))
     scale[scale == 0] = 1.0
     rank = int(np.linalg.matrix_rank(X / scale, tol=1e-8 * math.sqrt(len(y))))
     extra = {"rank": rank} if rank < len(names) else {}
-    return LiftCalibration(model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous, extra)
+    return LiftCalibration(
+        model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous, model.inertia, extra
+    )
 
 
 def estimate(model: QuasiStaticModel, s: MotionSamples, cal: LiftCalibration, direction: int) -> PayloadEstimate:
@@ -249,7 +273,7 @@ def estimate(model: QuasiStaticModel, s: MotionSamples, cal: LiftCalibration, di
     if X.shape[1] != len(cal.theta):
         raise DataError(f"calibration has {len(cal.theta)} parameters, method {model.method} needs {X.shape[1]}")
     y = y - X @ cal.theta
-    (m,), cov, resid = ols_hac(y, r[:, None], _hac_lags(s.dt_s))
+    (m,), cov, resid = least_squares_hac(y, r[:, None], _hac_lags(s.dt_s))
     grad = -(r @ X) / (r @ r)  # dm/dtheta_cal
     var = float(cov[0, 0]) + float(grad @ cal.cov @ grad)
     return PayloadEstimate(float(m), math.sqrt(max(var, 0.0)), len(s), direction, float(np.sqrt(np.mean(resid**2))))

@@ -79,3 +79,19 @@ class PayloadRegressors:
     def boom_regressors(phi):
         """The columns of eq. 5.2 multiplying (M1 MX1, M1 MY1), shape (2,) or (n, 2)."""
         return phi[3:5].T
+
+    # -- inertia and Coriolis (eq. 3.15) -------------------------------------------------------
+    def dynamic_torques(self, theta2, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot):
+        """(D1, D2, dD1/dm, dD2/dm): A(theta) theta_ddot + C(theta, theta_dot) theta_dot of the
+        empty implement (N m), and its change per kg of payload (N m/kg; exact: a point-mass
+        payload enters A and C linearly)."""
+        dyn = self.model.dynamics
+
+        def torques(m):
+            a11, a12, a22 = dyn.mass_matrix(theta2, m)
+            c1, c2 = dyn.coriolis_torques(theta2, theta1_dot, theta2_dot, m)
+            return a11 * theta1_ddot + a12 * theta2_ddot + c1, a12 * theta1_ddot + a22 * theta2_ddot + c2
+
+        d1, d2 = torques(0.0)
+        e1, e2 = torques(1.0)
+        return d1, d2, e1 - d1, e2 - d2

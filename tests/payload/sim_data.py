@@ -1,0 +1,84 @@
+"""Data sets from the plant simulator (sim/), for the acceptance figures.
+
+Each run is one SimSession driven like a driver with a self-levelling loader would: the boom
+joystick held at a constant deflection over the stroke, and the tool kept at a world angle by a
+simple proportional tilt loop with dead-zone compensation (a stand-in for ESL, so these data
+don't depend on the ESL engineer's controller). Sensors as the simulator models them (noise,
+resolution; pressure offsets where a run asks for them), plant friction on.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from felfw.dataset import Run
+from sim.scenario import Scenario, ScenarioFile
+from sim.session import SimSession
+
+COLUMNS = ("theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "pitch", "roll")
+DEAD_ZONE = (-0.27, 0.22)  # loaders.json hydraulics.dead_zone_normalised_current
+TILT_GAIN = 3.0  # normalised current per rad of world tool-angle error
+TILT_DEADBAND = math.radians(0.3)
+
+
+def sim_run(
+    cfg,
+    file: str,
+    role: str,
+    payload_kg: float,
+    joy: float = 1.0,
+    gamma_deg: float = 0.0,
+    lower: bool = False,
+    span_deg: tuple[float, float] = (48.0, 118.0),
+    pitch_deg: float = 0.0,
+    roll_deg: float = 0.0,
+    rpm: float = 2000.0,
+    seed: int = 0,
+    sensors: dict | None = None,
+    effects: str = "all",
+    max_s: float = 90.0,
+) -> Run:
+    lo, hi = span_deg
+    start, stop = (hi + 4.0, lo) if lower else (lo - 4.0, hi)
+    spec = ScenarioFile.model_validate({
+        "duration_s": max_s + 5.0,
+        "initial": {"theta1_deg": start, "gamma_deg": gamma_deg},
+        "payload": float(payload_kg),
+        "rpm": rpm,
+        "ground": {"pitch_deg": pitch_deg, "roll_deg": roll_deg},
+        "sensors": sensors or {},
+    })
+    session = SimSession(cfg, Scenario(file, spec, f"tests/payload/sim_data.py:{file}"), seed=seed, effects=effects)
+    session.start()
+    gamma_ref = math.radians(gamma_deg)
+    sign = -1.0 if lower else 1.0
+    rows, truth = [], []
+    u1 = 0.0
+    stop_at = None
+    k = 0
+    while True:
+        r = session.readings
+        t = session.t
+        th1, th2, pitch = r["theta1"], r["theta2"], r["pitch"]
+        rows.append([t] + [r[c] for c in COLUMNS])
+        truth.append(session.plant.inputs.payload_kg)
+        passed = (th1 <= math.radians(stop)) if lower else (th1 >= math.radians(stop))
+        if stop_at is None and (passed or t > max_s):
+            stop_at = t
+        if stop_at is not None and t >= stop_at + 1.5:
+            break
+        if stop_at is not None:
+            u1 = 0.0
+        elif t >= 1.0:
+            u1 = sign * joy * min(1.0, (t - 1.0) / 0.5)
+        e = gamma_ref - (th1 + th2 - math.pi / 2 + pitch)
+        u2 = 0.0
+        if abs(e) > TILT_DEADBAND:
+            u2 = (DEAD_ZONE[1] if e > 0 else DEAD_ZONE[0]) + TILT_GAIN * e
+        k += 1
+        session.tick(k, u1, max(-1.0, min(1.0, u2)))
+    a = np.array(rows, dtype=float)
+    data = {"t": a[:, 0], **{c: a[:, j + 1] for j, c in enumerate(COLUMNS)}, "payload_kg": np.array(truth)}
+    return Run(file, role, float(payload_kg), data)

@@ -8,7 +8,6 @@ import logging
 import os
 import sys
 
-import click
 import typer
 
 from felfw.errors import UserError
@@ -49,25 +48,31 @@ def main(argv: list[str] | None = None) -> None:
     except UserError as exc:
         print(f"felfw: {exc}", file=sys.stderr)
         sys.exit(2)
-    except click.exceptions.Exit as exc:
-        sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
-        print("felfw: aborted", file=sys.stderr)
-        sys.exit(130)
-    except click.ClickException as exc:
-        exc.show()
-        sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         print("felfw: interrupted", file=sys.stderr)
         sys.exit(130)
     except BrokenPipeError:
         sys.exit(0)
     except Exception as exc:  # never a traceback for a user; FELFW_DEBUG=1 shows it
+        _click_exit(exc)
         if os.environ.get("FELFW_DEBUG"):
             raise
         print(f"felfw: internal error: {type(exc).__name__}: {exc} (set FELFW_DEBUG=1 for the traceback)", file=sys.stderr)
         sys.exit(1)
     sys.exit(0)
+
+
+def _click_exit(exc: Exception) -> None:
+    """Usage errors, --help exits and aborts, from click or the copy of it that typer vendors."""
+    name = type(exc).__name__
+    if name == "Exit" and hasattr(exc, "exit_code"):
+        sys.exit(exc.exit_code)
+    if name == "Abort":
+        print("felfw: aborted", file=sys.stderr)
+        sys.exit(130)
+    if hasattr(exc, "show") and hasattr(exc, "exit_code"):
+        exc.show()
+        sys.exit(exc.exit_code)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,124 @@
+"""safety.watchdog: sensor watchdogs and the per-function safe-state flags (issue 8).
+
+Every watched signal is checked every tick for stale, stuck, out-of-range and noisy values,
+and the angles against the cylinder extensions through h1, h2 when x1, x2 are fitted. A fault
+is published with code ``sensor.<kind>.<signal>`` in the tick it is detected. The flags
+``safety_esl_ok`` and ``safety_payload_ok`` drop in that same tick (the functions that read
+them sort after this plugin), and rise again only after every fault of theirs has cleared;
+the ESL then still waits for the driver to re-engage.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field
+
+from felfw.model import LoaderModel
+from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.safety.watchdog import Debounce, MonitorLimits, SignalMonitor, disagreement
+from felfw.signals import Output
+
+BAR = 1e5
+DEG = math.pi / 180.0
+ANGLES = ("theta1", "theta2")
+PRESSURES = ("p1a", "p1b", "p2a", "p2b")
+EXTENSIONS = ("x1", "x2")
+
+
+class SafetyWatchdog(Plugin):
+    class Params(PluginParams):
+        timeout_s: float = Field(0.05, gt=0, le=5, description="a sample older than this is stale [s]")
+        stuck_s: float = Field(0.5, gt=0, le=60, description="bit-identical samples for this long are stuck [s]")
+        clear_s: float = Field(0.5, ge=0, le=60, description="a fault clears after its condition is gone this long [s]")
+        angle_margin_deg: float = Field(3.0, ge=0, le=30, description="allowed reading beyond the stroke limits [deg]")
+        angle_noise_max_deg: float = Field(0.3, gt=0, le=10, description="largest 2nd-difference RMS of an angle [deg]")
+        pressure_noise_max_bar: float = Field(15.0, gt=0, le=200, description="largest 2nd-difference RMS of a pressure [bar]")
+        extension_noise_max_m: float = Field(0.005, gt=0, le=0.1, description="largest 2nd-difference RMS of x1, x2 [m]")
+        disagreement_max_m: float = Field(0.012, gt=0, le=0.2, description="largest |h(theta) - x| [m]")
+        esl_sensors: list[str] = Field(["theta1", "theta2", "x1", "x2"], description="faults that switch ESL off")
+        payload_sensors: list[str] = Field(["theta1", "theta2", "p1a", "p1b", "p2a", "p2b"],
+                                           description="faults that invalidate the payload estimate")
+
+    phase = Phase.UPDATE
+
+    def inputs(self):
+        return [*ANGLES, *PRESSURES]
+
+    def optional_inputs(self):
+        return list(EXTENSIONS)
+
+    def outputs(self):
+        return [Output("safety_esl_ok", "bool", description="1 while the ESL's sensors are healthy"),
+                Output("safety_payload_ok", "bool", description="1 while the payload estimator's sensors are healthy")]
+
+    def configure(self):
+        p, cfg, sig = self.params, self.ctx.machine, self.ctx.signals
+        self.model = LoaderModel.from_config(cfg)
+        lo1, hi1 = (math.radians(a) for a in cfg.loader.boom_angle_range_deg)
+        lo2, hi2 = (math.radians(a) for a in cfg.loader.tool_angle_range_deg)
+        m = p.angle_margin_deg * DEG
+        plo, phi = (b * BAR for b in cfg.sensors.cylinder_pressures.range_bar)
+        xs = [n for n in EXTENSIONS if sig.get(n) is not None]
+        limits = {
+            "theta1": MonitorLimits(p.timeout_s, p.stuck_s, lo1 - m, hi1 + m, p.angle_noise_max_deg * DEG),
+            "theta2": MonitorLimits(p.timeout_s, p.stuck_s, lo2 - m, hi2 + m, p.angle_noise_max_deg * DEG),
+            **{n: MonitorLimits(p.timeout_s, p.stuck_s, plo, phi, p.pressure_noise_max_bar * BAR) for n in PRESSURES},
+        }
+        stroke = {"x1": self.model.lift, "x2": self.model.tilt}
+        for n in xs:
+            cyl = stroke[n]
+            ends = [float(cyl.position(a)) for a in ((lo1, hi1) if n == "x1" else (lo2, hi2))]
+            # x1, x2 have no noise above their resolution: a still boom reads bit-identical values,
+            # so a stuck extension sensor is found by the disagreement with its angle instead
+            limits[n] = MonitorLimits(p.timeout_s, math.inf, min(ends) - 0.02, max(ends) + 0.02, p.extension_noise_max_m)
+        self.watch = [(n, sig[n], SignalMonitor(lim)) for n, lim in limits.items()]
+        self.pairs = [(a, x, sig[a], sig[x], stroke[x]) for a, x in (("theta1", "x1"), ("theta2", "x2")) if x in xs]
+        self.debounce: dict[str, Debounce] = {}
+        self.esl_ok, self.payload_ok = sig["safety_esl_ok"], sig["safety_payload_ok"]
+        self.esl_set, self.payload_set = set(p.esl_sensors), set(p.payload_sensors)
+        self.active_codes: dict[str, str] = {}  # code -> signal
+        self.counts: dict[str, int] = {}
+
+    def activate(self):
+        for _, _, mon in self.watch:
+            mon.reset()
+        self.debounce.clear()
+        self.active_codes.clear()
+
+    def _judge(self, t: float, code: str, signal: str, present: bool, message: str) -> None:
+        deb = self.debounce.get(code)
+        if deb is None:
+            if not present:
+                return
+            deb = self.debounce[code] = Debounce(self.params.clear_s)
+        raised, cleared = deb.update(t, present)
+        if raised:
+            self.active_codes[code] = signal
+            self.counts[code] = self.counts.get(code, 0) + 1
+            self.ctx.fault(code, message)
+        elif cleared:
+            self.active_codes.pop(code, None)
+            self.ctx.clear_fault(code)
+
+    def update(self, t, dt):
+        for name, s, mon in self.watch:
+            kinds = mon.check(t, s.value, s.stamp, s.valid, s.seq)
+            for kind in ("stale", "stuck", "range", "noisy"):
+                present = kind in kinds
+                code = f"sensor.{kind}.{name}"
+                if present or code in self.debounce:
+                    self._judge(t, code, name, present, f"{name} {kind}: value {s.value:.6g} {s.unit} at t={s.stamp:.3f} s")
+        for a, x, sa, sx, cyl in self.pairs:
+            ok = sa.valid and sx.valid
+            err = disagreement(float(cyl.position(sa.value)), sx.value) if ok else 0.0
+            present = ok and err > self.params.disagreement_max_m
+            code = f"sensor.disagree.{a}"
+            if present or code in self.debounce:
+                self._judge(t, code, a, present, f"{a} and {x} disagree by {err * 1000:.1f} mm through h{a[-1]}")
+        bad = set(self.active_codes.values())
+        self.esl_ok.set(0.0 if bad & self.esl_set else 1.0, t)
+        self.payload_ok.set(0.0 if bad & self.payload_set else 1.0, t)
+
+    def report(self):
+        return {"faults_raised": dict(sorted(self.counts.items())), "active": sorted(self.active_codes)}

@@ -93,7 +93,7 @@ class McapLogger(Plugin):
 
     def _check_health(self) -> None:
         r = self.rec.recorder
-        if r.log is not None and r.log.health.failing or r.log is None and r.open_errors:
+        if not r.healthy:
             self.ctx.fault("log.write_error", r.status()["last_error"] or "log write failing", severity="warning")
         elif self.ctx.faults.is_active(self.name, "log.write_error"):
             self.ctx.clear_fault("log.write_error")

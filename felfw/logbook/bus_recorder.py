@@ -133,7 +133,8 @@ class BusRecorder:
         self.handler = BusSampleHandler()
         meta = {"machine": machine, "source": "bus", "subscription": self.subscription}
         self.recorder = BackgroundRecorder(
-            lambda: RotatingLog(self.out, self.options, meta), self.handler, capacity=capacity, wall_ns=wall_ns
+            lambda health: RotatingLog(self.out, self.options, meta, health=health), self.handler,
+            capacity=capacity, wall_ns=wall_ns,
         )
         self._wall_ns = wall_ns
         self._session = None

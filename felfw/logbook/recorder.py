@@ -23,7 +23,7 @@ from felfw.bus.encoding import encode_json
 from felfw.errors import UserError
 from felfw.logbook.schemas import LOGGER_STATUS_TOPIC
 from felfw.logbook.sink import SinkAborted
-from felfw.logbook.writer import RotatingLog
+from felfw.logbook.writer import RotatingLog, WriteHealth
 
 DEFAULT_CAPACITY = 200_000  # items; ~7 s of 30 signals at 1 kHz
 # Items written between GIL releases: ~0.3-1 ms of work, so the tick thread never waits
@@ -45,7 +45,7 @@ class ItemHandler(Protocol):
 class BackgroundRecorder:
     def __init__(
         self,
-        open_log: Callable[[], RotatingLog],
+        open_log: Callable[[WriteHealth], RotatingLog],
         handler: ItemHandler,
         capacity: int = DEFAULT_CAPACITY,
         status_interval_s: float = 1.0,
@@ -64,6 +64,7 @@ class BackgroundRecorder:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="felfw-logger", daemon=True)
         self.log: RotatingLog | None = None
+        self.health = WriteHealth()  # the log's, from before it exists (its header may hit a full disk)
         # counters (samples): dropped_queue is written by producers, the rest by the writer thread
         self.dropped_queue = 0
         self.processed = 0  # messages written
@@ -97,8 +98,7 @@ class BackgroundRecorder:
         if self._thread.is_alive():
             self._thread.join(timeout_s)
             if self._thread.is_alive():
-                if self.log is not None:
-                    self.log.abort()
+                self.health.abort.set()
                 self._thread.join(timeout_s)
         return self.status()
 
@@ -109,25 +109,21 @@ class BackgroundRecorder:
     @property
     def healthy(self) -> bool:
         """False while writes fail (disk full, I/O error) or the file cannot be opened."""
-        log = self.log
-        return log is not None and not log.health.failing
+        return not self.health.failing and (self.log is not None or self.open_errors == 0)
 
     def status(self) -> dict[str, Any]:
-        log = self.log
-        health = log.health if log is not None else None
-        write_errors = (health.write_errors if health else 0) + self.open_errors
-        last = (health.last_error if health and health.last_error else None) or self.last_error
+        h = self.health
         return {
             "written": self.processed,
             "dropped_queue": self.dropped_queue,
             "dropped_at_close": self.dropped_at_close,
             "queue_depth": len(self._queue),
             "max_queue_depth": self.max_depth,
-            "write_errors": write_errors,
+            "write_errors": h.write_errors + self.open_errors,
             "internal_errors": self.internal_errors,
             "writing_ok": self.healthy,
-            "last_error": last,
-            "files": log.files if log is not None else [],
+            "last_error": h.last_error or self.last_error,
+            "files": list(h.files),
             **self.handler.counters(),
         }
 
@@ -176,7 +172,7 @@ class BackgroundRecorder:
     def _open(self) -> bool:
         while True:
             try:
-                self.log = self._open_log()
+                self.log = self._open_log(self.health)
                 return True
             except (UserError, OSError) as exc:
                 self.open_errors += 1

@@ -37,13 +37,14 @@ class RetryingFile:
         on_recovered: Callable[[], None] | None = None,
         fsync_interval_s: float | None = 1.0,
         write: Callable[[int, memoryview], int] = os.write,
+        abort: threading.Event | None = None,
     ) -> None:
         self.path = os.fspath(path)
         self._on_error = on_error
         self._on_recovered = on_recovered
         self._fsync_interval_s = fsync_interval_s
         self._write = write  # injectable so tests can make the kernel refuse on purpose
-        self._abort = threading.Event()
+        self._abort = abort if abort is not None else threading.Event()
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self._pos = 0
         self._last_fsync = time.monotonic()

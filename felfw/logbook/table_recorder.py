@@ -10,6 +10,7 @@ the same. A signal written more than once between two samples shows as a sequenc
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any, Callable, Sequence
 
@@ -67,6 +68,7 @@ class TableRecorder:
         capacity: int = DEFAULT_CAPACITY,
         metadata: dict[str, str] | None = None,
         wall_ns: Callable[[], int] = time.time_ns,
+        write: Callable[[int, memoryview], int] = os.write,  # tests make the disk fail through this
     ) -> None:
         self.path = str(check_log_path(path))
         self.machine = machine
@@ -77,8 +79,9 @@ class TableRecorder:
         self.handler = TableItemHandler(machine, self._signals)
         meta = {"machine": machine, "source": "plugin", **(metadata or {})}
         opts = options or LogOptions()
-        self.recorder = BackgroundRecorder(lambda: RotatingLog(self.path, opts, meta), self.handler,
-                                           capacity=capacity, wall_ns=wall_ns)
+        self.recorder = BackgroundRecorder(
+            lambda health: RotatingLog(self.path, opts, meta, health=health, write=write),
+            self.handler, capacity=capacity, wall_ns=wall_ns)
 
     def start(self, catalogue: dict[str, Any] | None = None) -> "TableRecorder":
         self.recorder.start()

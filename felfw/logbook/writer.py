@@ -13,6 +13,7 @@ whichever comes first, so a killed logger loses at most that much.
 from __future__ import annotations
 
 import os
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -90,6 +91,7 @@ class McapFile:
         on_recovered: Callable[[], None] | None = None,
         write: Callable[[int, memoryview], int] = os.write,
         clock: Callable[[], float] = time.monotonic,
+        abort: threading.Event | None = None,
     ) -> None:
         self.path = str(path)
         self.compression = available_compression(options.compression)
@@ -98,7 +100,7 @@ class McapFile:
         try:
             self.sink = RetryingFile(
                 self.path, on_error=on_error, on_recovered=on_recovered,
-                fsync_interval_s=options.fsync_interval_s, write=write,
+                fsync_interval_s=options.fsync_interval_s, write=write, abort=abort,
             )
         except OSError as exc:
             raise UserError(f"{self.path}: cannot create the log file: {exc.strerror or exc}") from None
@@ -180,12 +182,14 @@ class McapFile:
 
 @dataclass
 class WriteHealth:
-    """What the writer thread tells the rest: read from other threads, written by one."""
+    """Shared between the writer thread (which writes the fields) and the rest (which reads
+    them, and sets ``abort`` to make a sink stuck on a failing disk give up)."""
 
     write_errors: int = 0
     failing: bool = False
     last_error: str | None = None
     files: list[str] = field(default_factory=list)
+    abort: threading.Event = field(default_factory=threading.Event)
 
 
 def check_log_path(path: str | os.PathLike) -> Path:
@@ -212,6 +216,7 @@ class RotatingLog:
         on_error: Callable[[str], None] | None = None,
         write: Callable[[int, memoryview], int] = os.write,
         clock: Callable[[], float] = time.monotonic,
+        health: WriteHealth | None = None,
     ) -> None:
         self.options = options or LogOptions()
         self.path = check_log_path(path)
@@ -222,7 +227,7 @@ class RotatingLog:
             "felfw_version": felfw.__version__,
             **(metadata or {}),
         }
-        self.health = WriteHealth()
+        self.health = health if health is not None else WriteHealth()
         self._on_error_cb = on_error
         self._write = write
         self._clock = clock
@@ -240,6 +245,7 @@ class RotatingLog:
         f = McapFile(
             path, self.options, {**self.metadata, "part": str(part)},
             on_error=self._on_error, on_recovered=self._on_recovered, write=self._write, clock=self._clock,
+            abort=self.health.abort,
         )
         self.health.files.append(str(path))
         return f
@@ -286,4 +292,4 @@ class RotatingLog:
         self.current.finish()
 
     def abort(self) -> None:
-        self.current.abort()
+        self.health.abort.set()

@@ -9,7 +9,7 @@
 #   2. system users: felfw (firmware), felfw-log (logger), felfw-router (Zenoh router),
 #      group felfw-tools (people allowed to read the bus with the tool config)
 #   3. a venv at /opt/felfw/venv with the wheel (--wheelhouse DIR: offline, from a folder of
-#      aarch64 wheels made by deploy/check_aarch64_wheels.sh --keep DIR)
+#      aarch64 wheels made by deploy/check_aarch64_wheels.py --keep DIR)
 #   4. the config layers at /opt/felfw/deploy (FELFW_DEPLOY_DIR: the core reads its configs
 #      there), /etc/felfw/felfw.env (loader, implement, machine layer), and the machine's own
 #      layer /etc/felfw/machine.yaml (created once, then the machine's: calibration lives there)
@@ -159,7 +159,7 @@ say "config layers: $PREFIX/deploy (FELFW_DEPLOY_DIR)"
 mkdir -p "$DEPLOY" "$R$PREFIX/docs"
 # The lead's and the engineers' layers are replaced on upgrade; the machine's own layer is not
 # in here (it is /etc/felfw/machine.yaml).
-for item in base.yaml loaders implements machines can zenoh systemd udev sil router.py install.sh check_aarch64_wheels.sh; do
+for item in base.yaml loaders implements machines can zenoh systemd udev sil router.py install.sh check_aarch64_wheels.py; do
     [[ -e "$HERE/$item" ]] || continue
     rm -rf "${DEPLOY:?}/$item"
     cp -r "$HERE/$item" "$DEPLOY/$item"

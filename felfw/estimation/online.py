@@ -117,13 +117,18 @@ class OnlinePayloadEstimator:
         self.fill_below = boom_min_rad + math.radians(settings.fill_zone_deg)
         self.n_corr = max(1.0, settings.correlation_s / dt)
         self.resets = 0
-        self._alpha = dt / 1.0  # residual variance memory ~1 s
+        self._alpha = 1.0 - settings.forgetting  # residual variance with the RLS's own memory
+        # A sample is used once the speed window centred on it is steady: the detector judges
+        # the window that ends now, so the sample in its middle is used, half a window late.
+        # That keeps the last samples before a stop (inertia, pressure transient) out.
+        self.delay = self.detector.n // 2
         self.reset()
 
     def reset(self) -> None:
         """A new fill: forget the payload."""
         self.rls.reset()
         self.detector.reset()
+        self.pending: deque[tuple] = deque(maxlen=self.delay + 1)
         self.var_e = 1.0
         self.steady_updates = 0
         self.sum_rX = np.zeros(len(self.cal.theta))
@@ -153,10 +158,12 @@ class OnlinePayloadEstimator:
             self.reset()
             return self._state(0)
         direction = self.detector.update(theta1_dot)
-        if direction and (direction in self.cal.directions or self.model.method == "paper-c"):
-            # floats, not 1-element arrays: felfw.model's float path is several times faster
+        self.pending.append((theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, gamma))
+        if direction and len(self.pending) > self.delay and (direction in self.cal.directions or self.model.method == "paper-c"):
+            th1, th2, q1a, q1b, q2a, q2b, v1, v2, pt, rl, gamma = self.pending[0]
+            # floats, not 1-element arrays: felfw.model's float path is several times faster;
             # accelerations are ~0 in steady motion: the inertia terms online are the Coriolis ones
-            sample = MotionSamples(theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, 0.0, 0.0, pitch, roll, self.dt)
+            sample = MotionSamples(th1, th2, q1a, q1b, q2a, q2b, v1, v2, 0.0, 0.0, pt, rl, self.dt)
             y, X, r = self.model.regression(sample, self.cal.directions)
             r = float(r)
             y = float(y) - float(X @ self.cal.theta)
@@ -168,7 +175,7 @@ class OnlinePayloadEstimator:
                 self.sum_rr = lam * self.sum_rr + r * r
                 self.steady_updates += 1
                 if self.steady_updates > 1:  # the first innovation is the whole payload
-                    self.var_e += self._alpha * (min(innovation * innovation, 25.0 * self.var_e) - self.var_e)
+                    self.var_e += self._alpha * (min(innovation * innovation, 9.0 * self.var_e) - self.var_e)
                 self.gamma_weighed = gamma if self.gamma_weighed is None else max(self.gamma_weighed, gamma)
         return self._state(direction)
 

@@ -39,11 +39,12 @@ def sim_run(
     sensors: dict | None = None,
     effects: str = "all",
     max_s: float = 90.0,
+    hold_s: float = 1.5,
 ) -> Run:
     lo, hi = span_deg
     start, stop = (hi + 4.0, lo) if lower else (lo - 4.0, hi)
     spec = ScenarioFile.model_validate({
-        "duration_s": max_s + 5.0,
+        "duration_s": max_s + hold_s + 5.0,
         "initial": {"theta1_deg": start, "gamma_deg": gamma_deg},
         "payload": float(payload_kg),
         "rpm": rpm,
@@ -67,7 +68,7 @@ def sim_run(
         passed = (th1 <= math.radians(stop)) if lower else (th1 >= math.radians(stop))
         if stop_at is None and (passed or t > max_s):
             stop_at = t
-        if stop_at is not None and t >= stop_at + 1.5:
+        if stop_at is not None and t >= stop_at + hold_s:
             break
         if stop_at is not None:
             u1 = 0.0

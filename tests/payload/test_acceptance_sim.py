@@ -1,0 +1,142 @@
+"""Acceptance of issue 5 on the plant simulator's data (friction and sensor noise on, hidden
+effects on: pressure-dependent seal friction and the hoses' moving mass on the boom).
+
+Data sets are generated once per session under a tmp dir and estimated through the CLI, so
+the figures are exactly what `felfw payload estimate DATASET --json` prints. Run with -s to
+see the side-by-side table of methods.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from felfw.cli.main import main
+from felfw.config import load_config
+from felfw.control.differentiators import HighGainObserver
+from felfw.dataset import read_dataset, write_dataset
+from felfw.estimation.calibration_file import read_calibration
+from felfw.estimation.online import OnlinePayloadEstimator
+from felfw.estimation.quasi_static import QuasiStaticModel
+from felfw.estimation.regressors import PayloadRegressors
+
+from .sim_data import sim_run
+
+# (payload / FS, joystick, world tool angle deg, lowering)
+CALIBRATION = [(0.0, 1.0, 0, False), (0.9, 1.0, 0, False), (0.5, 0.7, -10, False), (0.0, 0.7, 15, False),
+               (0.9, 0.8, -10, False), (0.3, 1.0, 15, False), (0.0, 0.8, 0, True), (0.7, 0.8, 0, True)]
+LIFTS = [(0.25, 0.6, -15), (0.6, 1.0, 20), (0.85, 0.75, 5), (0.1, 0.9, -10), (0.75, 0.7, 15), (0.45, 1.0, 20)]
+LOWERINGS = [(0.2, 1.0, 0), (0.55, 0.7, 10), (0.95, 0.85, 5)]  # high up a tool angle below ~0 hits the tilt stop
+SLOPES = [(0.4, 1.0, 0, 6.0, 0.0), (0.8, 0.8, 5, -5.0, 3.0), (0.15, 0.9, -5, 4.0, -3.0)]  # + pitch, roll deg
+MACHINES = [("RL-80", "bucket-200"), ("RL-60", "pallet-fork")]
+
+
+def _runs(cfg, fs, seed):
+    runs = [sim_run(cfg, f"cal-{i:02d}.csv", "calibration", round(f * fs), joy=j, gamma_deg=g, lower=lo, seed=seed + i)
+            for i, (f, j, g, lo) in enumerate(CALIBRATION)]
+    runs += [sim_run(cfg, f"lift-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, seed=seed + 100 + i)
+             for i, (f, j, g) in enumerate(LIFTS)]
+    runs += [sim_run(cfg, f"lower-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, lower=True, seed=seed + 200 + i)
+             for i, (f, j, g) in enumerate(LOWERINGS)]
+    runs += [sim_run(cfg, f"slope-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, pitch_deg=p, roll_deg=r,
+                     seed=seed + 300 + i) for i, (f, j, g, p, r) in enumerate(SLOPES)]
+    return runs
+
+
+@pytest.fixture(scope="session")
+def sim_datasets(tmp_path_factory):
+    out = {}
+    for k, (loader, implement) in enumerate(MACHINES):
+        cfg = load_config(loader, implement)
+        root = tmp_path_factory.mktemp("simdata") / f"{loader}-{implement}"
+        write_dataset(root, loader, implement, _runs(cfg, cfg.full_scale_kg, seed=1000 * k))
+        out[(loader, implement)] = root
+    return out
+
+
+def _cli_json(capsys, *args):
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    cap = capsys.readouterr()
+    assert exc.value.code == 0, cap.err
+    return json.loads(cap.out)
+
+
+def _by_group(doc):
+    groups: dict[str, list[float]] = {}
+    for r in doc["runs"]:
+        groups.setdefault(r["file"].split("-")[0], []).append(r["error_fs_pct"] if r["estimate_kg"] is not None else math.inf)
+    return {k: max(v) for k, v in groups.items()}
+
+
+@pytest.mark.parametrize("machine", MACHINES, ids=lambda m: "+".join(m))
+def test_offline_friction_model_within_one_percent_fs(sim_datasets, capsys, machine):
+    root = sim_datasets[machine]
+    cal = root.parent / "payload-cal.yaml"
+    _cli_json(capsys, "payload", "calibrate", str(root), "-o", str(cal), "--json")
+    table = {}
+    for method in ("friction", "paper-c", "interpolation", "moment"):
+        doc = _cli_json(capsys, "payload", "estimate", str(root), "--calibration", str(cal), "--method", method, "--json")
+        table[method] = _by_group(doc)
+    with capsys.disabled():
+        print(f"\n{'+'.join(machine)}: max error % FS over the test runs")
+        for method, g in table.items():
+            print(f"  {method:14s} " + "  ".join(f"{k} {v:6.3f}" for k, v in g.items()))
+    # the acceptance: model-based with friction <= 1 % FS on the lifts
+    assert table["friction"]["lift"] <= 1.0
+    # and it must beat what it is compared with, on the same runs
+    assert table["friction"]["lift"] < table["paper-c"]["lift"]
+    assert table["friction"]["lift"] < table["interpolation"]["lift"]
+    # beyond the thesis: lowering and slope with their own figures, same bound
+    assert table["friction"]["lower"] <= 1.0
+    assert table["friction"]["slope"] <= 1.0
+
+
+def _online_estimator(root, cal_path):
+    ds = read_dataset(root)
+    cfg = load_config(ds.loader, ds.implement)
+    regs = PayloadRegressors.from_config(cfg)
+    cal = read_calibration(cal_path).methods["friction"]
+    est = OnlinePayloadEstimator(QuasiStaticModel(regs, "friction", cal.viscous, cal.inertia), cal, 0.01, regs.model.boom_range[0])
+    return est, regs, cfg
+
+
+def _feed(est, data, k1=20.0):
+    h1, h2 = HighGainObserver(k1, 0.01), HighGainObserver(k1, 0.01)
+    states = []
+    for i in range(len(data["t"])):
+        v1, v2 = h1.update(data["theta1"][i]), h2.update(data["theta2"][i])
+        states.append(est.step(data["theta1"][i], data["theta2"][i], data["p1a"][i], data["p1b"][i], data["p2a"][i],
+                               data["p2b"][i], v1, v2, data["pitch"][i], data["roll"][i]))
+    return states
+
+
+@pytest.mark.parametrize("machine", MACHINES, ids=lambda m: "+".join(m))
+def test_online_rls_within_one_percent_after_two_seconds_and_no_windup(sim_datasets, machine, tmp_path, capsys):
+    root = sim_datasets[machine]
+    cal = tmp_path / "cal.yaml"
+    _cli_json(capsys, "payload", "calibrate", str(root), "-o", str(cal), "--json")
+    est, regs, cfg = _online_estimator(root, cal)
+    fs = regs.full_scale_kg
+    worst = 0.0
+    for (f, j, g) in LIFTS[:3]:
+        run = sim_run(cfg, "online.csv", "test", round(f * fs), joy=j, gamma_deg=g, seed=77, hold_s=60.0)
+        est.reset()
+        states = _feed(est, run.data)
+        steady_s = np.cumsum([0.01 if s.steady else 0.0 for s in states])
+        first = int(np.argmax(steady_s >= 2.0))
+        assert steady_s[first] >= 2.0, "no 2 s of steady lifting"
+        errs = [abs(s.estimate_kg - run.payload_kg) / fs * 100 for s in states[first:]]
+        worst = max(worst, max(errs))
+        # the 60 s hold at the top: no update, so the covariance stays where it was
+        t = run.t
+        hold = [s for s, tt in zip(states, t) if tt > t[-1] - 55.0]
+        assert all(s.steady == 0 for s in hold)
+        assert est.rls.P[0, 0] <= est.rls.p_max
+        assert hold[-1].valid and hold[-1].std_kg == pytest.approx(hold[0].std_kg, rel=1e-9)
+    with capsys.disabled():
+        print(f"\n{'+'.join(machine)}: online RLS max error after 2 s of steady lifting {worst:.3f} % FS")
+    assert worst <= 1.0

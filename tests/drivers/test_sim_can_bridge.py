@@ -20,66 +20,82 @@ SCENARIO = "lift-medium"
 
 
 @pytest.fixture(scope="module", autouse=True)
-def sim_plant_type():
-    try:
-        load_type("sim.plant")
-    except Exception:  # the simulator's entry point is not installed yet in this checkout
-        from plugins.sim_plant import SimPlant
+def plugin_types():
+    """The simulator's and ESL's entry points, registered by hand where this checkout's install
+    predates them."""
+    import importlib
 
-        register_type("sim.plant", SimPlant)
+    for name, module, cls in (("sim.plant", "plugins.sim_plant", "SimPlant"), ("esl.gamma", "plugins.esl", "EslGamma"),
+                              ("esl.controller", "plugins.esl", "EslController")):
+        try:
+            load_type(name)
+        except Exception:
+            register_type(name, getattr(importlib.import_module(module), cls))
 
 
-def plant_plugin():
-    return {"type": "sim.plant", "params": {"scenario": SCENARIO, "seed": 3}}
+def plant_plugin(scenario=SCENARIO):
+    return {"type": "sim.plant", "params": {"scenario": scenario, "seed": 3}}
 
 
-def direct_run():
+MANUAL = {"manual": {"type": "core.manual"}}
+ESL = {"manual": {"type": "core.manual", "params": {"sections": ["boom"]}},
+       "gamma": {"type": "esl.gamma", "params": {"frame": "tractor"}},  # no IMU on the CAN bus
+       "esl": {"type": "esl.controller"}}
+FW_SIGNALS = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "ps", "ppb", "joy_boom", "joy_tool", "esl_enable",
+              "x1", "x2", "rpm"]
+
+
+def direct_run(control=MANUAL, scenario=SCENARIO, duration_s=DURATION_S, record=("theta1_true", "u1")):
     cfg = load_config("RL-80", "bucket-200", check_plugins=False, overrides={
-        "bus": {"enabled": False}, "plugins": {"plant": plant_plugin(), "manual": {"type": "core.manual"}}})
-    r = run_stepped(cfg, DURATION_S, record=["theta1_true", "theta2_true", "u1"])
-    return r.trace["theta1_true"], r.trace["u1"], r.faults
+        "bus": {"enabled": False}, "plugins": {"plant": plant_plugin(scenario), **control}})
+    r = run_stepped(cfg, duration_s, record=list(record))
+    return r.trace, r.report, r.faults
 
 
-def can_run(interface: str):
+def can_run(interface: str, control=MANUAL, scenario=SCENARIO, duration_s=DURATION_S,
+            record=("theta1_true", "u1"), valves=None, fw_record=("theta1",)):
+    """Plant and firmware as two schedulers stepped in lockstep, joined only by the CAN bus."""
     channel = f"sil-{uuid.uuid4().hex[:8]}"
     bus = {"interface": interface, "channel": channel}
     if interface == "zenoh":
         bus["bus_options"] = {"machine": "silcan"}
     plant_cfg = load_config("RL-80", "bucket-200", check_plugins=False, overrides={
         "bus": {"enabled": False},
-        "plugins": {"plant": plant_plugin(), "bridge": {"type": "sim.can_bridge", "params": bus}}})
-    fw_cfg = load_config("RL-80", "bucket-200", overrides={
+        "plugins": {"plant": plant_plugin(scenario), "bridge": {"type": "sim.can_bridge", "params": bus}}})
+    fw_cfg = load_config("RL-80", "bucket-200", check_plugins=False, overrides={
         "bus": {"enabled": False},
-        "plugins": {"sensors": {"type": "can.sensors", "params": {**bus, "signals": [
-                        "theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "ps", "ppb", "joy_boom", "joy_tool",
-                        "esl_enable", "x1", "x2", "rpm"]}},
-                    "manual": {"type": "core.manual"},
-                    "valves": {"type": "can.valves", "params": bus}}})
+        "plugins": {"sensors": {"type": "can.sensors", "params": {**bus, "signals": FW_SIGNALS}},
+                    **control, "valves": {"type": "can.valves", "params": {**bus, **(valves or {})}}}})
     plant, fw = Scheduler(plant_cfg), Scheduler(fw_cfg)
     plant.start()
     fw.start()
-    n = int(round(DURATION_S * plant.rate_hz))
-    theta1_true, u1_plant, fw_theta1 = np.zeros(n), np.zeros(n), np.zeros(n)
+    n = int(round(duration_s * plant.rate_hz))
+    trace = {name: np.zeros(n) for name in record}
+    trace.update({f"fw_{name}": np.zeros(n) for name in fw_record})
     try:
         for k in range(n):
             plant.step(k)
             fw.step(k)
-            theta1_true[k] = plant.signals["theta1_true"].value
-            u1_plant[k] = plant.signals["u1"].value
-            fw_theta1[k] = fw.signals["theta1"].value if fw.signals["theta1"].valid else math.nan
-        reports = {name: slot.plugin.report() for name, slot in
-                   [("bridge", plant.slots["bridge"]), ("sensors", fw.slots["sensors"]), ("valves", fw.slots["valves"])]}
+            for name in record:
+                trace[name][k] = plant.signals[name].value
+            for name in fw_record:
+                sig = fw.signals[name]
+                trace[f"fw_{name}"][k] = sig.value if sig.valid else math.nan
+        reports = {name: sched.slots[name].plugin.report() for sched, names in ((plant, ["bridge"]), (fw, list(fw.slots)))
+                   for name in names}
         faults = fw.faults.raised() + plant.faults.raised()
     finally:
         fw.stop()
         plant.stop()
-    return theta1_true, u1_plant, fw_theta1, reports, faults
+    return trace, reports, faults
 
 
 @pytest.mark.parametrize("interface", ["virtual", "zenoh"])
 def test_can_path_moves_the_loader_like_direct_signals(interface):
-    th_direct, u1_direct, faults_direct = direct_run()
-    th_can, u1_can, fw_theta1, reports, faults = can_run(interface)
+    direct, _, faults_direct = direct_run()
+    trace, reports, faults = can_run(interface)
+    th_direct, u1_direct = direct["theta1_true"], direct["u1"]
+    th_can, u1_can, fw_theta1 = trace["theta1_true"], trace["u1"], trace["fw_theta1"]
     assert faults_direct == [] and faults == [], faults
     # the driver did lift: the boom rose by a real amount in both runs
     rise = th_direct[-1] - th_direct[0]
@@ -100,3 +116,30 @@ def test_can_path_moves_the_loader_like_direct_signals(interface):
     assert reports["sensors"]["lost"] == 0 and reports["bridge"]["valve_frames"]["lost"] == 0
     assert reports["valves"]["frames_sent"] >= int(DURATION_S * 100)
     assert max(np.max(u1_can), np.max(u1_direct)) > 0.5  # the valve did get the lift command
+
+
+@pytest.mark.parametrize("scenario", ["lift-medium", "lower-medium"])
+def test_esl_over_the_zenoh_can_channel_gives_the_direct_signal_results(scenario):
+    """Acceptance (issue 7): sim-in-the-loop over the Zenoh-carried CAN channel gives the same ESL
+    results as over direct signals, within noise. The error is scored against the plant's truth in
+    both runs (gamma_true - gamma_ref): the ESL plugin's own report uses gamma_true only where it
+    shares a process with the plant, i.e. in the direct run, so its figures are not comparable."""
+    direct, _, faults_direct = direct_run(ESL, scenario, 12.0, ("gamma_true", "gamma_ref", "theta1_true"))
+    trace, reports, faults = can_run("zenoh", ESL, scenario, 12.0, ("gamma_true", "theta1_true"),
+                                     fw_record=("theta1", "gamma_ref"))
+    assert faults_direct == [] and faults == [], faults
+    moved = abs(direct["theta1_true"][-1] - direct["theta1_true"][0])
+    assert moved > math.radians(5.0)  # the boom really moved: self-levelling had work to do
+    settled = slice(200, None)  # from 2 s: ESL engaged and settled in both runs
+    err_direct = np.degrees(direct["gamma_true"] - direct["gamma_ref"])[settled]
+    err_can = np.degrees(trace["gamma_true"] - trace["fw_gamma_ref"])[settled]
+    assert np.isfinite(err_can).all() and np.isfinite(err_direct).all()  # ESL never dropped out
+    max_direct, max_can = np.max(np.abs(err_direct)), np.max(np.abs(err_can))
+    rms_direct, rms_can = np.sqrt(np.mean(err_direct**2)), np.sqrt(np.mean(err_can**2))
+    assert max_can < 2.0 and max_direct < 2.0  # the ESL requirement (loaders.json) both ways
+    # within noise: the sensors' 0.03 deg noise and 0.01 deg resolution
+    assert abs(max_can - max_direct) < 0.05, f"max error {max_can:.3f} deg over CAN, {max_direct:.3f} deg direct"
+    assert abs(rms_can - rms_direct) < 0.01, f"rms error {rms_can:.4f} deg over CAN, {rms_direct:.4f} deg direct"
+    dev = np.degrees(np.max(np.abs(trace["gamma_true"][settled] - direct["gamma_true"][settled])))
+    assert dev < 0.3, f"the implement angle differs by up to {dev:.3f} deg"
+    assert reports["sensors"]["lost"] == 0 and sum(reports["sensors"]["faults"].values()) == 0

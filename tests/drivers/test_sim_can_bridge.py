@@ -19,18 +19,24 @@ DURATION_S = 6.0
 SCENARIO = "lift-medium"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def plugin_types():
-    """The simulator's and ESL's entry points, registered by hand where this checkout's install
+def ensure_types(*names: str) -> None:
+    """Entry points of the simulator and ESL, registered by hand where this checkout's install
     predates them."""
     import importlib
 
-    for name, module, cls in (("sim.plant", "plugins.sim_plant", "SimPlant"), ("esl.gamma", "plugins.esl", "EslGamma"),
-                              ("esl.controller", "plugins.esl", "EslController")):
+    where = {"sim.plant": ("plugins.sim_plant", "SimPlant"), "esl.gamma": ("plugins.esl", "EslGamma"),
+             "esl.controller": ("plugins.esl", "EslController")}
+    for name in names:
         try:
             load_type(name)
         except Exception:
+            module, cls = where[name]
             register_type(name, getattr(importlib.import_module(module), cls))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def plant_type():
+    ensure_types("sim.plant")
 
 
 def plant_plugin(scenario=SCENARIO):
@@ -124,6 +130,7 @@ def test_esl_over_the_zenoh_can_channel_gives_the_direct_signal_results(scenario
     results as over direct signals, within noise. The error is scored against the plant's truth in
     both runs (gamma_true - gamma_ref): the ESL plugin's own report uses gamma_true only where it
     shares a process with the plant, i.e. in the direct run, so its figures are not comparable."""
+    ensure_types("esl.gamma", "esl.controller")
     direct, _, faults_direct = direct_run(ESL, scenario, 12.0, ("gamma_true", "gamma_ref", "theta1_true"))
     trace, reports, faults = can_run("zenoh", ESL, scenario, 12.0, ("gamma_true", "theta1_true"),
                                      fw_record=("theta1", "gamma_ref"))

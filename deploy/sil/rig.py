@@ -62,16 +62,9 @@ def endpoint(host: str) -> str:
 
 
 def _load_render():
-    import importlib.util
+    from felfw.cli.sil import deploy_module
 
-    name = "felfw_deploy_zenoh_render"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, DEPLOY / "zenoh" / "render.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return deploy_module("zenoh/render.py")
 
 
 def _with_lease(text: str, lease_ms: int) -> str:

@@ -23,14 +23,15 @@ from felfw.cli.common import JsonOpt, emit_json
 from felfw.errors import UserError
 
 
-def sil_module(name: str):
-    """deploy/sil/<name>.py as a module (the deploy folder is not a Python package)."""
+def deploy_module(relpath: str):
+    """A script under the deploy folder (deploy/router.py, deploy/sil/rig.py, ...) as a module:
+    the deploy folder is copied to the cab computer as is and is not a Python package."""
     from felfw.config.loader import deploy_dir
 
-    path = deploy_dir() / "sil" / f"{name}.py"
+    path = deploy_dir() / relpath
     if not path.is_file():
-        raise UserError(f"{path}: not found; felfw sil needs the deploy/sil folder (set FELFW_DEPLOY_DIR)")
-    mod_name = f"felfw_deploy_sil_{name}"
+        raise UserError(f"{path}: not found; felfw sil needs the deploy folder (set FELFW_DEPLOY_DIR)")
+    mod_name = "felfw_deploy_" + relpath.removesuffix(".py").replace("/", "_")
     if mod_name in sys.modules:
         return sys.modules[mod_name]
     spec = importlib.util.spec_from_file_location(mod_name, path)
@@ -38,6 +39,10 @@ def sil_module(name: str):
     sys.modules[mod_name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def sil_module(name: str):
+    return deploy_module(f"sil/{name}.py")
 
 
 def _rig(workdir: Optional[Path]):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import socket
 import subprocess
@@ -12,21 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from felfw.cli.sil import deploy_module  # noqa: F401 (the deploy scripts as modules, for the tests)
+
 REPO = Path(__file__).resolve().parents[2]
 DEPLOY = REPO / "deploy"
-
-
-def deploy_module(relpath: str):
-    """Import a script under deploy/ (not a package: it is copied to the cab computer as is)."""
-    path = DEPLOY / relpath
-    name = "felfw_deploy_" + relpath.replace("/", "_").removesuffix(".py")
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def free_port() -> int:

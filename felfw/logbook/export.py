@@ -3,9 +3,10 @@ logs from the machine feed ``felfw payload`` and ``felfw identify``.
 
 Rows: one per valid sample of the fastest required signal (in the firmware every signal of a
 tick carries the same stamp, so the other columns line up exactly). Each other column takes
-its latest sample at or before the row's stamp, but only while that sample is valid and fresh
-(no older than ``HOLD_PERIODS`` of its own sample period): a row that would need a stale,
-missing or invalid value is dropped and counted, never filled in. An optional column that
+its latest sample at or before the row's stamp (what the firmware itself would read from a
+slower signal), but only while that sample is valid and younger than the signal's own sample
+period: a lost sample is never bridged. A row that would need a stale, missing or invalid
+value is dropped and counted, never filled in. An optional column that
 would cost more than ``OPTIONAL_MIN_SHARE`` of the rows is left out instead, with the reason.
 ``t`` starts at 0 at the first row; the stamp it started at is kept in the manifest entry.
 """
@@ -21,7 +22,7 @@ from felfw.dataset import MANIFEST, OPTIONAL_COLUMNS, REQUIRED_COLUMNS, TRUTH_CO
 from felfw.errors import DataError
 from felfw.logbook.reader import LogData, SignalTrace, read_log
 
-HOLD_PERIODS = 1.5
+HOLD_FRACTION = 0.999  # of a column's own period: the age its latest sample may have
 OPTIONAL_MIN_SHARE = 0.99
 
 
@@ -42,12 +43,12 @@ def _check_increasing(tr: SignalTrace, where: str) -> None:
 
 
 def _held(tr: SignalTrace, t: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """(values at t, usable mask): latest sample at or before t, valid and fresh."""
+    """(values at t, usable mask): latest sample at or before t, valid and younger than a period."""
     idx = np.searchsorted(tr.stamp, t, side="right") - 1
     ok = idx >= 0
     safe = np.where(ok, idx, 0)
     age = t - tr.stamp[safe]
-    ok &= tr.valid[safe] & np.isfinite(tr.value[safe]) & (age <= HOLD_PERIODS * period + 1e-9)
+    ok &= tr.valid[safe] & np.isfinite(tr.value[safe]) & (age < HOLD_FRACTION * period if period > 0 else age == 0)
     return tr.value[safe], ok
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from felfw.bus.encoding import encode_signal
 from felfw.bus.keys import signal_key
 from felfw.logbook.schemas import signal_message
@@ -21,3 +23,12 @@ class FakeClock:
 
     def __call__(self) -> float:
         return self.now
+
+
+def wait_for(pred, timeout: float = 30.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.01)
+    return False

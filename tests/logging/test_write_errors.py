@@ -3,7 +3,6 @@
 import errno
 import os
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -16,6 +15,8 @@ from felfw.logbook.table_recorder import TableRecorder
 from felfw.logbook.writer import LogOptions
 from felfw.runtime import run_stepped
 from felfw.signals import Output, SignalTable
+
+from .helpers import wait_for
 
 
 class FlakyDisk:
@@ -32,15 +33,6 @@ class FlakyDisk:
             self.refused += 1
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return os.write(fd, view[: self.chunk])
-
-
-def wait_for(pred, timeout=30.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def test_the_sink_retries_the_same_bytes_until_the_disk_has_room(tmp_path):
@@ -102,7 +94,9 @@ def test_a_full_disk_costs_counted_samples_and_the_log_proves_exactly_which(tmp_
     final = rec.close()
 
     dropped_ticks = accepted.count(False)
-    assert dropped_ticks >= 3000 - 500 - 1  # the queue held at most its 500 ticks
+    # the queue holds 500 ticks; the writer also takes up to one 8 KiB chunk (~45 ticks) into
+    # memory before that chunk has to go to the full disk
+    assert 3000 - 500 - 100 <= dropped_ticks <= 3000 - 500
     assert final["dropped_queue"] == 3 * dropped_ticks
     info = log_info(read_log(path))
     assert info["complete"]

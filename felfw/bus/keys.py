@@ -62,6 +62,11 @@ def tick_key(machine: str, side: str) -> str:
     return f"{machine_prefix(machine)}/sim/tick/{chunk(side, 'side')}"
 
 
+def can_key(machine: str, channel: str) -> str:
+    """CAN frames carried over Zenoh (felfw.drivers.zenoh_can)."""
+    return f"{machine_prefix(machine)}/can/{chunk(channel, 'CAN channel')}"
+
+
 def parse_signal_key(key: str) -> tuple[str, str, str] | None:
     """'fel/demo/sig/theta1' -> ('demo', 'sig', 'theta1'); None if not a signal key."""
     parts = key.split("/")

@@ -31,16 +31,12 @@ from typing import Any
 
 import can
 
-from felfw.bus.keys import chunk, machine_prefix
+from felfw.bus.keys import can_key
 from felfw.errors import ConfigError
 
 FRAME_HEADER = struct.Struct("<dIBB")
 FLAG_EXTENDED, FLAG_REMOTE, FLAG_ERROR, FLAG_FD, FLAG_BRS, FLAG_ESI = 1, 2, 4, 8, 16, 32
 ENCODING_SCHEMA = "felfw/can/v1"
-
-
-def can_key(machine: str, channel: str) -> str:
-    return f"{machine_prefix(machine)}/can/{chunk(channel, 'CAN channel')}"
 
 
 def encode_frame(msg: can.Message) -> bytes:

@@ -45,7 +45,7 @@ class PayloadRls(Plugin):
         return list(MEASUREMENTS)
 
     def optional_inputs(self):
-        return ["theta1_dot", "theta2_dot", "pitch", "roll", *COMMANDS]
+        return ["theta1_dot", "theta2_dot", "pitch", "roll", "temperature", *COMMANDS]
 
     def outputs(self):
         return [
@@ -88,12 +88,13 @@ class PayloadRls(Plugin):
         )
         cal = calset.methods[p.method]
         self.dt = 1.0 / self.ctx.rate_hz
-        self.estimator = OnlinePayloadEstimator(QuasiStaticModel(regs, p.method, cal.viscous, cal.inertia), cal, self.dt, regs.model.boom_range[0], settings)
+        self.estimator = OnlinePayloadEstimator(QuasiStaticModel.for_calibration(regs, cal), cal, self.dt, regs.model.boom_range[0], settings)
         self.weigher = Weigher(p.target_kg)
         s = self.ctx.signals
         self.meas = [s[n] for n in MEASUREMENTS]
         self.speed_in = [s.get("theta1_dot"), s.get("theta2_dot")]
         self.attitude = [s.get("pitch"), s.get("roll")]
+        self.temperature = s.get("temperature")
         self.commands = {n: s.get(n) for n in COMMANDS}
         self.hgo = [HighGainObserver(p.differentiator_k1, self.dt), HighGainObserver(p.differentiator_k1, self.dt)]
         self.out_est, self.out_std, self.out_valid = s["payload_est_kg"], s["payload_std_kg"], s["payload_valid"]
@@ -119,7 +120,8 @@ class PayloadRls(Plugin):
             own = hgo.update(angle)
             speeds.append(sig.value if sig is not None and sig.valid else own)
         pitch, roll = (a.value if a is not None and a.valid else 0.0 for a in self.attitude)
-        st = self.estimator.step(th1, th2, p1a, p1b, p2a, p2b, speeds[0], speeds[1], pitch, roll)
+        temp = self.temperature.value if self.temperature is not None and self.temperature.valid else math.nan
+        st = self.estimator.step(th1, th2, p1a, p1b, p2a, p2b, speeds[0], speeds[1], pitch, roll, temp)
         self.state = st
         w = self.weigher
         if math.isfinite(st.estimate_kg):

@@ -22,19 +22,38 @@ the Paper C model (no friction) to ~5 % FS in the thesis.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 FRICTION_PARAMETERS = ("coulomb_N", "mu_a", "mu_b", "viscous_Ns_per_m")
 
+# The viscous part follows the oil's viscosity, which falls roughly exponentially with
+# temperature. ISO VG 46 hydraulic oil (the usual tractor oil class): 46 cSt at 40 degC and
+# 6.8 cSt at 100 degC, i.e. ln(46/6.8)/60 = 0.032 per degC. The calibration's fit holds at its
+# own mean oil temperature; this prior carries it to other temperatures when the data have a
+# temperature column (a calibration at one temperature cannot identify the slope itself).
+OIL_VISCOSITY_PER_DEGC = math.log(46.0 / 6.8) / 60.0
+
+
+def oil_viscosity_ratio(temperature_degC, reference_degC: float | None):
+    """Viscosity at temperature_degC relative to reference_degC (1 where either is unknown)."""
+    if reference_degC is None:
+        return 1.0
+    ratio = np.exp(-OIL_VISCOSITY_PER_DEGC * (np.asarray(temperature_degC, dtype=float) - reference_degC))
+    ratio = np.where(np.isfinite(ratio), ratio, 1.0)
+    return float(ratio) if np.ndim(ratio) == 0 else ratio
+
 
 def friction_columns(
-    lever_m, chamber_force_a_N, chamber_force_b_N, joint_speed_rad_s, viscous: bool = True, deadband_rad_s: float = 0.0
+    lever_m, chamber_force_a_N, chamber_force_b_N, joint_speed_rad_s, viscosity_ratio=1.0, deadband_rad_s: float = 0.0
 ):
     """Regressor columns (N m per unit parameter) of the friction torque, in the order of
-    FRICTION_PARAMETERS (without the last one when viscous is False).
+    FRICTION_PARAMETERS; without the viscous one when viscosity_ratio is None.
 
     lever_m: |dl/dtheta| (m/rad); chamber_force_*_N: n p A of each chamber (N);
-    joint_speed_rad_s: the joint speed whose sign the friction opposes. Inside
+    joint_speed_rad_s: the joint speed whose sign the friction opposes; viscosity_ratio: the
+    oil's viscosity relative to the calibration's (oil_viscosity_ratio). Inside
     +-deadband_rad_s the joint counts as still: a still seal's friction is somewhere inside its
     static band, not on either side, so it gets no column (the caller keeps such samples out
     of fits where that matters).
@@ -45,8 +64,8 @@ def friction_columns(
     else:
         s = np.where(np.abs(v) > deadband_rad_s, np.sign(v), 0.0)
     cols = [s * lever_m, s * lever_m * chamber_force_a_N, s * lever_m * chamber_force_b_N]
-    if viscous:
-        cols.append(lever_m * lever_m * v)  # b v dl/dtheta, v = dl/dtheta theta_dot
+    if viscosity_ratio is not None:
+        cols.append(viscosity_ratio * lever_m * lever_m * v)  # b v dl/dtheta, v = dl/dtheta theta_dot
     if np.ndim(v) == 0:
         return np.array(cols, dtype=float)
     return np.stack(np.broadcast_arrays(*cols), axis=-1)

@@ -44,6 +44,7 @@ def run_samples(run: Run, criteria: RegionCriteria = RegionCriteria()) -> tuple[
         theta2_ddot=a2,
         pitch=run.data.get("pitch", zeros),
         roll=run.data.get("roll", zeros),
+        temperature=run.data.get("temperature", np.full(len(t), np.nan)),
         dt_s=sample_period(t, run.file),
     )
     return s, regions
@@ -207,7 +208,7 @@ def estimate_run(
         if method not in cal.methods:
             raise DataError(f"the calibration holds no method {method!r}")
         c = cal.methods[method]
-        est = estimate(QuasiStaticModel(terms, method, c.viscous, c.inertia), sel, c, direction)
+        est = estimate(QuasiStaticModel.for_calibration(terms, c), sel, c, direction)
         return RunEstimate(run.file, est.mass_kg, est.std_kg, direction, est.n_samples)
     except DataError as exc:
         return RunEstimate(run.file, None, None, direction, problem=str(exc))

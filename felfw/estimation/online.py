@@ -146,7 +146,7 @@ class OnlinePayloadEstimator:
             var += float(g @ self.cal.cov @ g)
         return math.sqrt(var)
 
-    def step(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch=0.0, roll=0.0) -> OnlineState:
+    def step(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch=0.0, roll=0.0, temperature=math.nan) -> OnlineState:
         gamma = theta1 + theta2 + pitch
         if theta1 < self.fill_below:
             if not self.in_fill_zone:
@@ -158,12 +158,12 @@ class OnlinePayloadEstimator:
             self.reset()
             return self._state(0)
         direction = self.detector.update(theta1_dot)
-        self.pending.append((theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, gamma))
+        self.pending.append((theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, temperature, gamma))
         if direction and len(self.pending) > self.delay and (direction in self.cal.directions or self.model.method == "paper-c"):
-            th1, th2, q1a, q1b, q2a, q2b, v1, v2, pt, rl, gamma = self.pending[0]
+            th1, th2, q1a, q1b, q2a, q2b, v1, v2, pt, rl, temp, gamma = self.pending[0]
             # floats, not 1-element arrays: felfw.model's float path is several times faster;
             # accelerations are ~0 in steady motion: the inertia terms online are the Coriolis ones
-            sample = MotionSamples(th1, th2, q1a, q1b, q2a, q2b, v1, v2, 0.0, 0.0, pt, rl, self.dt)
+            sample = MotionSamples(th1, th2, q1a, q1b, q2a, q2b, v1, v2, 0.0, 0.0, pt, rl, temp, self.dt)
             y, X, r = self.model.regression(sample, self.cal.directions)
             r = float(r)
             y = float(y) - float(X @ self.cal.theta)

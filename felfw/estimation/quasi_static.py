@@ -34,7 +34,7 @@ import numpy as np
 from statsmodels.stats.sandwich_covariance import S_hac_simple
 
 from felfw.errors import DataError
-from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns
+from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns, oil_viscosity_ratio
 from felfw.estimation.regressors import PayloadRegressors
 
 METHODS = ("paper-c", "friction", "moment")
@@ -69,6 +69,7 @@ class MotionSamples:
     theta2_ddot: np.ndarray
     pitch: np.ndarray
     roll: np.ndarray
+    temperature: np.ndarray  # oil, degC; NaN where not measured
     dt_s: float = 0.01  # sample period, for the HAC lag window
 
     def __len__(self) -> int:
@@ -96,6 +97,7 @@ class LiftCalibration:
     n_samples: int
     viscous: bool = True
     inertia: bool = True
+    temperature_ref_degC: float | None = None  # mean oil temperature of the calibration, if measured
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -108,6 +110,7 @@ class LiftCalibration:
             "n_samples": int(self.n_samples),
             "viscous": bool(self.viscous),
             "inertia": bool(self.inertia),
+            "temperature_ref_degC": self.temperature_ref_degC,
         }
 
     @classmethod
@@ -126,6 +129,7 @@ class LiftCalibration:
                 n_samples=int(d["n_samples"]),
                 viscous=bool(d.get("viscous", True)),
                 inertia=bool(d.get("inertia", True)),
+                temperature_ref_degC=None if d.get("temperature_ref_degC") is None else float(d["temperature_ref_degC"]),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise DataError(f"{where}: calibration of method {d.get('method', '?')!r} is malformed ({exc})") from None
@@ -143,7 +147,14 @@ class PayloadEstimate:
 class QuasiStaticModel:
     """Regressors of one method for one loader + implement."""
 
-    def __init__(self, terms: PayloadRegressors, method: str = DEFAULT_METHOD, viscous: bool = True, inertia: bool = True) -> None:
+    def __init__(
+        self,
+        terms: PayloadRegressors,
+        method: str = DEFAULT_METHOD,
+        viscous: bool = True,
+        inertia: bool = True,
+        temperature_ref_degC: float | None = None,
+    ) -> None:
         if method not in METHODS:
             raise DataError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
         self.terms = terms
@@ -152,6 +163,12 @@ class QuasiStaticModel:
         # Paper C is quasi-static; the others add eq. 3.15's inertia and Coriolis terms
         # (they matter in lowering, which decelerates through the whole stroke)
         self.inertia = inertia and method != "paper-c"
+        self.temperature_ref_degC = temperature_ref_degC
+
+    @classmethod
+    def for_calibration(cls, terms: PayloadRegressors, cal: "LiftCalibration") -> "QuasiStaticModel":
+        """The model a calibration was made with."""
+        return cls(terms, cal.method, cal.viscous, cal.inertia, cal.temperature_ref_degC)
 
     def regression(self, s: MotionSamples, directions: Sequence[int]):
         """(y, X, r) with y = X theta_cal + m r + e: y the measured torque minus the empty
@@ -192,13 +209,14 @@ class QuasiStaticModel:
             lever1 = t.lift_lever_arm(s.theta1)
             if len(set(directions)) > 1:
                 cols.append(np.asarray(lever1)[..., None])
-            cols.append(friction_columns(lever1, t.lift.area_a * s.p1a, t.lift.area_b * s.p1b, s.theta1_dot, self.viscous))
+            visc = oil_viscosity_ratio(s.temperature, self.temperature_ref_degC) if self.viscous else None
+            cols.append(friction_columns(lever1, t.lift.area_a * s.p1a, t.lift.area_b * s.p1b, s.theta1_dot, visc))
             fr = self._friction_names()
             if self.method == "moment":
                 lever2 = t.tilt_lever_arm(s.theta2)
                 cols.append(-np.asarray(lever2)[..., None])  # tilt pressure offsets seen through h2
                 tilt = -friction_columns(
-                    lever2, t.tilt.area_a * s.p2a, t.tilt.area_b * s.p2b, s.theta2_dot, self.viscous, TILT_STILL_RAD_S
+                    lever2, t.tilt.area_a * s.p2a, t.tilt.area_b * s.p2b, s.theta2_dot, visc, TILT_STILL_RAD_S
                 )
                 keep = [i for i, p in enumerate(fr) if p in TILT_FRICTION]
                 cols.append(tilt[..., keep])
@@ -240,6 +258,9 @@ def calibrate(
     if not motions:
         raise DataError("calibration: no constant-velocity motion in the calibration runs")
     dirs = sorted({int(d) for ds in directions for d in ds})
+    temps = np.concatenate([np.atleast_1d(s.temperature) for s in motions])
+    if model.viscous and model.temperature_ref_degC is None and np.isfinite(temps).all():
+        model.temperature_ref_degC = float(np.mean(temps))
     ys, Xs = [], []
     for s, m in zip(motions, payloads_kg):
         y, X, r = model.regression(s, dirs)
@@ -255,7 +276,8 @@ def calibrate(
     rank = int(np.linalg.matrix_rank(X / scale, tol=1e-8 * math.sqrt(len(y))))
     extra = {"rank": rank} if rank < len(names) else {}
     return LiftCalibration(
-        model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous, model.inertia, extra
+        model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous, model.inertia,
+        model.temperature_ref_degC, extra,
     )
 
 

@@ -17,7 +17,7 @@ from felfw.dataset import Run
 from sim.scenario import Scenario, ScenarioFile
 from sim.session import SimSession
 
-COLUMNS = ("theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "pitch", "roll")
+COLUMNS = ("theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "pitch", "roll", "temperature")
 DEAD_ZONE = (-0.27, 0.22)  # loaders.json hydraulics.dead_zone_normalised_current
 TILT_GAIN = 3.0  # normalised current per rad of world tool-angle error
 TILT_DEADBAND = math.radians(0.3)
@@ -40,6 +40,7 @@ def sim_run(
     effects: str = "all",
     max_s: float = 90.0,
     hold_s: float = 1.5,
+    temperature_degC: float = 40.0,
 ) -> Run:
     lo, hi = span_deg
     start, stop = (hi + 4.0, lo) if lower else (lo - 4.0, hi)
@@ -49,6 +50,7 @@ def sim_run(
         "payload": float(payload_kg),
         "rpm": rpm,
         "ground": {"pitch_deg": pitch_deg, "roll_deg": roll_deg},
+        "temperature_degC": temperature_degC,
         "sensors": sensors or {},
     })
     session = SimSession(cfg, Scenario(file, spec, f"tests/payload/sim_data.py:{file}"), seed=seed, effects=effects)
@@ -56,11 +58,14 @@ def sim_run(
     gamma_ref = math.radians(gamma_deg)
     sign = -1.0 if lower else 1.0
     rows, truth = [], []
+    last: dict[str, float] = {}
     u1 = 0.0
     stop_at = None
     k = 0
     while True:
-        r = session.readings
+        # sensors slower than the tick (oil temperature) give None between samples: hold the last
+        last.update({c: v for c, v in session.readings.items() if v is not None})
+        r = last
         t = session.t
         th1, th2, pitch = r["theta1"], r["theta2"], r["pitch"]
         rows.append([t] + [r[c] for c in COLUMNS])

@@ -100,7 +100,7 @@ def _online_estimator(root, cal_path):
     cfg = load_config(ds.loader, ds.implement)
     regs = PayloadRegressors.from_config(cfg)
     cal = read_calibration(cal_path).methods["friction"]
-    est = OnlinePayloadEstimator(QuasiStaticModel(regs, "friction", cal.viscous, cal.inertia), cal, 0.01, regs.model.boom_range[0])
+    est = OnlinePayloadEstimator(QuasiStaticModel.for_calibration(regs, cal), cal, 0.01, regs.model.boom_range[0])
     return est, regs, cfg
 
 
@@ -110,7 +110,7 @@ def _feed(est, data, k1=20.0):
     for i in range(len(data["t"])):
         v1, v2 = h1.update(data["theta1"][i]), h2.update(data["theta2"][i])
         states.append(est.step(data["theta1"][i], data["theta2"][i], data["p1a"][i], data["p1b"][i], data["p2a"][i],
-                               data["p2b"][i], v1, v2, data["pitch"][i], data["roll"][i]))
+                               data["p2b"][i], v1, v2, data["pitch"][i], data["roll"][i], data["temperature"][i]))
     return states
 
 
@@ -140,3 +140,23 @@ def test_online_rls_within_one_percent_after_two_seconds_and_no_windup(sim_datas
     with capsys.disabled():
         print(f"\n{'+'.join(machine)}: online RLS max error after 2 s of steady lifting {worst:.3f} % FS")
     assert worst <= 1.0
+
+
+def test_cold_oil_is_corrected_through_the_temperature_column(sim_datasets):
+    """Calibrated at 40 degC, weighed at 10 degC: the viscous friction is ~2.5x. With the oil
+    temperature column the viscosity prior carries the calibration over; without it the
+    estimate is off by more than the 1 % FS goal."""
+    from felfw.estimation.offline import calibrate_dataset, error_fs_pct, estimate_run
+
+    root = sim_datasets[("RL-80", "bucket-200")]
+    ds = read_dataset(root)
+    cfg = load_config(ds.loader, ds.implement)
+    regs = PayloadRegressors.from_config(cfg)
+    cal = calibrate_dataset(ds, regs)
+    fs = regs.full_scale_kg
+    runs = [sim_run(cfg, f"cold-{i}.csv", "test", round(f * fs), joy=j, gamma_deg=g, seed=900 + i, temperature_degC=10.0)
+            for i, (f, j, g) in enumerate(LIFTS[:3])]
+    with_t = max(error_fs_pct(estimate_run(r, regs, cal, "friction").estimate_kg, r.payload_kg, fs) for r in runs)
+    blind = [type(r)(r.file, r.role, r.payload_kg, {k: v for k, v in r.data.items() if k != "temperature"}) for r in runs]
+    without = max(error_fs_pct(estimate_run(r, regs, cal, "friction").estimate_kg, r.payload_kg, fs) for r in blind)
+    assert with_t <= 1.0 < without, (with_t, without)

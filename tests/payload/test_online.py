@@ -38,7 +38,7 @@ def test_rls_covariance_is_bounded_without_excitation():
 
 
 def _online(regs, model, cal, **kw):
-    return OnlinePayloadEstimator(QuasiStaticModel(regs, "friction"), cal.methods["friction"], 0.01, model.boom_range[0], **kw)
+    return OnlinePayloadEstimator(QuasiStaticModel.for_calibration(regs, cal.methods["friction"]), cal.methods["friction"], 0.01, model.boom_range[0], **kw)
 
 
 def _feed(est, run, k1=20.0, start=0, stop=None):

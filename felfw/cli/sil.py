@@ -19,7 +19,7 @@ from typing import Optional
 
 import typer
 
-from felfw.cli.common import JsonOpt, emit_json
+from felfw.cli.common import ConfigOpt, ImplementOpt, JsonOpt, LoaderOpt, emit_json, load
 from felfw.errors import UserError
 
 
@@ -85,5 +85,35 @@ def register(app: typer.Typer) -> None:
             _print_checks(result)
         if not result["ok"]:
             raise typer.Exit(1)
+
+    @sil_app.command("firmware")
+    def firmware_cmd(
+        out: Path = typer.Argument(..., help="the trace file to write (.npz: t and one array per signal)"),
+        loader: str = LoaderOpt,
+        implement: str = ImplementOpt,
+        config: Optional[list[Path]] = ConfigOpt,
+        duration: float = typer.Option(..., "--duration", "-d", help="seconds of loop time to run"),
+        record: list[str] = typer.Option(["*"], "--record", help="signals to record (* for all)"),
+        realtime: bool = typer.Option(False, "--realtime", help="wall clock; default stepped (paced by the lockstep)"),
+        json_out: bool = JsonOpt,
+    ) -> None:
+        """The firmware side of a split run: the loop with the bus on, every signal traced."""
+        import numpy as np
+
+        from felfw.runtime import run
+
+        if out.suffix != ".npz":
+            raise UserError(f"{out}: a trace file name must end in .npz")
+        if not out.parent.is_dir():
+            raise UserError(f"{out}: folder {out.parent} does not exist")
+        cfg = load(loader, implement, config)
+        result = run(cfg, duration, realtime=realtime, bus=True, record=record)
+        np.savez(out, t=result.t, **{f"sig.{name}": values for name, values in result.trace.items()})
+        summary = {"trace": str(out), "ticks": result.report["ticks"], "signals": sorted(result.trace),
+                   "faults": result.faults}
+        if json_out:
+            emit_json(summary)
+        else:
+            typer.echo(f"{out}: {summary['ticks']} ticks, {len(summary['signals'])} signals, {len(result.faults)} faults")
 
     app.add_typer(sil_app, name="sil")

@@ -36,13 +36,14 @@ def wait_for(pred, timeout: float = 10.0, step: float = 0.02) -> bool:
 class RouterProcess:
     """deploy/router.py in its own process, as systemd runs it."""
 
-    def __init__(self, config: Path, listen: list[str] | None = None, netns: str | None = None) -> None:
+    def __init__(self, config: Path, listen: list[str] | None = None, netns: str | None = None,
+                 env: dict | None = None) -> None:
         cmd = [sys.executable, str(DEPLOY / "router.py"), "--config", str(config)]
         for ep in listen or []:
             cmd += ["--listen", ep]
         if netns:
             cmd = ["ip", "netns", "exec", netns, *cmd]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         line = self.proc.stdout.readline()
         if not line:
             err = self.proc.stderr.read()

@@ -171,9 +171,21 @@ def test_router_refuses_a_config_under_which_the_acl_would_not_hold(zenoh_config
     assert "\n" not in str(err.value)
 
 
-def test_router_script_stops_cleanly_on_sigterm(zenoh_configs):
+def test_router_tells_systemd_it_is_ready_and_stops_cleanly_on_sigterm(tmp_path, zenoh_configs):
+    import os
+    import socket
+
     from tests.deploy.conftest import RouterProcess
 
-    r = RouterProcess(zenoh_configs["router"])
-    assert r.info["router"]
-    assert r.stop() == 0
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notify.bind(str(tmp_path / "notify"))
+    notify.settimeout(10)
+    r = RouterProcess(zenoh_configs["router"], env={**os.environ, "NOTIFY_SOCKET": str(tmp_path / "notify")})
+    try:
+        ready = notify.recv(4096).decode()
+        rc = r.stop()
+        stopping = notify.recv(4096).decode()
+    finally:
+        r.stop()
+        notify.close()
+    assert ready.startswith("READY=1") and stopping == "STOPPING=1" and rc == 0

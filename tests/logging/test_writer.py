@@ -160,3 +160,30 @@ def test_compression_and_path_checks(tmp_path):
         RotatingLog(tmp_path / "nope" / "x.mcap")
     with pytest.raises(UserError, match="at least 64 KiB"):
         LogOptions(rotate_bytes=1000)
+
+
+@pytest.mark.slow
+def test_foxglove_libraries_read_and_decode_every_message(tmp_path):
+    """Opt-in (installs Foxglove's MCAP readers from the npm registry): the log opens with
+    @mcap/core's indexed reader and every sample decodes through Foxglove's ROS 2 CDR reader."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    if shutil.which("npm") is None or shutil.which("node") is None:
+        pytest.fail("this check needs node and npm on the machine")
+    work = tmp_path / "fg"
+    work.mkdir()
+    (work / "package.json").write_text('{"name": "felfw-foxglove-check", "private": true, "type": "module"}')
+    subprocess.run(["npm", "install", "--silent", "--no-audit", "--no-fund", "@mcap/core@2", "@mcap/support@1",
+                    "@foxglove/rosmsg@5", "@foxglove/rosmsg2-serialization@3"], cwd=work, check=True, timeout=600)
+    shutil.copy(Path(__file__).with_name("foxglove_read.mjs"), work / "read.mjs")
+    path = tmp_path / "fg.mcap"
+    truth = _write_three_signals(path, n=3000)
+    out = subprocess.run(["node", "read.mjs", str(path)], cwd=work, check=True, capture_output=True, text=True,
+                         timeout=120)
+    seen = json.loads(out.stdout)
+    for name, (t, v, s, ok) in truth.items():
+        topic = f"fel/rig/sig/{name}"
+        assert seen["counts"][topic] == 3000 and seen["schemas"][topic] == "felfw/msg/Signal"
+        assert seen["last"][topic] == {"stamp": t[-1], "value": v[-1], "seq": 3000, "valid": bool(ok[-1])}

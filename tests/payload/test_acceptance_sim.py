@@ -57,6 +57,24 @@ def sim_datasets(tmp_path_factory):
     return out
 
 
+@pytest.mark.parametrize("machine", MACHINES, ids=lambda m: "+".join(m))
+def test_simulator_recorder_dataset(tmp_path, capsys, machine):
+    """The simulator's own recorder and run plan (sim.recorder.standard_runs: a lift and a
+    lowering per known payload, test lifts at three speeds), hidden effects on."""
+    from sim.recorder import record_dataset, standard_runs
+
+    loader, implement = machine
+    fs = load_config(loader, implement).full_scale_kg
+    root = tmp_path / "rec"
+    record_dataset(root, loader, implement, standard_runs(full_scale_kg=fs), effects="all")
+    doc = _cli_json(capsys, "payload", "compare", str(root), "--json")
+    m = doc["methods"]
+    with capsys.disabled():
+        print(f"\n{loader}+{implement} (sim.recorder): max % FS " + ", ".join(f"{k} {v['max_error_fs_pct']}" for k, v in m.items()))
+    assert m["friction"]["n"] == 4 and m["friction"]["max_error_fs_pct"] <= 1.0
+    assert m["friction"]["max_error_fs_pct"] < min(m["paper-c"]["max_error_fs_pct"], m["interpolation"]["max_error_fs_pct"])
+
+
 def _cli_json(capsys, *args):
     with pytest.raises(SystemExit) as exc:
         main(list(args))

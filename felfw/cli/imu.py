@@ -34,7 +34,10 @@ def decode_capture(path: Path, mtdata_orientation: str = "euler", mtdata_calibra
         raise DataError(f"{path}: no such file") from None
     except OSError as exc:
         raise DataError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    stream.finish()
+    for s in stream.finish():  # whole messages hidden behind a truncated last candidate
+        if first is None:
+            first = s
+        last = s
     out = stream.summary()
     out["first"] = first.as_dict() if first else None
     out["last"] = last.as_dict() if last else None

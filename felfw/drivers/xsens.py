@@ -177,15 +177,19 @@ class XsensFrameParser:
         self._unsynced += 1
         return start + 1, _State.PREAMBLE
 
-    def finish(self) -> None:
-        """End of stream: an unfinished candidate is a truncated (corrupt) message."""
-        if self._state != _State.PREAMBLE:
-            self.stats.corrupt += 1
-        self.stats.skipped_bytes += self._unsynced + self.pending_bytes
+    def finish(self) -> list[XsensFrame]:
+        """End of stream: an unfinished candidate is a truncated (corrupt) message. Its bogus
+        length may hide whole messages behind it, so rescan from the byte after its preamble
+        until nothing is left pending; return the frames that rescan finds."""
+        out: list[XsensFrame] = []
+        while self._state != _State.PREAMBLE:
+            self._pos, self._state = self._reject(self._start)
+            out += self.feed(b"")
+        self.stats.skipped_bytes += self._unsynced
         self._unsynced = 0
         self._buf.clear()
         self._pos = self._start = 0
-        self._state = _State.PREAMBLE
+        return out
 
 
 def encode_frame(mid: int, data: bytes, bus_id: int = BID_MASTER) -> bytes:
@@ -531,8 +535,14 @@ class XsensStreamDecoder:
                 out.append(sample)
         return out
 
-    def finish(self) -> None:
-        self.parser.finish()
+    def finish(self) -> list[ImuSample]:
+        """End of stream: the samples hidden behind a truncated last candidate."""
+        out = []
+        for frame in self.parser.finish():
+            sample = self.decoder.decode(frame)
+            if sample is not None:
+                out.append(sample)
+        return out
 
     def summary(self) -> dict[str, int]:
         st = self.parser.stats

@@ -161,7 +161,8 @@ def test_fuzz_truncated_packets_in_garbage_recover_every_whole_message(pieces, c
             sent.append(k)
         else:
             stream += frame[:min(cut, len(frame) - 1)]
-    # a last whole message, so a truncated tail cannot leave a message unfinished
+    # a last whole message; a truncated candidate before it may claim it with a bogus length,
+    # which only more bytes or the end of the stream (finish) resolves
     last = len(pieces)
     stream += encode_mtdata2(imu_sample(last))
     sent.append(last)
@@ -169,9 +170,22 @@ def test_fuzz_truncated_packets_in_garbage_recover_every_whole_message(pieces, c
     got = []
     for i in range(0, len(stream), chunk):
         got += dec.feed(bytes(stream[i:i + chunk]))
+    got += dec.finish()
     assert [s.counter for s in got] == sent
     for s in got:
         assert s.rate_of_turn[0] == pytest.approx(0.01 * s.counter, abs=1e-6)
+
+
+def test_truncated_header_before_the_last_message_is_recovered_at_end_of_stream():
+    """A message cut after its MID makes the next preamble (0xFA = 250) its length byte: the
+    whole message behind it must still come out when the stream ends."""
+    stream = encode_mtdata2(imu_sample(0))[:3] + encode_mtdata2(imu_sample(1))
+    dec = XsensStreamDecoder()
+    got = []
+    for b in stream:
+        got += dec.feed(bytes([b]))
+    got += dec.finish()
+    assert [s.counter for s in got] == [1] and dec.summary()["corrupt"] == 1
 
 
 def test_long_noisy_stream_one_hour_like_the_thesis_count():

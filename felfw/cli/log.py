@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from pathlib import Path
 from typing import Optional
@@ -57,6 +58,10 @@ def record_cmd(
         status = rec.close()
         for s, h in previous.items():
             signal.signal(s, h)
+    if status.get("signals", 0) == 0:
+        where = str(zenoh_config) if zenoh_config else ", ".join(connect)
+        print(f"felfw: warning: no signal samples on {rec.subscription} "
+              f"(is the firmware running and reachable at {where}?)", file=sys.stderr)
     if json_out:
         emit_json(status)
     else:

@@ -77,7 +77,7 @@ _JSON_KINDS: dict[str, dict] = {
     "logger": {
         "title": "felfw logger status: its own counters, so a log proves what it did not write",
         "properties": {
-            "written": {"type": "integer", "description": "messages written so far"},
+            "written": {"type": "integer", "description": "samples and events written (not these statuses)"},
             "dropped_queue": {"type": "integer", "description": "samples dropped: queue full"},
             "dropped_at_close": {"type": "integer", "description": "queue items given up at shutdown"},
             "queue_depth": {"type": "integer"},

@@ -89,7 +89,7 @@ class Scheduler:
                 raise
             except Exception as exc:
                 raise ConfigError(f"plugins.{name}: {spec.type} could not be created: {type(exc).__name__}: {exc}") from None
-            self.slots[name] = Slot(name, spec.type, plugin, div, cls.phase, spec.enabled, spec.fallback,
+            self.slots[name] = Slot(name, spec.type, plugin, div, plugin.phase, spec.enabled, spec.fallback,
                                     is_fallback_for=fallbacks.get(name))
         self._declare_outputs()
         self.order = self._sort()

@@ -23,6 +23,7 @@ from felfw.errors import ConfigError, UserError
 log = logging.getLogger("felfw.bus")
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+TX_QUEUE_BATCHES = 16
 
 
 def make_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
@@ -42,6 +43,9 @@ def make_config(mode: str = "peer", listen: list[str] | None = None, connect: li
     conf.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
     conf.insert_json5("scouting/multicast/enabled", "true" if scouting_multicast else "false")
+    # Zenoh's default of 2 batches in the transmit queue drops samples on the DROP plane under a
+    # 1 kHz burst of ~30 signals; 16 batches made a 60 s logger run lossless (docs/logging.md)
+    conf.insert_json5("transport/link/tx/queue/size/data", str(TX_QUEUE_BATCHES))
     return conf
 
 
@@ -202,7 +206,8 @@ class FirmwareBus:
     def _on_meta_query(self, query) -> None:
         s = self.sched
         query.reply(query.key_expr, encode_json({
-            "machine": self.machine, "rate_hz": s.rate_hz, "signals": s.catalogue(),
+            "machine": self.machine, "loader": s.cfg.loader.model, "implement": s.cfg.implement.name,
+            "rate_hz": s.rate_hz, "signals": s.catalogue(),
             "plugins": {n: {"type": sl.type, "rate_hz": s.rate_hz / sl.divider} for n, sl in s.slots.items()}}),
             encoding=zenoh_encoding("meta"))
 

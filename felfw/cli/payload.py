@@ -150,4 +150,160 @@ def register(app: typer.Typer) -> None:
         console().print(table(f"payload methods on {ds.loader} + {ds.implement} (FS {terms.full_scale_kg:g} kg)",
                               ["name", "max % FS", "rms % FS", "runs", "no estimate"], rows))
 
+    @sub.command("figures")
+    def figures_cmd(
+        dataset: Path = typer.Argument(..., help="data set folder"),
+        output: Path = typer.Option(..., "--output", "-o", help="folder for the PNG figures"),
+        calibration: Optional[Path] = typer.Option(None, "--calibration", help="calibration file; default: the data set's own calibration runs"),
+        config: Optional[list[Path]] = ConfigOpt,
+        json_out: bool = JsonOpt,
+    ) -> None:
+        """Figures of every method on the test runs: error against speed and tool angle, the
+        worst error per run group (the file-name prefix: lift-, lower-, slope- ...), and the
+        online RLS replayed on the first test run."""
+        from felfw.dataset import read_dataset
+
+        ds = read_dataset(dataset)
+        terms = _terms(ds, config)
+        cal = calibration_for(ds, terms, calibration)
+        rows = comparison_rows(ds, terms, cal)
+        output.mkdir(parents=True, exist_ok=True)
+        files = [plot_error_scatter(rows, terms.full_scale_kg, output / "payload-methods.png"),
+                 plot_error_groups(rows, output / "payload-groups.png")]
+        if ds.test_runs and "friction" in cal.methods:
+            files.append(plot_online(ds.test_runs[0], terms, cal, output / "payload-online.png"))
+        report = {"figures": [str(f) for f in files], "runs": rows}
+        if json_out:
+            emit_json(report)
+            return
+        for f in files:
+            console().print(f"wrote {f}")
+
     app.add_typer(sub, name="payload")
+
+
+# -- figures ------------------------------------------------------------------------------------
+FIGURE_METHODS = ("friction", "moment", "paper-c", "interpolation")
+
+
+def comparison_rows(ds, terms, cal) -> list[dict]:
+    """Per test run: group, truth, mean boom speed and tool world angle of the steady samples
+    used, and each method's error in % FS (None where it gives no estimate)."""
+    import math
+
+    import numpy as np
+
+    from felfw.estimation.offline import choose_direction, error_fs_pct, estimate_run, run_samples, steady
+
+    rows = []
+    for run in ds.test_runs:
+        s, regions = run_samples(run.blinded())
+        d = choose_direction(regions, "auto")
+        sel = steady(s, regions, d) if d is not None else None
+        row = {
+            "file": run.file,
+            "group": run.file.split("-")[0],
+            "truth_kg": run.payload_kg,
+            "speed_deg_s": None if sel is None else round(math.degrees(float(np.mean(np.abs(sel.theta1_dot)))), 2),
+            "gamma_deg": None if sel is None else round(math.degrees(float(np.mean(sel.theta1 + sel.theta2 + sel.pitch))) - 90.0, 1),
+        }
+        for m in FIGURE_METHODS:
+            est = estimate_run(run, terms, cal, m)
+            ok = est.estimate_kg is not None and run.payload_kg is not None
+            row[m] = round(error_fs_pct(est.estimate_kg, run.payload_kg, terms.full_scale_kg), 3) if ok else None
+        rows.append(row)
+    return rows
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+ERROR_FLOOR = 0.005  # % FS: the log axes' floor
+MARKERS = {"friction": "o", "moment": "s", "paper-c": "^", "interpolation": "x"}
+
+
+def plot_error_scatter(rows: list[dict], full_scale_kg: float, path: Path) -> Path:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, key, label in ((axes[0], "speed_deg_s", "mean boom speed [deg/s]"), (axes[1], "gamma_deg", "tool world angle gamma [deg]")):
+        for m in FIGURE_METHODS:
+            pts = [(r[key], max(r[m], ERROR_FLOOR)) for r in rows if r[key] is not None and r[m] is not None]
+            if pts:
+                x, y = zip(*pts)
+                ax.plot(x, y, MARKERS[m], label=m, alpha=0.8)
+        ax.axhline(1.0, color="tab:red", linewidth=0.8, linestyle="--", label="goal 1 % FS")
+        ax.set_xlabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel(f"error [% FS] (log; below {ERROR_FLOOR:g} drawn at it)")
+    axes[0].set_yscale("log")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"payload error per test run (FS {full_scale_kg:g} kg)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_error_groups(rows: list[dict], path: Path) -> Path:
+    import numpy as np
+
+    plt = _pyplot()
+    groups = sorted({r["group"] for r in rows})
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    width = 0.8 / len(FIGURE_METHODS)
+    for k, m in enumerate(FIGURE_METHODS):
+        worst = []
+        for g in groups:
+            errs = [r[m] for r in rows if r["group"] == g]
+            worst.append(np.nan if any(e is None for e in errs) else max(max(errs), ERROR_FLOOR))
+        ax.bar(np.arange(len(groups)) + (k - 1.5) * width, worst, width, label=m)
+    ax.axhline(1.0, color="tab:red", linewidth=0.8, linestyle="--")
+    ax.set_xticks(np.arange(len(groups)), groups)
+    ax.set_yscale("log")
+    ax.set_ylabel("max error [% FS] (log)")
+    ax.set_title("worst error per run group (no bar: the method gives no estimate)", fontsize=10, loc="left")
+    ax.legend(fontsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_online(run, terms, cal, path: Path) -> Path:
+    import numpy as np
+
+    from felfw.estimation.online import OnlinePayloadEstimator, replay
+    from felfw.estimation.quasi_static import QuasiStaticModel
+    from felfw.plots import Trace, plot_payload
+
+    plt = _pyplot()
+    c = cal.methods["friction"]
+    dt = float(np.median(np.diff(run.t)))
+    est = OnlinePayloadEstimator(QuasiStaticModel.for_calibration(terms, c), c, dt, terms.model.boom_range[0])
+    tr = replay(est, run.blinded().data)
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    truth = None if run.payload_kg is None else Trace(tr.t, np.full(len(tr.t), run.payload_kg), "kg")
+    plot_payload(ax, Trace(tr.t, tr.estimate_kg, "kg"), Trace(tr.t, tr.std_kg, "kg"), truth, terms.full_scale_kg)
+    if run.payload_kg is not None:
+        band = 0.01 * terms.full_scale_kg
+        ax.axhspan(run.payload_kg - band, run.payload_kg + band, color="tab:green", alpha=0.12, label="+-1 % FS")
+        ax.set_ylim(run.payload_kg - 8 * band, run.payload_kg + 8 * band)
+        ax.legend(fontsize=8)
+    ax.set_title(f"online RLS on {run.file}", fontsize=10, loc="left")
+    ax2.plot(tr.t, tr.steady_time_s, label="steady time [s]")
+    ax2.plot(tr.t, tr.valid.astype(float), label="payload_valid")
+    ax2.set_xlabel("t [s]")
+    ax2.legend(fontsize=8)
+    ax2.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+

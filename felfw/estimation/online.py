@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from felfw.estimation.motion import RegionCriteria
 from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel
 from felfw.estimation.rls import RecursiveLeastSquares
 
@@ -30,7 +31,9 @@ class OnlineSettings:
     """forgetting: RLS lambda per sample (0.998 at 100 Hz remembers ~5 s).
     window_s: speed history that judges steadiness (first half vs second half).
     settle_s: steady this long before the first update (pressures settle after the speed).
-    min_speed_rad_s, max_speed_spread: as the offline RegionCriteria.
+    min_speed_rad_s: as the offline RegionCriteria.
+    max_speed_spread: relative difference allowed between the two halves' mean speeds (a start
+        or a stop changes the speed by far more within 0.15 s; the lever arm's slow drift doesn't).
     fill_zone_deg: the lowest part of the boom stroke where the implement fills (reset, no updates).
     dump_deg: a world tool-angle drop (gamma) this large below the weighing angle means the load was tipped out.
     min_steady_s: steady updates since the reset before the estimate is trusted.
@@ -41,7 +44,7 @@ class OnlineSettings:
     forgetting: float = 0.998
     window_s: float = 0.3
     settle_s: float = 0.3
-    min_speed_rad_s: float = math.radians(1.5)
+    min_speed_rad_s: float = RegionCriteria.min_speed_rad_s  # the offline regions' floor
     max_speed_spread: float = 0.25
     fill_zone_deg: float = 6.0
     dump_deg: float = 30.0
@@ -188,3 +191,40 @@ class OnlinePayloadEstimator:
         )
         m = float(self.rls.x[0]) if self.steady_updates else math.nan
         return OnlineState(m, std, bool(valid), direction, self.resets)
+
+
+@dataclass
+class ReplayTrace:
+    """An online estimator's outputs over a recorded run, one value per sample."""
+
+    t: np.ndarray
+    estimate_kg: np.ndarray
+    std_kg: np.ndarray
+    valid: np.ndarray
+    steady: np.ndarray  # +1 / -1 / 0
+
+    @property
+    def steady_time_s(self) -> np.ndarray:
+        """Cumulated steady (updating) time, s."""
+        dt = np.diff(self.t, prepend=self.t[0])
+        return np.cumsum(np.where(self.steady != 0, dt, 0.0))
+
+
+def replay(estimator: OnlinePayloadEstimator, data, differentiator_k1: float = 20.0) -> ReplayTrace:
+    """Feed a recorded run (column -> array, SI) sample by sample as the payload.rls plugin
+    does: speeds from high-gain observers (eq. 6.2-6.3), pitch/roll/temperature where given."""
+    from felfw.control.differentiators import HighGainObserver
+
+    n = len(data["t"])
+    h1, h2 = HighGainObserver(differentiator_k1, estimator.dt), HighGainObserver(differentiator_k1, estimator.dt)
+    zeros, nans = np.zeros(n), np.full(n, math.nan)
+    pitch, roll = data.get("pitch", zeros), data.get("roll", zeros)
+    temp = data.get("temperature", nans)
+    out = np.empty((n, 4))
+    for i in range(n):
+        st = estimator.step(
+            data["theta1"][i], data["theta2"][i], data["p1a"][i], data["p1b"][i], data["p2a"][i], data["p2b"][i],
+            h1.update(data["theta1"][i]), h2.update(data["theta2"][i]), pitch[i], roll[i], temp[i],
+        )
+        out[i] = (st.estimate_kg, st.std_kg, st.valid, st.steady)
+    return ReplayTrace(np.asarray(data["t"]), out[:, 0], out[:, 1], out[:, 2].astype(bool), out[:, 3].astype(int))

@@ -16,10 +16,9 @@ import pytest
 
 from felfw.cli.main import main
 from felfw.config import load_config
-from felfw.control.differentiators import HighGainObserver
 from felfw.dataset import read_dataset, write_dataset
 from felfw.estimation.calibration_file import read_calibration
-from felfw.estimation.online import OnlinePayloadEstimator
+from felfw.estimation.online import OnlinePayloadEstimator, replay
 from felfw.estimation.quasi_static import QuasiStaticModel
 from felfw.estimation.regressors import PayloadRegressors
 
@@ -122,16 +121,6 @@ def _online_estimator(root, cal_path):
     return est, regs, cfg
 
 
-def _feed(est, data, k1=20.0):
-    h1, h2 = HighGainObserver(k1, 0.01), HighGainObserver(k1, 0.01)
-    states = []
-    for i in range(len(data["t"])):
-        v1, v2 = h1.update(data["theta1"][i]), h2.update(data["theta2"][i])
-        states.append(est.step(data["theta1"][i], data["theta2"][i], data["p1a"][i], data["p1b"][i], data["p2a"][i],
-                               data["p2b"][i], v1, v2, data["pitch"][i], data["roll"][i], data["temperature"][i]))
-    return states
-
-
 @pytest.mark.parametrize("machine", MACHINES, ids=lambda m: "+".join(m))
 def test_online_rls_within_one_percent_after_two_seconds_and_no_windup(sim_datasets, machine, tmp_path, capsys):
     root = sim_datasets[machine]
@@ -143,18 +132,16 @@ def test_online_rls_within_one_percent_after_two_seconds_and_no_windup(sim_datas
     for (f, j, g) in LIFTS[:3]:
         run = sim_run(cfg, "online.csv", "test", round(f * fs), joy=j, gamma_deg=g, seed=77, hold_s=60.0)
         est.reset()
-        states = _feed(est, run.data)
-        steady_s = np.cumsum([0.01 if s.steady else 0.0 for s in states])
+        tr = replay(est, run.data)
+        steady_s = tr.steady_time_s
         first = int(np.argmax(steady_s >= 2.0))
         assert steady_s[first] >= 2.0, "no 2 s of steady lifting"
-        errs = [abs(s.estimate_kg - run.payload_kg) / fs * 100 for s in states[first:]]
-        worst = max(worst, max(errs))
-        # the 60 s hold at the top: no update, so the covariance stays where it was
-        t = run.t
-        hold = [s for s, tt in zip(states, t) if tt > t[-1] - 55.0]
-        assert all(s.steady == 0 for s in hold)
+        worst = max(worst, float(np.max(np.abs(tr.estimate_kg[first:] - run.payload_kg))) / fs * 100)
+        # the 60 s hold at the top: no update, so the covariance (and the std) stays where it was
+        hold = tr.t > tr.t[-1] - 55.0
+        assert not tr.steady[hold].any()
         assert est.rls.P[0, 0] <= est.rls.p_max
-        assert hold[-1].valid and hold[-1].std_kg == pytest.approx(hold[0].std_kg, rel=1e-9)
+        assert tr.valid[hold].all() and np.ptp(tr.std_kg[hold]) == 0.0
     with capsys.disabled():
         print(f"\n{'+'.join(machine)}: online RLS max error after 2 s of steady lifting {worst:.3f} % FS")
     assert worst <= 1.0

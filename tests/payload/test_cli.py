@@ -100,3 +100,14 @@ def test_bad_data_gives_one_line_and_nonzero_exit(dataset_dir, tmp_path, capsys,
     assert len(lines) == 1 and expect in lines[0] and "Traceback" not in err, err
     if case == "bar":
         assert "looks like bar" in lines[0]
+
+
+def test_figures_are_written(dataset_dir, tmp_path, capsys):
+    code, out, err = _felfw(capsys, "payload", "figures", str(dataset_dir), "-o", str(tmp_path / "fig"), "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert [p.rsplit("/", 1)[-1] for p in doc["figures"]] == ["payload-methods.png", "payload-groups.png", "payload-online.png"]
+    for p in doc["figures"]:
+        assert (tmp_path / "fig" / p.rsplit("/", 1)[-1]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = {r["file"]: r for r in doc["runs"]}
+    assert max(r["friction"] for r in rows.values()) <= 1.0

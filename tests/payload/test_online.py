@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from felfw.control.differentiators import HighGainObserver
-from felfw.estimation.online import OnlinePayloadEstimator
+from felfw.estimation.online import OnlinePayloadEstimator, replay
 from felfw.estimation.quasi_static import QuasiStaticModel
 from felfw.estimation.rls import RecursiveLeastSquares
 from felfw.estimation.weighing import Weigher
@@ -41,35 +40,23 @@ def _online(regs, model, cal, **kw):
     return OnlinePayloadEstimator(QuasiStaticModel.for_calibration(regs, cal.methods["friction"]), cal.methods["friction"], 0.01, model.boom_range[0], **kw)
 
 
-def _feed(est, run, k1=20.0, start=0, stop=None):
-    h1, h2 = HighGainObserver(k1, 0.01), HighGainObserver(k1, 0.01)
-    d = run.data
-    out = []
-    for i in range(start, len(d["t"]) if stop is None else stop):
-        v1, v2 = h1.update(d["theta1"][i]), h2.update(d["theta2"][i])
-        st = est.step(d["theta1"][i], d["theta2"][i], d["p1a"][i], d["p1b"][i], d["p2a"][i], d["p2b"][i], v1, v2, d["pitch"][i], 0.0)
-        out.append(st)
-    return out
-
-
 @pytest.mark.parametrize("payload,speed,gamma", [(300.0, 3.0, -15.0), (700.0, 15.0, 20.0), (1000.0, 6.0, 5.0)])
 def test_online_within_one_percent_after_two_seconds_of_steady_lifting(rl80_bucket, payload, speed, gamma):
     model, regs, _, cal = rl80_bucket
     run = synthetic_run(model, "x.csv", "test", payload, speed_deg_s=speed, gamma_deg=gamma, seed=42)
-    states = _feed(_online(regs, model, cal), run)
-    steady_s = np.cumsum([0.01 if s.steady else 0.0 for s in states])
-    after = [s for s, ts in zip(states, steady_s) if ts >= 2.0]
-    assert after, "the run never had 2 s of steady lifting"
-    err = max(abs(s.estimate_kg - payload) for s in after) / regs.full_scale_kg * 100
+    tr = replay(_online(regs, model, cal), run.data)
+    after = tr.steady_time_s >= 2.0
+    assert after.any(), "the run never had 2 s of steady lifting"
+    err = np.max(np.abs(tr.estimate_kg[after] - payload)) / regs.full_scale_kg * 100
     assert err <= 1.0, err
-    assert states[-1].valid
+    assert tr.valid[-1]
 
 
 def test_covariance_frozen_during_a_long_hold(rl80_bucket):
     model, regs, _, cal = rl80_bucket
     run = synthetic_run(model, "x.csv", "test", 600.0, seed=3)
     est = _online(regs, model, cal)
-    _feed(est, run)
+    replay(est, run.data)
     p_before, x_before, n_before = est.rls.P.copy(), est.rls.x.copy(), est.rls.updates
     d = run.data
     i = len(d["t"]) - 1  # hold at the top for 120 s with sensor noise
@@ -86,9 +73,8 @@ def test_new_fill_and_dump_reset_the_estimate(rl80_bucket):
     model, regs, _, cal = rl80_bucket
     est = _online(regs, model, cal)
     run = synthetic_run(model, "x.csv", "test", 900.0, seed=4)
-    states = _feed(est, run)
-    assert states[-1].valid
-    resets = states[-1].resets
+    assert replay(est, run.data).valid[-1]
+    resets = est.resets
     d = run.data
     i = len(d["t"]) - 1
     # tip the load out: the world tool angle drops by 40 deg
@@ -97,8 +83,8 @@ def test_new_fill_and_dump_reset_the_estimate(rl80_bucket):
     # lowering into the fill zone resets once more, a new lift weighs the new load
     st = est.step(model.boom_range[0] + 0.01, d["theta2"][0], d["p1a"][0], d["p1b"][0], d["p2a"][0], d["p2b"][0], 0.0, 0.0)
     assert st.resets == resets + 2
-    states = _feed(est, synthetic_run(model, "y.csv", "test", 200.0, seed=5))
-    assert states[-1].valid and abs(states[-1].estimate_kg - 200.0) <= 0.01 * regs.full_scale_kg
+    tr = replay(est, synthetic_run(model, "y.csv", "test", 200.0, seed=5).data)
+    assert tr.valid[-1] and abs(tr.estimate_kg[-1] - 200.0) <= 0.01 * regs.full_scale_kg
 
 
 def test_weigher_tare_accumulate_target():

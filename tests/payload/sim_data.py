@@ -88,3 +88,38 @@ def sim_run(
     a = np.array(rows, dtype=float)
     data = {"t": a[:, 0], **{c: a[:, j + 1] for j, c in enumerate(COLUMNS)}, "payload_kg": np.array(truth)}
     return Run(file, role, float(payload_kg), data)
+
+
+# (payload / FS, joystick, world tool angle deg, lowering)
+CALIBRATION = [(0.0, 1.0, 0, False), (0.9, 1.0, 0, False), (0.5, 0.7, -10, False), (0.0, 0.7, 15, False),
+               (0.9, 0.8, -10, False), (0.3, 1.0, 15, False), (0.0, 0.8, 0, True), (0.7, 0.8, 0, True)]
+LIFTS = [(0.25, 0.6, -15), (0.6, 1.0, 20), (0.85, 0.75, 5), (0.1, 0.9, -10), (0.75, 0.7, 15), (0.45, 1.0, 20)]
+LOWERINGS = [(0.2, 1.0, 0), (0.55, 0.7, 10), (0.95, 0.85, 5)]  # high up a tool angle below ~0 hits the tilt stop
+SLOPES = [(0.4, 1.0, 0, 6.0, 0.0), (0.8, 0.8, 5, -5.0, 3.0), (0.15, 0.9, -5, 4.0, -3.0)]  # + pitch, roll deg
+MACHINES = [("RL-80", "bucket-200"), ("RL-60", "pallet-fork")]
+
+
+def acceptance_runs(cfg, seed: int = 0) -> list[Run]:
+    """The acceptance plan: calibration session, test lifts, lowerings and lifts on a slope."""
+    fs = cfg.full_scale_kg
+    runs = [sim_run(cfg, f"cal-{i:02d}.csv", "calibration", round(f * fs), joy=j, gamma_deg=g, lower=lo, seed=seed + i)
+            for i, (f, j, g, lo) in enumerate(CALIBRATION)]
+    runs += [sim_run(cfg, f"lift-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, seed=seed + 100 + i)
+             for i, (f, j, g) in enumerate(LIFTS)]
+    runs += [sim_run(cfg, f"lower-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, lower=True, seed=seed + 200 + i)
+             for i, (f, j, g) in enumerate(LOWERINGS)]
+    runs += [sim_run(cfg, f"slope-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, pitch_deg=p, roll_deg=r,
+                     seed=seed + 300 + i) for i, (f, j, g, p, r) in enumerate(SLOPES)]
+    return runs
+
+
+if __name__ == "__main__":  # python -m tests.payload.sim_data OUT [LOADER IMPLEMENT]: the acceptance data set
+    import sys
+
+    from felfw.config import load_config
+    from felfw.dataset import write_dataset
+
+    args = sys.argv[1:]
+    out = args[0]
+    loader, implement = (args[1], args[2]) if len(args) >= 3 else ("RL-80", "bucket-200")
+    write_dataset(out, loader, implement, acceptance_runs(load_config(loader, implement)))

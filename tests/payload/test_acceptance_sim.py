@@ -22,28 +22,7 @@ from felfw.estimation.online import OnlinePayloadEstimator, replay
 from felfw.estimation.quasi_static import QuasiStaticModel
 from felfw.estimation.regressors import PayloadRegressors
 
-from .sim_data import sim_run
-
-# (payload / FS, joystick, world tool angle deg, lowering)
-CALIBRATION = [(0.0, 1.0, 0, False), (0.9, 1.0, 0, False), (0.5, 0.7, -10, False), (0.0, 0.7, 15, False),
-               (0.9, 0.8, -10, False), (0.3, 1.0, 15, False), (0.0, 0.8, 0, True), (0.7, 0.8, 0, True)]
-LIFTS = [(0.25, 0.6, -15), (0.6, 1.0, 20), (0.85, 0.75, 5), (0.1, 0.9, -10), (0.75, 0.7, 15), (0.45, 1.0, 20)]
-LOWERINGS = [(0.2, 1.0, 0), (0.55, 0.7, 10), (0.95, 0.85, 5)]  # high up a tool angle below ~0 hits the tilt stop
-SLOPES = [(0.4, 1.0, 0, 6.0, 0.0), (0.8, 0.8, 5, -5.0, 3.0), (0.15, 0.9, -5, 4.0, -3.0)]  # + pitch, roll deg
-MACHINES = [("RL-80", "bucket-200"), ("RL-60", "pallet-fork")]
-
-
-def _runs(cfg, fs, seed):
-    runs = [sim_run(cfg, f"cal-{i:02d}.csv", "calibration", round(f * fs), joy=j, gamma_deg=g, lower=lo, seed=seed + i)
-            for i, (f, j, g, lo) in enumerate(CALIBRATION)]
-    runs += [sim_run(cfg, f"lift-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, seed=seed + 100 + i)
-             for i, (f, j, g) in enumerate(LIFTS)]
-    runs += [sim_run(cfg, f"lower-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, lower=True, seed=seed + 200 + i)
-             for i, (f, j, g) in enumerate(LOWERINGS)]
-    runs += [sim_run(cfg, f"slope-{i:02d}.csv", "test", round(f * fs), joy=j, gamma_deg=g, pitch_deg=p, roll_deg=r,
-                     seed=seed + 300 + i) for i, (f, j, g, p, r) in enumerate(SLOPES)]
-    return runs
-
+from .sim_data import LIFTS, MACHINES, acceptance_runs, sim_run
 
 @pytest.fixture(scope="session")
 def sim_datasets(tmp_path_factory):
@@ -51,7 +30,7 @@ def sim_datasets(tmp_path_factory):
     for k, (loader, implement) in enumerate(MACHINES):
         cfg = load_config(loader, implement)
         root = tmp_path_factory.mktemp("simdata") / f"{loader}-{implement}"
-        write_dataset(root, loader, implement, _runs(cfg, cfg.full_scale_kg, seed=1000 * k))
+        write_dataset(root, loader, implement, acceptance_runs(cfg, seed=1000 * k))
         out[(loader, implement)] = root
     return out
 
@@ -165,3 +144,25 @@ def test_cold_oil_is_corrected_through_the_temperature_column(sim_datasets):
     blind = [type(r)(r.file, r.role, r.payload_kg, {k: v for k, v in r.data.items() if k != "temperature"}) for r in runs]
     without = max(error_fs_pct(estimate_run(r, regs, cal, "friction").estimate_kg, r.payload_kg, fs) for r in blind)
     assert with_t <= 1.0 < without, (with_t, without)
+
+
+def test_firmware_with_the_simulated_plant_publishes_the_payload(tmp_path, capsys):
+    """End to end in the scheduler: sim.plant + core.manual + payload.rls on a lift scenario,
+    calibrated from the simulator recorder's calibration runs."""
+    from sim.recorder import record_dataset, standard_runs
+    from sim.runs import MANUAL, run_scenario, sim_config
+
+    root = tmp_path / "rec"
+    record_dataset(root, "RL-80", "bucket-200", standard_runs(test_payloads=()), effects="all")
+    cal = tmp_path / "cal.yaml"
+    _cli_json(capsys, "payload", "calibrate", str(root), "-o", str(cal), "--json")
+    controllers = {**MANUAL, "payload": {"type": "payload.rls", "params": {"calibration_file": str(cal)}}}
+    cfg = sim_config("RL-80", "bucket-200", "lift-medium", seed=5, payload=700.0, effects="all", controllers=controllers)
+    res = run_scenario(cfg, record=["payload_est_kg", "payload_std_kg", "payload_valid", "payload_kg"])
+    assert not [f for f in res.faults if f["plugin"] == "payload"], res.faults
+    valid = res.trace["payload_valid"] == 1.0
+    assert valid[-1] and valid.mean() > 0.3
+    err = np.abs(res.trace["payload_est_kg"][valid] - res.trace["payload_kg"][valid]) / 1200.0 * 100
+    with capsys.disabled():
+        print(f"\nfirmware + sim plant: payload.rls valid {valid.mean():.0%} of the run, max error while valid {err.max():.3f} % FS")
+    assert err.max() <= 1.0, err.max()

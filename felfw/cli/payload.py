@@ -155,6 +155,7 @@ def register(app: typer.Typer) -> None:
         dataset: Path = typer.Argument(..., help="data set folder"),
         output: Path = typer.Option(..., "--output", "-o", help="folder for the PNG figures"),
         calibration: Optional[Path] = typer.Option(None, "--calibration", help="calibration file; default: the data set's own calibration runs"),
+        prefix: str = typer.Option("payload", "--prefix", help="file names <prefix>-methods.png, -groups.png, -online.png"),
         config: Optional[list[Path]] = ConfigOpt,
         json_out: bool = JsonOpt,
     ) -> None:
@@ -168,10 +169,10 @@ def register(app: typer.Typer) -> None:
         cal = calibration_for(ds, terms, calibration)
         rows = comparison_rows(ds, terms, cal)
         output.mkdir(parents=True, exist_ok=True)
-        files = [plot_error_scatter(rows, terms.full_scale_kg, output / "payload-methods.png"),
-                 plot_error_groups(rows, output / "payload-groups.png")]
+        files = [plot_error_scatter(rows, terms.full_scale_kg, output / f"{prefix}-methods.png"),
+                 plot_error_groups(rows, output / f"{prefix}-groups.png")]
         if ds.test_runs and "friction" in cal.methods:
-            files.append(plot_online(ds.test_runs[0], terms, cal, output / "payload-online.png"))
+            files.append(plot_online(ds.test_runs[0], terms, cal, output / f"{prefix}-online.png"))
         report = {"figures": [str(f) for f in files], "runs": rows}
         if json_out:
             emit_json(report)

@@ -13,7 +13,6 @@ import math
 import numpy as np
 
 from felfw.dataset import Run
-from felfw.model import GRAVITY_M_PER_S2 as G
 from felfw.model import LoaderModel
 
 RATE_HZ = 100.0

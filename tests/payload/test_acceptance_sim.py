@@ -24,6 +24,7 @@ from felfw.estimation.regressors import PayloadRegressors
 
 from .sim_data import LIFTS, MACHINES, acceptance_runs, sim_run
 
+
 @pytest.fixture(scope="session")
 def sim_datasets(tmp_path_factory):
     out = {}

@@ -12,7 +12,6 @@ import pytest
 from felfw.dataset import Dataset
 from felfw.estimation.offline import calibrate_dataset, error_fs_pct, estimate_run
 
-from .conftest import machine
 from .synthetic import synthetic_run
 
 

@@ -14,11 +14,35 @@ from typing import Any, Literal, Optional, Union
 from pydantic import Field
 
 from felfw.plugin import Phase, Plugin, PluginParams
-from felfw.signals import Output
 from sim.params import PlantParams
-from sim.session import JOYSTICK, TRUTH, SimSession
+from sim.session import JOYSTICK, TRUTH, SimSession, plant_outputs
 
-_TRUTH_UNITS = {"theta1_dot": "rad/s", "theta2_dot": "rad/s", "gamma": "rad"}
+
+def command(sig) -> float:
+    """A valve command as the plant's valve electronics see it: no writer or invalid = neutral."""
+    return sig.value if sig is not None and sig.valid else 0.0
+
+
+class PlantSignals:
+    """Writes a plant's samples into the signal table: a sensor that sent nothing (None) is left
+    alone, so its stamp ages; the joystick only when it was sampled; the truth every tick."""
+
+    def __init__(self, table, measured: list[str], truth: bool = True) -> None:
+        self.sensors = [(n, table[n]) for n in measured]
+        self.joystick = [(n, table[n]) for n in JOYSTICK]
+        self.truth = [(n, table[f"{n}_true"]) for n in TRUTH] + [("payload_kg", table["payload_kg"])] if truth else []
+
+    def write(self, t: float, readings, joystick, truth) -> None:
+        for n, out in self.sensors:
+            v = readings.get(n)
+            if v is not None:
+                out.set(v, t)
+        if joystick:
+            for n, out in self.joystick:
+                out.set(joystick[n], t)
+        if truth:
+            for n, out in self.truth:
+                out.set(truth[n], t)
 
 
 class SimPlant(Plugin):
@@ -55,23 +79,12 @@ class SimPlant(Plugin):
 
     def outputs(self):
         s = self._session()
-        out = [Output(n, s.specs[n].unit, description=f"simulated {s.specs[n].group} sensor") for n in s.measured]
-        out += [Output("joy_boom", "1", description="driver's boom joystick (+ = lift)"),
-                Output("joy_tool", "1", description="driver's tool joystick (+ = tilt in)"),
-                Output("esl_enable", "bool", description="driver's ESL switch")]
-        for n in TRUTH:
-            unit = _TRUTH_UNITS.get(n) or s.specs[n].unit
-            out.append(Output(f"{n}_true", unit, plane="truth", description=f"simulator's true {n}"))
-        out.append(Output("payload_kg", "kg", plane="truth", description="simulator's true payload"))
-        return out
+        return plant_outputs(s.specs, s.measured)
 
     def configure(self):
         s = self._session()
-        sig = self.ctx.signals
-        self.u1, self.u2 = sig.get("u1"), sig.get("u2")
-        self.sensor_out = [(n, sig[n]) for n in s.measured]
-        self.joy_out = [(n, sig[n]) for n in JOYSTICK]
-        self.truth_out = [(n, sig[f"{n}_true"]) for n in TRUTH] + [("payload_kg", sig["payload_kg"])]
+        self.writer = PlantSignals(self.ctx.signals, s.measured, truth=True)
+        self.u1, self.u2 = self.ctx.signals.get("u1"), self.ctx.signals.get("u2")
         self.k = 0
 
     def activate(self):
@@ -83,23 +96,9 @@ class SimPlant(Plugin):
         s = self.session
         if self.started:
             self.k += 1
-            u1 = self.u1.value if self.u1 is not None and self.u1.valid else 0.0
-            u2 = self.u2.value if self.u2 is not None and self.u2.valid else 0.0
-            s.tick(self.k, u1, u2)
+            s.tick(self.k, command(self.u1), command(self.u2))
         self.started = True
-        stamp = t
-        readings = s.readings
-        for n, out in self.sensor_out:
-            v = readings[n]
-            if v is not None:
-                out.set(v, stamp)
-        joy = s.joystick
-        if joy:
-            for n, out in self.joy_out:
-                out.set(joy[n], stamp)
-        truth = s.truth
-        for n, out in self.truth_out:
-            out.set(truth[n], stamp)
+        self.writer.write(t, s.readings, s.joystick, s.truth)
 
     def report(self):
         return self.session.report() if getattr(self, "session", None) is not None else {}

@@ -57,7 +57,7 @@ class PlantParams(_Strict):
     oil_temperature: OilTemperatureEffect = OilTemperatureEffect()
     boom_extra_mass: BoomExtraMass = BoomExtraMass()
     end_stops: bool = Field(True, description="hard stops at the boom and tool angle ranges")
-    substep_s: float = Field(0.001, gt=0, le=0.005, description="integrator step [s]; the scheduler period is split into these")
+    substep_s: float = Field(0.002, gt=0, le=0.005, description="integrator step [s]; the scheduler period is split into these (docs/simulator.md: 2 ms keeps angles within 0.03 deg and pressures within 0.4 bar RMS of a fine reference)")
 
     def without_hidden_effects(self) -> "PlantParams":
         """The plant the firmware's model describes: no seal friction, temperature effect or extra mass."""

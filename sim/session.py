@@ -15,6 +15,7 @@ from typing import Any, Literal
 from felfw.config.schema import MachineConfig
 from felfw.errors import ConfigError
 from felfw.model import GRAVITY_M_PER_S2
+from felfw.signals import Output
 from sim.params import PlantParams
 from sim.plant import LoaderPlant
 from sim.scenario import Scenario, load_scenario
@@ -25,6 +26,26 @@ JOYSTICK = ("joy_boom", "joy_tool", "esl_enable")
 # the plant's true values published as <name>_true (plus payload_kg)
 TRUTH = ("theta1", "theta2", "theta1_dot", "theta2_dot", "gamma", "p1a", "p1b", "p2a", "p2b", "ps", "ppb", "x1", "x2",
          "pitch", "roll", "rpm", "temperature")
+_TRUTH_UNITS = {"theta1_dot": "rad/s", "theta2_dot": "rad/s", "gamma": "rad"}
+
+
+def measured_signals(specs: dict[str, SensorSpec], cylinder_extensions: bool = True, rpm_sensor: bool = True) -> list[str]:
+    """The sensors fitted: all of loaders.json, less the optional extensions and the rpm if absent."""
+    return [n for n in specs if (cylinder_extensions or n not in ("x1", "x2")) and (rpm_sensor or n != "rpm")]
+
+
+def plant_outputs(specs: dict[str, SensorSpec], measured: list[str], truth: bool = True) -> list[Output]:
+    """The signals a plant writes into the firmware: sensors, the driver's joystick, the truth."""
+    out = [Output(n, specs[n].unit, description=f"simulated {specs[n].group} sensor") for n in measured]
+    out += [Output("joy_boom", "1", description="driver's boom joystick (+ = lift)"),
+            Output("joy_tool", "1", description="driver's tool joystick (+ = tilt in)"),
+            Output("esl_enable", "bool", description="driver's ESL switch")]
+    if truth:
+        for n in TRUTH:
+            unit = _TRUTH_UNITS.get(n) or specs[n].unit
+            out.append(Output(f"{n}_true", unit, plane="truth", description=f"simulator's true {n}"))
+        out.append(Output("payload_kg", "kg", plane="truth", description="simulator's true payload"))
+    return out
 
 
 class SimSession:
@@ -58,7 +79,7 @@ class SimSession:
         model = self.plant.model
         self.profiles = self.scenario.profiles(model.full_scale_kg, payload)
         self.specs: dict[str, SensorSpec] = sensor_specs(cfg.section_dict("sensors"))
-        self.measured = [n for n in self.specs if (cylinder_extensions or n not in ("x1", "x2")) and (rpm_sensor or n != "rpm")]
+        self.measured = measured_signals(self.specs, cylinder_extensions, rpm_sensor)
         self.sensors = build_sensors(self.specs, errors, self.tick_hz, seed, self.measured)
         js = self.cfg.sensors.joystick.rate_hz
         self.joy_every = max(1, int(round(self.tick_hz / js)))

@@ -1,4 +1,4 @@
-"""The integrator choice, proved: the fixed-step semi-implicit scheme (1 ms) against a fine
+"""The integrator choice, proved: the fixed-step semi-implicit scheme (2 ms) against a fine
 reference (scipy LSODA, rtol 1e-8, on the same physics as an ODE) over a 20 s run that lifts,
 tilts both ways, lowers (with cavitation on the rod side) and pulses the boom, for both loaders.
 Acceptance: angle error < 0.1 deg, pressure error < 1 bar RMS."""
@@ -65,7 +65,7 @@ def reference(loader, implement, payload):
 
 
 @pytest.mark.parametrize("loader,implement", PAIRS, ids=[f"{a}+{b}" for a, b in PAIRS])
-def test_semi_implicit_1ms_matches_the_fine_reference(loader, implement):
+def test_semi_implicit_default_step_matches_the_fine_reference(loader, implement):
     ref, plant = reference(loader, implement, payload=0.0)  # empty: the stiffest tilt (lightest tool)
     lo1, hi1 = plant.model.boom_range
     lo2, hi2 = plant.model.tool_range
@@ -74,13 +74,15 @@ def test_semi_implicit_1ms_matches_the_fine_reference(loader, implement):
     assert lo2 + 1 * DEG < ref[:, 1].min() and ref[:, 1].max() < hi2 - 1 * DEG
     assert np.ptp(ref[:, 0]) > 40 * DEG and np.ptp(ref[:, 1]) > 10 * DEG
     assert ref[:, 5].min() < 0.5e5  # the lowering does cavitate the lift rod side
-    y = stepped(loader, implement, 0.0, 0.001)
+    default = PlantParams().substep_s
+    assert default == 0.002
+    y = stepped(loader, implement, 0.0, default)
     angle_err = np.max(np.abs(y[:, :2] - ref[:, :2])) / DEG
     pressure_rms = np.sqrt(np.mean((y[:, 4:8] - ref[:, 4:8]) ** 2, axis=0)) / 1e5
     assert angle_err < 0.1, angle_err
     assert np.all(pressure_rms < 1.0), pressure_rms
-    # first order: halving the step halves the error, so the bounds hold with a margin at 1 ms
-    y2 = stepped(loader, implement, 0.0, 0.002)
-    angle_err2 = np.max(np.abs(y2[:, :2] - ref[:, :2])) / DEG
-    assert 1.5 < angle_err2 / angle_err < 2.8
-    assert angle_err < 0.025 and np.all(pressure_rms < 0.25)
+    # first order: halving the step halves the error; the bounds hold with a margin of 3 or more
+    y1 = stepped(loader, implement, 0.0, default / 2)
+    angle_err1 = np.max(np.abs(y1[:, :2] - ref[:, :2])) / DEG
+    assert 1.5 < angle_err / angle_err1 < 2.8
+    assert angle_err < 0.033 and np.all(pressure_rms < 0.4)

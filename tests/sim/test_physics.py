@@ -59,26 +59,32 @@ def test_flow_continuity_velocity_times_area_is_valve_flow(loader, implement, u1
     plant.inputs.rpm = 2000.0
     simulate(plant, 0.6, u1=u1, u2=u2)  # past the spool lag and the start transient
     lift, tilt = plant.model.lift, plant.model.tilt
-    checked = 0
-    for _ in range(5):
-        simulate(plant, 0.1)
+    names = (["p1a", "p1b"] if u1 else []) + (["p2a", "p2b"] if u2 else [])
+    swept = {n: [] for n in names}
+    flow = {n: [] for n in names}
+    pressure = {n: [] for n in names}
+    for _ in range(50):  # 0.5 s of steady motion, averaged: the compressibility term (V/beta dp/dt) of the ringing averages out
+        simulate(plant, 0.01)
         tr = plant.truth()
         x1dot = lift.lever(plant.theta1) * plant.w1
         x2dot = tilt.lever(plant.theta2) * plant.w2
-        chambers = []
-        if u1:
-            chambers += [("p1a", lift.area_a * x1dot, tr["q1a"]), ("p1b", -lift.area_b * x1dot, tr["q1b"])]
-        if u2:
-            chambers += [("p2a", -tilt.area_a * x2dot, tr["q2a"]), ("p2b", tilt.area_b * x2dot, tr["q2b"])]
-        for name, swept, q in chambers:
-            if tr[name] > 1e5:
-                assert swept == pytest.approx(q, rel=0.02), name
-                checked += 1
-            else:
-                # an overrunning load outruns the supply: the chamber cavitates (at the floor)
-                # and only there the swept volume exceeds the inflow
-                assert tr[name] == 0.0 and swept > q > 0.0, name
-    assert checked >= 5
+        rate = {"p1a": lift.area_a * x1dot, "p1b": -lift.area_b * x1dot, "p2a": -tilt.area_a * x2dot, "p2b": tilt.area_b * x2dot}
+        for n in names:
+            swept[n].append(rate[n])
+            flow[n].append(tr["q" + n[1:]])
+            pressure[n].append(tr[n])
+    checked = 0
+    for n in names:
+        s_mean, q_mean = np.mean(swept[n]), np.mean(flow[n])
+        if min(pressure[n]) > 1e5:
+            assert s_mean == pytest.approx(q_mean, rel=0.01), n
+            assert abs(q_mean) > 1e-5, n  # a real flow, not zero = zero
+            checked += 1
+        else:
+            # an overrunning load outruns the supply: the chamber cavitates (at the floor)
+            # and only there the swept volume exceeds the inflow
+            assert max(pressure[n]) == 0.0 and s_mean > q_mean > 0.0, n
+    assert checked >= 1
 
 
 def _tilt_in_flow(plant, u2, rpm):

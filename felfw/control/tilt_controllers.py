@@ -193,6 +193,15 @@ class _ObserverBased(TiltController):
         """Estimated unknown part of d(gamma)/dt, rad/s."""
         return self.eso.z2
 
+    def retune(self, gains) -> None:
+        """New gains (the same dataclass), e.g. the payload row picked at engage; the
+        observer keeps its estimates."""
+        z1, z2 = self.eso.z1, self.eso.z2
+        if gains.observer_bandwidth != self.eso.bandwidth:
+            self.eso = ExtendedStateObserver(gains.observer_bandwidth, self.dt)
+            self.eso.reset(z1, z2)
+        self.g = gains
+
 
 @dataclass
 class ADRCGains:

@@ -33,6 +33,10 @@ class WorkingDomain:
     capacity_margin: float = 0.10  # keep the boom rate this far below the tilt's capacity
     boom_rate: float | None = None  # rad/s; None = the largest ESL can follow everywhere in D
     grid: int = 31  # points along theta1
+    payload_max_kg: float | None = None  # payloads 0..this; None = the full scale
+
+    def payload_max(self, model: LoaderModel) -> float:
+        return model.full_scale_kg if self.payload_max_kg is None else min(self.payload_max_kg, model.full_scale_kg)
 
 
 @dataclass
@@ -51,6 +55,7 @@ class DomainBounds:
     force_term_rate: float  # rad/s^2, |d/dt (kappa fh2_dot / eta)| in steady motion (E5)
     noise: float  # rad, bound on the gamma measurement noise (3 sigma + resolution)
     noise_std: float  # rad
+    boom_mode: float  # rad/s, lowest natural frequency of the boom on its lift-cylinder oil spring (E9)
 
     @property
     def nominal_speed(self) -> float:
@@ -100,7 +105,8 @@ def domain_bounds(model: LoaderModel, stack: ValveStack, noise_std: float, resol
     cap_tilt, cap_pump, cap_valve = [], [], []
     dln_boom, dln_speed, d_force = [0.0], [0.0], [0.0]
     for gamma in np.linspace(*domain.gamma_range, 5):
-        for payload in (0.0, 0.5 * model.full_scale_kg, model.full_scale_kg):
+        top = domain.payload_max(model)
+        for payload in (0.0, 0.5 * top, top):
             path = []  # nominal values along theta1 at this gamma and payload
             for th1 in th1s:
                 th2 = model.kinematics.theta2_for_gamma(gamma, th1)
@@ -156,6 +162,7 @@ def domain_bounds(model: LoaderModel, stack: ValveStack, noise_std: float, resol
         force_term_rate=w2 * max(d_force) * (1 + fu),
         noise=3.0 * noise_std + resolution,
         noise_std=noise_std,
+        boom_mode=boom_mode_frequency(model, stack, domain),
     )
 
 
@@ -277,17 +284,47 @@ class TuningResult:
         p = self.parameters
         return {
             "controller": "proposed",
+            "schedule_by_payload": False,  # these parameters hold over the whole payload range
+            "boom_rate_k1": round(self.limits["boom_rate_k1"], 3),
             "valve": {"speed_in_m_per_s": round(self.speed_in, 5), "speed_out_m_per_s": round(self.speed_out, 5)},
             "proposed": {"k": round(p.k, 3), "observer_bandwidth": round(p.observer_bandwidth, 3),
                          "rho": round(p.rho, 5), "relay_width_deg": round(math.degrees(p.relay_width), 4)},
         }
 
 
-def practical_limits(loop_delay: float) -> dict[str, float]:
-    """(E9): what the first-order model cannot see. A proportional loop on an integrator with a
-    delay tau keeps 45 deg of phase margin up to K tau = pi/4; the observer, fed the modelled
-    spool lag, is kept at w tau <= 1 against what is left unmodelled (the sample hold)."""
-    return {"max_slope": math.pi / 4.0 / loop_delay, "max_observer_bandwidth": 1.0 / loop_delay}
+def boom_mode_frequency(model: LoaderModel, stack: ValveStack, domain: WorkingDomain) -> float:
+    """Lowest natural frequency (rad/s) of the boom over D, the tool held level: the oil in
+    the lift's piston chambers (eq. 3.10 for the lift, the rod side cavitating as it does
+    when lowering a heavy load fast) against the inertia A11 of eq. 3.15 seen through h1:
+    w = sqrt(beta A1a^2 / V1a * (dl1/dtheta1)^2 / A11). A tilt motion accelerates the boom
+    through A12, so a self-levelling loop acting near this frequency pumps the mode."""
+    lift = model.lift
+    worst = math.inf
+    for th1 in np.linspace(*model.boom_range, domain.grid):
+        va, _ = lift.chamber_volumes(lift.position(th1))
+        spring = stack.bulk_modulus * lift.area_a**2 / va * lift.lever(th1) ** 2  # N m/rad
+        for gamma in domain.gamma_range:
+            th2 = model.kinematics.theta2_for_gamma(gamma, th1)
+            a11, _, _ = model.dynamics.mass_matrix(th2, domain.payload_max(model))
+            worst = min(worst, math.sqrt(spring / a11))
+    return worst
+
+
+def practical_limits(loop_delay: float, boom_mode: float) -> dict[str, float]:
+    """(E9): what the first-order model cannot see.
+    - Loop delay tau (spool lag + sample): a proportional loop on an integrator keeps 45 deg
+      of phase margin up to K tau = pi/4; the observer, fed the modelled spool lag, is kept
+      at w tau <= 1 against what is left unmodelled.
+    - The boom mode (boom_mode_frequency): the observer stays below it, the proportional
+      slope and the poles of the feed-forward's boom-rate differentiator below half of it.
+      Measured on the simulator (docs/esl.md): faster, the tilt follows the boom's ringing
+      and keeps it going through the A12 coupling for seconds after the lowering starts."""
+    return {
+        "max_slope": min(math.pi / 4.0 / loop_delay, 0.5 * boom_mode),
+        "max_observer_bandwidth": min(1.0 / loop_delay, boom_mode),
+        "boom_rate_k1": boom_mode,  # HGO double pole at k1/2
+        "boom_mode_rad_s": boom_mode,
+    }
 
 
 def noise_activity(par: ProposedParameters, noise_std: float, dt: float) -> float:
@@ -299,14 +336,20 @@ def noise_activity(par: ProposedParameters, noise_std: float, dt: float) -> floa
 
 
 def tune(model: LoaderModel, stack: ValveStack, noise_std: float, resolution: float, dt: float,
-         target_bound: float, domain: WorkingDomain | None = None, loader: str = "", implement: str = "") -> TuningResult:
-    """Search (k, w_o, rho, eps) for the quietest valve whose ultimate bound in steady
-    lowering (Paper B's case) is <= target_bound (rad), within the practical limits (E9).
-    Among those, parameters that also bound lifting by target_bound are preferred."""
+         target_bound: float, domain: WorkingDomain | None = None, loader: str = "", implement: str = "",
+         objective: str = "quietest") -> TuningResult:
+    """Search (k, w_o, rho, eps) within the practical limits (E9) for the ultimate bound in
+    steady lowering (Paper B's case):
+    - objective "quietest": the least noise-driven valve activity whose bound is <= target_bound
+      (rad), preferring parameters that also bound lifting by it (what `felfw esl tune` gives);
+    - objective "tightest": the smallest bound (the firmware's automatic tuning).
+    If nothing reaches target_bound, the smallest bound is returned and `feasible` is False."""
+    if objective not in ("quietest", "tightest"):
+        raise ValueError(f"tuning objective {objective!r}: expected quietest or tightest")
     domain = domain or WorkingDomain()
     bounds = {m: domain_bounds(model, stack, noise_std, resolution, domain, m) for m in MOTIONS}
     loop_delay = stack.spool_time_constant + dt
-    limits = practical_limits(loop_delay)
+    limits = practical_limits(loop_delay, bounds["lowering"].boom_mode)
     speed_in, speed_out = bounds["lowering"].nominal_speed, bounds["lifting"].nominal_speed
     nbar = bounds["lowering"].noise  # relay widths are multiples of the noise bound
     best, best_key, n = None, None, 0
@@ -321,14 +364,17 @@ def tune(model: LoaderModel, stack: ValveStack, noise_std: float, resolution: fl
                     n += 1
                     band = noise_band(par, noise_std, dt)
                     low = ultimate_bound(par, bounds["lowering"])
-                    if low.bound + band > target_bound and best is not None and best_key[0] == 0:
+                    if objective == "quietest" and low.bound + band > target_bound and best is not None and best_key[0] == 0:
                         continue  # a feasible one is known: skip the lifting work for this one
                     res = {"lowering": low, "lifting": ultimate_bound(par, bounds["lifting"])}
                     ok_low = low.bound + band <= target_bound
                     ok_lift = res["lifting"].bound + band <= target_bound
                     # rank: feasible in lowering first, then lifting bounded too, then the quietest valve;
                     # infeasible ones by their lowering bound
-                    key = (0, 0 if ok_lift else 1, noise_activity(par, noise_std, dt)) if ok_low else (1, 1, low.bound)
+                    if objective == "tightest":
+                        key = (0 if ok_low else 1, low.bound + band, noise_activity(par, noise_std, dt))
+                    else:
+                        key = (0, 0 if ok_lift else 1, noise_activity(par, noise_std, dt)) if ok_low else (1, 1, low.bound)
                     if best_key is None or key < best_key:
                         best, best_key = (par, res, band), key
     par, res, band = best
@@ -344,12 +390,43 @@ def tune(model: LoaderModel, stack: ValveStack, noise_std: float, resolution: fl
                         limits, feasible, n, notes)
 
 
-def tune_config(cfg, target_bound_deg: float = 0.5, domain: WorkingDomain | None = None) -> TuningResult:
-    """tune() with everything taken from a MachineConfig."""
-    model = LoaderModel.from_config(cfg)
-    stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
+def _sensors(cfg) -> tuple[float, float]:
+    """(noise std, resolution) of gamma = theta1 + theta2 (+ pitch), rad."""
     s = cfg.section_dict("sensors")
     noise = math.radians(math.hypot(s["boom_angle"]["noise_std_deg"], s["tool_angle"]["noise_std_deg"]))
     resolution = math.radians(s["boom_angle"]["resolution_deg"] + s["tool_angle"]["resolution_deg"]) / 2.0
+    return noise, resolution
+
+
+def tune_config(cfg, target_bound_deg: float = 0.5, domain: WorkingDomain | None = None,
+                objective: str = "quietest") -> TuningResult:
+    """tune() with everything taken from a MachineConfig."""
+    model = LoaderModel.from_config(cfg)
+    stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
+    noise, resolution = _sensors(cfg)
     return tune(model, stack, noise, resolution, 1.0 / cfg.scheduler.rate_hz, math.radians(target_bound_deg),
-                domain, cfg.loader.model, cfg.implement.name)
+                domain, cfg.loader.model, cfg.implement.name, objective)
+
+
+SCHEDULE_LEVELS = (0.25, 0.5, 0.75, 1.0)  # payload sub-domains [0, level x full scale]
+
+
+def tune_schedule(cfg, target_bound_deg: float = 0.5, levels=SCHEDULE_LEVELS,
+                  domain: WorkingDomain | None = None, objective: str = "quietest") -> list[tuple[float, TuningResult]]:
+    """One tuning per payload sub-domain [0, m_i] (E11): a lighter load raises the boom mode
+    (A11 shrinks), which lets the observer and the feed-forward run faster. ESL picks the row
+    whose m_i covers its load estimate at engage."""
+    domain = domain or WorkingDomain()
+    fs = cfg.full_scale_kg
+    return [(lv * fs, tune_config(cfg, target_bound_deg, replace(domain, payload_max_kg=lv * fs), objective))
+            for lv in levels]
+
+
+def hold_payload(model: LoaderModel, theta1: float, theta2: float, p1a: float, p1b: float) -> float:
+    """The payload (kg) the lift cylinders hold at rest: their torque through h1 against G1 of
+    the empty implement, over G1's growth per kg (G1 is affine in the payload). Friction and
+    motion make it rough: good for picking a tuning row, not for weighing (felfw.estimation)."""
+    tau1 = model.lift.extending_force(p1a, p1b) * model.lift.lever(theta1)
+    g_empty, _ = model.dynamics.gravity(theta1, theta2, 0.0)
+    g_full, _ = model.dynamics.gravity(theta1, theta2, model.full_scale_kg)
+    return (tau1 - g_empty) / (g_full - g_empty) * model.full_scale_kg

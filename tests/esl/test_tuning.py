@@ -54,11 +54,11 @@ def test_tilt_in_speed_is_set_by_the_compensator_margin(rl80):
 
 
 def test_tighter_bound_needs_more_gain(rl80):
-    cfg, loose = rl80
-    tight = tune_config(cfg, 0.25)
+    cfg, _ = rl80
+    loose, tight = tune_config(cfg, 2.0), tune_config(cfg, 0.8)
     assert loose.feasible and tight.feasible
-    assert loose.guaranteed["lowering"].bound + loose.noise_band <= math.radians(0.5)
-    assert tight.guaranteed["lowering"].bound + tight.noise_band <= math.radians(0.25)
+    assert loose.guaranteed["lowering"].bound + loose.noise_band <= math.radians(2.0)
+    assert tight.guaranteed["lowering"].bound + tight.noise_band <= math.radians(0.8)
     gain = lambda p: p.k * p.observer_bandwidth  # noqa: E731  the product sets the residual 2 d'/(k w)
     assert gain(tight.parameters) > gain(loose.parameters)
 

@@ -1,0 +1,263 @@
+"""`felfw esl tune` (the vector-Lyapunov procedure, thesis 4.3.2 / Paper B) and `felfw esl
+compare` (every controller over the issue's scenarios in the simulator)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+
+from felfw.cli.common import ImplementOpt, JsonOpt, LoaderOpt, console, emit_json, load, table
+from felfw.errors import UserError
+
+CONTROLLERS = ("p", "pi", "smc", "stsmc", "adrc", "proposed", "scheduled")
+SCENARIOS = ("lower-slow", "lower-medium", "lower-fast", "lift-slow", "lift-medium", "lift-fast", "lower-pulsed")
+PAYLOADS = ("empty", "full")
+RECORD = ("gamma", "gamma_ref", "gamma_true", "theta1_dot_true", "u1", "u2", "joy_boom", "esl_enable", "payload_kg")
+
+
+def register(app: typer.Typer) -> None:
+    esl = typer.Typer(help="Electronic self-levelling: tuning and controller comparison.", no_args_is_help=True)
+    esl.command("tune")(tune)
+    esl.command("compare")(compare)
+    app.add_typer(esl, name="esl")
+
+
+# ------------------------------------------------------------------------------ tune
+def tune(
+    loader: str = LoaderOpt,
+    implement: str = ImplementOpt,
+    bound_deg: float = typer.Option(0.5, "--bound-deg", help="ultimate bound to guarantee in steady lowering [deg]"),
+    as_json: bool = JsonOpt,
+) -> None:
+    """Controller and observer parameters of the proposed ESL law that guarantee an ultimate
+    bound on |gamma - gamma_ref| in steady lowering, from the loader config alone."""
+    from felfw.control.tuning import SCHEDULE_LEVELS, tune_config, tune_schedule
+
+    if not 0.0 < bound_deg <= 10.0:
+        raise UserError(f"--bound-deg {bound_deg:g}: expected 0 < B <= 10 degrees")
+    cfg = load(loader, implement)
+    whole = tune_config(cfg, bound_deg)
+    rows = tune_schedule(cfg, bound_deg, SCHEDULE_LEVELS)
+    out = tuning_report(whole, rows)
+    if as_json:
+        emit_json(out)
+        return
+    c = console()
+    ok = "guaranteed" if whole.feasible else "NOT reachable; best guaranteed"
+    c.print(f"ESL tuning {loader} + {implement}: bound {bound_deg:g} deg {ok}: "
+            f"{out['guaranteed_bound_deg']['lowering']:.3g} deg in steady lowering")
+    lo = out["domain"]["lowering"]
+    c.print(f"D: boom rate <= {lo['boom_rate_deg_s']:.3g} deg/s, phi/eta in {lo['speed_m_per_s']} m/s "
+            f"(delta {lo['uncertainty']:.3g}), boom mode {out['limits']['boom_mode_rad_s']:.3g} rad/s")
+    c.print(table("parameters (whole payload range)", ["what", "value"], [[k, v] for k, v in out["parameters"].items()]))
+    c.print(table("payload schedule", ["payload_max_kg", "bound_deg", "k", "observer_bandwidth", "boom_rate_k1"],
+                  [[r["payload_max_kg"], r["bound_deg"], r["k"], r["observer_bandwidth"], r["boom_rate_k1"]] for r in out["schedule"]]))
+    for n in out["notes"]:
+        c.print(f"note: {n}")
+    c.print("config snippet:\n" + out["config_snippet"])
+
+
+def tuning_report(whole, rows) -> dict[str, Any]:
+    import yaml
+
+    def deg(v: float) -> float | None:
+        return round(math.degrees(v), 4) if math.isfinite(v) else None
+
+    p = whole.parameters
+    params = whole.config_params()
+    snippet = yaml.safe_dump({"plugins": {"gamma": {"type": "esl.gamma", "params": {"frame": "world"}},
+                                          "esl": {"type": "esl.controller", "params": params}}}, sort_keys=False)
+    domain = {}
+    for m, b in whole.bounds.items():
+        domain[m] = {
+            "boom_rate_deg_s": round(math.degrees(b.boom_rate), 4),
+            "boom_rate_limits_deg_s": {k: round(math.degrees(v), 3) for k, v in b.boom_rate_limits.items()},
+            "speed_m_per_s": [round(v, 5) for v in b.speed],
+            "phi": [float(f"{v:.4g}") for v in b.phi],
+            "eta": [float(f"{v:.4g}") for v in b.eta],
+            "kappa_rad_per_m": [round(v, 4) for v in b.kappa],
+            "uncertainty": round(b.uncertainty, 4),
+            "boom_accel_rad_s2": float(f"{b.boom_accel:.4g}"),
+            "gain_rate_per_s": float(f"{b.gain_rate:.4g}"),
+            "noise_bound_deg": round(math.degrees(b.noise), 4),
+        }
+    return {
+        "loader": whole.loader,
+        "implement": whole.implement,
+        "target_bound_deg": round(math.degrees(whole.target_bound), 4),
+        "feasible": whole.feasible,
+        "guaranteed_bound_deg": {m: deg(r.bound + whole.noise_band) for m, r in whole.guaranteed.items()},
+        "noise_band_deg": deg(whole.noise_band),
+        "parameters": {"k": round(p.k, 4), "observer_bandwidth": round(p.observer_bandwidth, 4), "rho": round(p.rho, 5),
+                       "relay_width_deg": round(math.degrees(p.relay_width), 4),
+                       "speed_in_m_per_s": round(whole.speed_in, 5), "speed_out_m_per_s": round(whole.speed_out, 5),
+                       "boom_rate_k1": round(whole.limits["boom_rate_k1"], 4)},
+        "comparison_system": {m: {"A": _finite(r.matrix), "b": _finite(r.offsets), "equilibrium": _finite(r.equilibrium)}
+                              for m, r in whole.guaranteed.items()},
+        "limits": {k: round(v, 4) for k, v in whole.limits.items()},
+        "domain": domain,
+        "schedule": [{"payload_max_kg": kg, "feasible": r.feasible,
+                      "bound_deg": deg(r.guaranteed["lowering"].bound + r.noise_band),
+                      "k": round(r.parameters.k, 4), "observer_bandwidth": round(r.parameters.observer_bandwidth, 4),
+                      "rho": round(r.parameters.rho, 5), "boom_rate_k1": round(r.limits["boom_rate_k1"], 4)}
+                     for kg, r in rows],
+        "notes": list(whole.notes),
+        "config_snippet": snippet,
+    }
+
+
+def _finite(v: Any) -> Any:
+    """JSON has no inf: a bound that does not exist is null."""
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    return round(float(v), 6) if math.isfinite(v) else None
+
+
+# ------------------------------------------------------------------------------ compare
+def compare(
+    loader: str = LoaderOpt,
+    implement: str = ImplementOpt,
+    controllers: Optional[list[str]] = typer.Option(None, "--controllers", help=f"any of {', '.join(CONTROLLERS)} (repeat or comma-separate)"),
+    scenarios: Optional[list[str]] = typer.Option(None, "--scenarios", help="scenario names (repeat or comma-separate)"),
+    payloads: Optional[list[str]] = typer.Option(None, "--payloads", help="empty, half, full or kg (repeat or comma-separate)"),
+    feedforward: bool = typer.Option(True, "--feedforward/--no-feedforward", help="boom-rate feed-forward (eq. 4.4)"),
+    seed: int = typer.Option(0, "--seed", help="sensor noise seed"),
+    jobs: int = typer.Option(1, "--jobs", "-j", min=1, max=64, help="parallel simulator processes"),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="write a figure per scenario and payload into this folder"),
+    as_json: bool = JsonOpt,
+) -> None:
+    """Run each controller over each scenario in the simulator and report steady-state error,
+    transient peak, RMS, oscillation and valve activity per cell."""
+    ctl = _names(controllers, CONTROLLERS, "controller")
+    scen = _names(scenarios, SCENARIOS, "scenario")
+    pays = _names(payloads, PAYLOADS, "payload", free=True)
+    cfg = load(loader, implement)  # a bad loader/implement fails here, before any run
+    del cfg
+    out = run_comparison(loader, implement, ctl, scen, pays, feedforward=feedforward, seed=seed, jobs=jobs, plot_dir=plot)
+    if as_json:
+        emit_json(out)
+        return
+    c = console()
+    cols = ["controller", "scenario", "payload_kg", "steady_error_deg", "peak_error_deg", "rms_error_deg", "oscillation_hz", "valve_activity"]
+    c.print(table(f"ESL comparison {loader} + {implement}", cols, [[cell[k] for k in cols] for cell in out["cells"]]))
+    for s in out["saturated"]:
+        c.print(f"flow-limited: {s['controller']} {s['scenario']} {s['payload_kg']} kg: tilt at full opening "
+                f"{s['tilt_saturated_pct']:.0f} % of the steady window")
+
+
+def _names(given: Optional[list[str]], known: tuple[str, ...], what: str, free: bool = False) -> list[str]:
+    if not given:
+        return list(known)
+    names = [n.strip() for g in given for n in g.split(",") if n.strip()]
+    if not free:
+        bad = [n for n in names if n not in known]
+        if bad:
+            raise UserError(f"--{what}s: unknown {what} {', '.join(bad)}; expected any of {', '.join(known)}")
+    return names
+
+
+def controller_plugins(controller: str, feedforward: bool = True, params: dict | None = None) -> dict[str, Any]:
+    """The firmware side of a simulated ESL run: the driver's boom joystick to the lift
+    section, gamma in the world frame, and the ESL controller on the tilt section."""
+    return {
+        "manual": {"type": "core.manual", "params": {"sections": ["boom"]}},
+        "gamma": {"type": "esl.gamma", "params": {"frame": "world"}},
+        "esl": {"type": "esl.controller", "params": {"controller": controller, "feedforward": feedforward, **(params or {})}},
+    }
+
+
+def run_comparison(loader: str, implement: str, controllers: list[str], scenarios: list[str], payloads: list[str], *,
+                   feedforward: bool = True, seed: int = 0, jobs: int = 1, plot_dir: Path | None = None,
+                   params: dict | None = None) -> dict[str, Any]:
+    import numpy as np
+
+    from felfw.control.esl_metrics import STEADY_SETTLE_S, cell_metrics
+    from sim.batch import BatchJob, run_batch
+    from sim.scenario import load_scenario
+
+    for s in scenarios:
+        load_scenario(s)  # an unknown scenario is a one-line error before any run
+    batch = [BatchJob(loader, implement, s, seed=seed, payload=p, controllers=controller_plugins(c, feedforward, params),
+                      record=RECORD)
+             for s in scenarios for p in payloads for c in controllers]
+    result = run_batch(batch, processes=jobs)
+    cells, saturated, traces = [], [], {}
+    for r in result.results:
+        j = r.job
+        name = j.controllers["esl"]["params"]["controller"]
+        if r.error:
+            raise UserError(f"{name} on {j.scenario} ({j.payload}): {r.error}")
+        tr = r.trace
+        engaged = np.isfinite(tr["gamma_ref"]) & (tr["esl_enable"] > 0.5)
+        m = cell_metrics(r.t, tr["gamma_true"] - tr["gamma_ref"], tr["u2"], tr["joy_boom"], engaged,
+                         settle_s=STEADY_SETTLE_S, boom_rate=tr["theta1_dot_true"])
+        payload_kg = float(tr["payload_kg"][0])
+        cells.append({"controller": name, "scenario": j.scenario, "payload_kg": round(payload_kg, 1),
+                      **{k: m[k] for k in ("steady_error_deg", "peak_error_deg", "rms_error_deg", "oscillation_hz", "valve_activity")}})
+        if m["tilt_saturated_pct"] is not None and m["tilt_saturated_pct"] > 20.0:
+            saturated.append({"controller": name, "scenario": j.scenario, "payload_kg": round(payload_kg, 1),
+                              "tilt_saturated_pct": m["tilt_saturated_pct"]})
+        traces.setdefault((j.scenario, j.payload), {})[name] = (r.t, tr)
+    out = {"loader": loader, "implement": implement, "feedforward": feedforward, "settle_s": STEADY_SETTLE_S, "cells": cells,
+           "saturated": saturated, "lowering_sensitivity": lowering_sensitivity(cells),
+           "batch": {"wall_s": round(result.wall_s, 2), "aggregate_realtime_factor": round(result.aggregate_factor, 1)}}
+    if plot_dir is not None:
+        out["plots"] = [str(p) for p in plot_cells(traces, Path(plot_dir), loader, implement)]
+    return out
+
+
+def lowering_sensitivity(cells: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per controller and payload: the steady lowering error at slow, medium, fast and its growth
+    from slow to fast (deg): the thesis found the proposed law less sensitive to the velocity."""
+    out: dict[str, dict[str, Any]] = {}
+    for c in cells:
+        speed = {"lower-slow": "slow", "lower-medium": "medium", "lower-fast": "fast"}.get(c["scenario"])
+        if speed is None:
+            continue
+        out.setdefault(f"{c['controller']}@{c['payload_kg']:g}kg", {})[speed] = c["steady_error_deg"]
+    for row in out.values():
+        if row.get("slow") is not None and row.get("fast") is not None:
+            row["growth_deg"] = round(row["fast"] - row["slow"], 4)
+    return out
+
+
+def plot_cells(traces: dict, folder: Path, loader: str, implement: str) -> list[Path]:
+    """One figure per scenario and payload: gamma and its reference, the error, the commands."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--plot {folder}: cannot create the folder: {exc.strerror}") from None
+    paths = []
+    for (scenario, payload), runs in traces.items():
+        fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+        for name, (t, tr) in runs.items():
+            line, = ax[0].plot(t, np.degrees(tr["gamma_true"]), lw=1, label=f"{name} gamma")
+            ax[0].plot(t, np.degrees(tr["gamma_ref"]), lw=0.8, ls="--", color=line.get_color())
+            ax[1].plot(t, np.degrees(tr["gamma_true"] - tr["gamma_ref"]), lw=1, label=name, color=line.get_color())
+            ax[2].plot(t, tr["u2"], lw=0.8, label=f"{name} u2", color=line.get_color())
+        t, tr = next(iter(runs.values()))
+        ax[2].plot(t, tr["u1"], lw=1.2, color="k", label="u1 (boom, driver)")
+        ax[0].set_ylabel("gamma, ref (--) [deg]")
+        ax[1].set_ylabel("gamma - ref [deg]")
+        ax[2].set_ylabel("command [1]")
+        ax[2].set_xlabel("t [s]")
+        ax[1].legend(fontsize=7, ncol=4)
+        ax[2].legend(fontsize=7, ncol=4)
+        for a in ax:
+            a.grid(alpha=0.3)
+        fig.suptitle(f"ESL {loader} + {implement}: {scenario}, payload {payload}")
+        fig.tight_layout()
+        path = folder / f"esl-{loader}-{implement}-{scenario}-{payload}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths

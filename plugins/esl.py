@@ -1,0 +1,340 @@
+"""Electronic self-levelling plugins (thesis chapter 4, issue 4). Thin wrappers around
+felfw.control: `esl.gamma` computes the implement angle, `esl.controller` drives the tilt
+section with one of the laws (param `controller`). docs/esl.md has the design.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from typing import Literal
+
+from pydantic import Field
+
+from felfw.control.differentiators import HighGainObserver
+from felfw.control.esl_metrics import STEADY_SETTLE_S, SteadyErrorTracker
+from felfw.control.feedforward import FlowRatioFeedForward
+from felfw.control.self_levelling import ModeSchedule, SelfLevelling
+from felfw.control.tilt_controllers import (
+    CONTROLLER_NAMES, ADRCController, ADRCGains, PController, PGains, PIController, PIGains, ProposedController,
+    ProposedGains, SlidingModeController, SMCGains, STSMCGains, SuperTwistingController,
+)
+from felfw.control.tuning import SCHEDULE_LEVELS, TuningResult, hold_payload, tune_schedule
+from felfw.control.valve import TiltValveMap
+from felfw.errors import ConfigError
+from felfw.model import LoaderModel
+from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.signals import Output
+
+LawName = Literal["p", "pi", "smc", "stsmc", "adrc", "proposed"]
+
+
+class EslGamma(Plugin):
+    """gamma = theta1 + theta2 - 90 deg (eq. 3.14), plus the tractor pitch in the world frame."""
+
+    class Params(PluginParams):
+        frame: Literal["world", "tractor"] = Field("world", description="hold gamma in the world (needs pitch) or the tractor frame")
+        timeout_s: float = Field(0.05, gt=0, le=2, description="an input older than this makes gamma invalid [s]")
+
+    phase = Phase.UPDATE
+
+    def inputs(self):
+        return ["theta1", "theta2"] + (["pitch"] if self.params.frame == "world" else [])
+
+    def outputs(self):
+        return [Output("gamma", "rad", description=f"implement angle in the {self.params.frame} frame (eq. 3.14)")]
+
+    def configure(self):
+        s = self.ctx.signals
+        self.th1, self.th2, self.gamma = s["theta1"], s["theta2"], s["gamma"]
+        self.pitch = s["pitch"] if self.params.frame == "world" else None
+        self.timeout = self.params.timeout_s
+        self.kin = LoaderModel.from_config(self.ctx.machine).kinematics
+
+    def update(self, t, dt):
+        srcs = (self.th1, self.th2) if self.pitch is None else (self.th1, self.th2, self.pitch)
+        if not all(s.valid and t - s.stamp <= self.timeout for s in srcs):
+            self.gamma.invalidate(t)
+            return
+        pitch = self.pitch.value if self.pitch is not None else 0.0
+        self.gamma.set(self.kin.gamma(self.th1.value, self.th2.value, pitch), t)
+
+
+# Defaults of the baseline laws: the best of a sweep on RL-80 + bucket-200 (docs/esl.md): higher
+# gains ring with a full bucket (the boom mode), lower ones leave more error.
+class PParams(PluginParams):
+    kp: float = Field(8.0, gt=0, le=100, description="proportional gain, 1/s (tilt rate per rad of error)")
+
+
+class PIParams(PluginParams):
+    kp: float = Field(8.0, gt=0, le=100, description="1/s")
+    ki: float = Field(12.0, ge=0, le=1000, description="1/s^2")
+    tracking_time_s: float = Field(0.05, gt=0, le=10, description="anti-windup / bumpless back-calculation time [s]")
+
+
+class SMCParams(PluginParams):
+    k: float = Field(6.0, ge=0, le=100, description="linear part, 1/s")
+    rho: float = Field(0.15, gt=0, le=5, description="switching gain, rad/s: must dominate the boom rate")
+    width_deg: float = Field(1.0, gt=0, le=10, description="sigmoid boundary of eq. 4.26 [deg]; narrower chatters")
+
+
+class STSMCParams(PluginParams):
+    lipschitz: float = Field(0.2, gt=0, le=100, description="bound on the disturbance's rate of change, rad/s^2; larger chatters")
+    tracking_time_s: float = Field(0.05, gt=0, le=10, description="[s]")
+
+
+class ADRCParams(PluginParams):
+    """None = the proposed law's tuning row (the same limits from the boom mode and the delay)."""
+
+    kp: float | None = Field(None, gt=0, le=100, description="controller bandwidth, 1/s")
+    observer_bandwidth: float | None = Field(None, gt=0, le=500, description="ESO bandwidth, rad/s")
+
+
+class ProposedParams(PluginParams):
+    """None = from the vector-Lyapunov tuning of this machine (felfw esl tune)."""
+
+    k: float | None = Field(None, gt=0, le=100, description="proportional gain, 1/s")
+    observer_bandwidth: float | None = Field(None, gt=0, le=500, description="disturbance observer, rad/s")
+    rho: float | None = Field(None, ge=0, le=5, description="relay amplitude, rad/s")
+    relay_width_deg: float | None = Field(None, ge=0, le=10, description="relay sigmoid width [deg]; 0 = pure relay")
+
+
+class ScheduleParams(PluginParams):
+    lowering: LawName = "proposed"
+    lifting: LawName = "pi"
+    stationary: LawName = "proposed"
+    on_rate_deg_s: float = Field(1.0, gt=0, le=90, description="boom rate that starts a motion mode [deg/s]")
+    off_rate_deg_s: float = Field(0.4, gt=0, le=90, description="boom rate below which the boom counts as still [deg/s]")
+    blend_s: float = Field(0.2, ge=0, le=5, description="bumpless switch: blend time between laws [s]")
+
+
+class ValveParams(PluginParams):
+    """None = the middle of the bounds the tuning finds over the working domain."""
+
+    speed_in_m_per_s: float | None = Field(None, gt=0, le=5, description="tilt cylinder speed at full tilt-in opening")
+    speed_out_m_per_s: float | None = Field(None, gt=0, le=5, description="at full tilt-out opening")
+    dead_zone_compensation: bool = True
+
+
+@functools.lru_cache(maxsize=16)
+def _schedule(key: str, bound_deg: float, by_payload: bool) -> tuple[tuple[float, TuningResult], ...]:
+    from felfw.config.schema import MachineConfig
+
+    cfg = MachineConfig.model_validate(json.loads(key))
+    levels = SCHEDULE_LEVELS if by_payload else (1.0,)
+    return tuple(tune_schedule(cfg, bound_deg, levels, objective="tightest"))
+
+
+def machine_schedule(cfg, bound_deg: float, by_payload: bool = True) -> tuple[tuple[float, TuningResult], ...]:
+    """The tuning rows of this machine, ((payload_max_kg, TuningResult), ...), lightest first;
+    cached per loader/implement/hydraulics/sensors/rate (a campaign builds many runs)."""
+    key = {s: cfg.section_dict(s) for s in ("loader", "implement", "hydraulics", "sensors")}
+    key["scheduler"] = {"rate_hz": cfg.scheduler.rate_hz}
+    return _schedule(json.dumps(key, sort_keys=True, default=list), bound_deg, by_payload)
+
+
+class EslController(Plugin):
+    """Self-levelling on the tilt section: u2 from gamma, the driver's switch and tilt joystick.
+
+    controller: one law for every boom motion, or `scheduled` (linear while lifting, proposed
+    while lowering, as the thesis found; bumpless). While ESL is off the driver's tilt
+    joystick passes straight to u2 (this plugin owns u2; core.manual drives the boom only).
+    """
+
+    class Params(PluginParams):
+        controller: Literal["p", "pi", "smc", "stsmc", "adrc", "proposed", "scheduled"] = "scheduled"
+        schedule: ScheduleParams = ScheduleParams()
+        feedforward: bool = Field(True, description="boom-rate feed-forward through the flow ratio of eq. 4.4")
+        feedforward_gain: float = Field(1.0, ge=0, le=1.5, description="fraction of the geometric requirement")
+        joystick_deadband: float = Field(0.05, ge=0, lt=1, description="tilt joystick beyond this overrides ESL")
+        joystick_timeout_s: float = Field(0.1, gt=0, le=2, description="older joystick/switch samples: neutral [s]")
+        input_timeout_s: float = Field(0.05, gt=0, le=2, description="older gamma/theta samples are a fault [s]")
+        boom_rate_k1: float | None = Field(None, gt=0, le=1000, description="HGO gain of the boom-rate estimate (mode, feed-forward), 1/s; None = the tuning's (below the boom mode)")
+        tuning_bound_deg: float = Field(0.25, gt=0, le=10, description="ultimate bound the automatic tuning aims at [deg]; "
+                                        "it takes the smallest bound the machine can guarantee")
+        schedule_by_payload: bool = Field(True, description="pick the tuning row by the load the lift holds at engage "
+                                          "(needs p1a, p1b; without them: the full-scale row)")
+        payload_margin: float = Field(0.15, ge=0, le=1, description="added to the hold estimate, fraction of full scale")
+        valve: ValveParams = ValveParams()
+        p: PParams = PParams()
+        pi: PIParams = PIParams()
+        smc: SMCParams = SMCParams()
+        stsmc: STSMCParams = STSMCParams()
+        adrc: ADRCParams = ADRCParams()
+        proposed: ProposedParams = ProposedParams()
+        report_settle_s: float = Field(STEADY_SETTLE_S, gt=0, le=30, description="steady-state windows start this long after a boom command change [s]")
+
+    phase = Phase.UPDATE
+
+    def inputs(self):
+        return ["gamma", "theta1", "theta2", "esl_enable", "joy_tool"]
+
+    def optional_inputs(self):
+        return ["p1a", "p1b", "joy_boom", "gamma_true"]  # pressures: tuning row; the others: the report
+
+    def outputs(self):
+        return [Output("u2", "1", plane="cmd", safe=0.0, description="tilt section command, normalised current"),
+                Output("gamma_ref", "rad", description="ESL reference implement angle")]
+
+    # ------------------------------------------------------------------ build
+    def configure(self):
+        p = self.params
+        cfg = self.ctx.machine
+        dt = 1.0 / self.ctx.rate_hz
+        model = LoaderModel.from_config(cfg)
+        self.model = model
+        self.rows = machine_schedule(cfg, p.tuning_bound_deg, p.schedule_by_payload)
+        self.row_kg, tuning = self.rows[-1]  # until a load is known: the full-scale row
+        self.tuning = tuning
+        self.hold_kg = math.nan
+        tau = cfg.hydraulics.spool_time_constant_s
+        valve = TiltValveMap(
+            model.tilt.lever,
+            p.valve.speed_in_m_per_s or tuning.speed_in,
+            p.valve.speed_out_m_per_s or tuning.speed_out,
+            tuple(cfg.hydraulics.dead_zone_normalised_current),
+            compensate_dead_zone=p.valve.dead_zone_compensation,
+        )
+        proposed, adrc = self._row_gains(tuning)
+        self.gains = {"proposed": proposed, "adrc": adrc}
+        makers = {
+            "p": lambda: PController(dt, PGains(p.p.kp)),
+            "pi": lambda: PIController(dt, PIGains(p.pi.kp, p.pi.ki, p.pi.tracking_time_s)),
+            "smc": lambda: SlidingModeController(dt, SMCGains(p.smc.k, p.smc.rho, math.radians(p.smc.width_deg))),
+            "stsmc": lambda: SuperTwistingController(dt, STSMCGains(p.stsmc.lipschitz, tracking_time_s=p.stsmc.tracking_time_s)),
+            "adrc": lambda: ADRCController(dt, adrc, tau),
+            "proposed": lambda: ProposedController(dt, proposed, tau),
+        }
+        s = p.schedule
+        if p.controller == "scheduled":
+            schedule = ModeSchedule(s.lowering, s.lifting, s.stationary, math.radians(s.on_rate_deg_s),
+                                    math.radians(s.off_rate_deg_s), s.blend_s)
+        else:
+            schedule = ModeSchedule(p.controller, p.controller, p.controller, math.radians(s.on_rate_deg_s),
+                                    math.radians(s.off_rate_deg_s), s.blend_s)
+        if not s.off_rate_deg_s < s.on_rate_deg_s:
+            raise ConfigError(f"plugins.{self.name}.params.schedule: off_rate_deg_s must be below on_rate_deg_s")
+        laws = {n: makers[n]() for n in schedule.names()}
+        ff = FlowRatioFeedForward(model.geometry, p.feedforward_gain) if p.feedforward else None
+        self.esl = SelfLevelling(laws, schedule, valve, dt, feedforward=ff, joystick_deadband=p.joystick_deadband)
+        sig = self.ctx.signals
+        self.gamma, self.th1, self.th2 = sig["gamma"], sig["theta1"], sig["theta2"]
+        self.enable, self.joy = sig["esl_enable"], sig["joy_tool"]
+        self.joy_boom = sig.get("joy_boom")
+        self.gamma_true = sig.get("gamma_true")
+        self.u2, self.ref = sig["u2"], sig["gamma_ref"]
+        self.p1a, self.p1b = sig.get("p1a"), sig.get("p1b")
+        self.boom_rate = HighGainObserver(p.boom_rate_k1 or tuning.limits["boom_rate_k1"], dt)
+
+    def _row_gains(self, tuning: TuningResult) -> tuple[ProposedGains, ADRCGains]:
+        """The laws' gains from a tuning row, the configured values winning."""
+        tp, pp, pa = tuning.parameters, self.params.proposed, self.params.adrc
+        proposed = ProposedGains(
+            k=pp.k if pp.k is not None else tp.k,
+            observer_bandwidth=pp.observer_bandwidth if pp.observer_bandwidth is not None else tp.observer_bandwidth,
+            rho=pp.rho if pp.rho is not None else tp.rho,
+            relay_width=math.radians(pp.relay_width_deg) if pp.relay_width_deg is not None else tp.relay_width,
+        )
+        adrc = ADRCGains(pa.kp if pa.kp is not None else tp.k,
+                         pa.observer_bandwidth if pa.observer_bandwidth is not None else tp.observer_bandwidth)
+        return proposed, adrc
+
+    def _pick_row(self, t: float) -> None:
+        """At engage: the lightest row whose payload range covers what the lift holds now."""
+        p, fs = self.params, self.model.full_scale_kg
+        kg = fs
+        if p.schedule_by_payload and all(s is not None and self._fresh(s, t, p.input_timeout_s) for s in (self.p1a, self.p1b)):
+            self.hold_kg = hold_payload(self.model, self.th1.value, self.th2.value, self.p1a.value, self.p1b.value)
+            kg = self.hold_kg + p.payload_margin * fs
+        row_kg, tuning = next((r for r in self.rows if r[0] >= kg - 1e-9), self.rows[-1])
+        if tuning is self.tuning:
+            return
+        self.row_kg, self.tuning = row_kg, tuning
+        proposed, adrc = self._row_gains(tuning)
+        self.gains = {"proposed": proposed, "adrc": adrc}
+        for law in self.esl.laws.values():
+            if law.name in self.gains:
+                law.retune(self.gains[law.name])
+        if p.boom_rate_k1 is None:
+            self.boom_rate = HighGainObserver(tuning.limits["boom_rate_k1"], self.boom_rate.dt)
+        self.theta1_dot = 0.0  # rad/s, the estimate ESL uses (flow limitation reads it too)
+
+    def activate(self):
+        self.esl.engaged = False
+        self.esl.faulted = False
+        self.tracker = SteadyErrorTracker(settle_s=self.params.report_settle_s)
+        self.switches = 0
+        self._active = self.esl.active
+        self._faulted = False
+
+    # ------------------------------------------------------------------ run
+    def _fresh(self, sig, t, timeout):
+        return sig.valid and t - sig.stamp <= timeout
+
+    def update(self, t, dt):
+        p = self.params
+        esl = self.esl
+        enabled = self._fresh(self.enable, t, p.joystick_timeout_s) and self.enable.value > 0.5
+        joy = self.joy.value if self._fresh(self.joy, t, p.joystick_timeout_s) else 0.0
+        inputs_ok = all(self._fresh(s, t, p.input_timeout_s) for s in (self.gamma, self.th1, self.th2))
+        if inputs_ok:
+            self.theta1_dot = self.boom_rate.update(self.th1.value)
+        else:
+            self.boom_rate.value = math.nan
+        if enabled and not inputs_ok:
+            if not esl.faulted:
+                esl.fault()
+                self.ctx.fault("esl.input", "gamma, theta1 or theta2 invalid or stale: tilt neutral, "
+                                            "ESL off until re-engaged")
+                self._faulted = True
+            u2 = 0.0
+        elif not inputs_ok:
+            u2 = joy  # ESL off: the driver's tilt joystick, as manual control
+        else:
+            if self._faulted and not enabled:
+                self.ctx.clear_fault("esl.input")
+                self._faulted = False
+            if enabled and not esl.engaged and not esl.faulted:
+                self._pick_row(t)
+            u2 = esl.step(self.gamma.value, self.th1.value, self.th2.value, self.theta1_dot, enabled, joy)
+        self.u2.set(u2, t)
+        if esl.engaged:
+            self.ref.set(esl.gamma_ref, t)
+        else:
+            self.ref.invalidate(t)
+        if esl.active != self._active:
+            self.switches += 1
+            self._active = esl.active
+        self._track(t)
+
+    def _track(self, t):
+        if self.joy_boom is None or not self.joy_boom.valid:
+            return
+        esl = self.esl
+        source = self.gamma_true if self.gamma_true is not None and self.gamma_true.valid else self.gamma
+        err = source.value - esl.gamma_ref if esl.engaged else math.nan
+        self.tracker.update(t, self.joy_boom.value, err, esl.engaged and not esl.overriding, self.u2.value,
+                            self.theta1_dot)
+
+    def deactivate(self):
+        self.u2.value = 0.0
+
+    def report(self):
+        tuning = self.tuning
+        return {
+            "controller": self.params.controller,
+            "steady_error_deg": self.tracker.report_deg(),
+            "error_source": "gamma_true" if self.gamma_true is not None else "gamma",
+            "mode_switches": self.switches,
+            "feedforward": self.params.feedforward,
+            "proposed": {"k": self.gains["proposed"].k, "observer_bandwidth": self.gains["proposed"].observer_bandwidth,
+                         "rho": self.gains["proposed"].rho,
+                         "relay_width_deg": round(math.degrees(self.gains["proposed"].relay_width), 4)},
+            "tuning_bound_deg": round(math.degrees(tuning.guaranteed["lowering"].bound + tuning.noise_band), 4),
+            "tuning_row_payload_max_kg": self.row_kg,
+            "hold_payload_kg": None if self.hold_kg != self.hold_kg else round(self.hold_kg, 1),
+        }
+
+
+__all__ = ["EslGamma", "EslController", "CONTROLLER_NAMES", "machine_schedule"]

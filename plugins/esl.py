@@ -314,8 +314,7 @@ class EslController(Plugin):
         esl = self.esl
         source = self.gamma_true if self.gamma_true is not None and self.gamma_true.valid else self.gamma
         err = source.value - esl.gamma_ref if esl.engaged else math.nan
-        self.tracker.update(t, self.joy_boom.value, err, esl.engaged and not esl.overriding, self.u2.value,
-                            self.theta1_dot)
+        self.tracker.update(t, self.joy_boom.value, err, esl.engaged and not esl.overriding, self.theta1_dot)
 
     def deactivate(self):
         self.u2.value = 0.0

@@ -11,8 +11,8 @@
   error passes from below -h to above +h or back (h = hysteresis), so sensor-noise wiggles
   around a settled zero do not count;
 - valve activity: total variation of the tilt command u2 per second (1/s);
-- tilt saturation: the share of the steady motion windows with the tilt at full opening: a
-  cell where it is large is flow-limited (thesis 4.2), no tilt law can level there.
+- tilt saturation: the share of the time the driver commands the boom with the tilt at full
+  opening: a cell where it is large is flow-limited (thesis 4.2), no tilt law levels there.
 
 SteadyErrorTracker is fed one sample at a time: the ESL plugin uses it online for
 `felfw run --json`, and cell_metrics() runs the same tracker over recorded arrays.
@@ -42,24 +42,19 @@ class SteadyErrorTracker:
     deadband: float = 0.05  # boom command that counts as standstill
     min_rate: float = math.radians(1.0)  # rad/s: slower than this the boom is not moving
     worst: dict[str, float] = field(default_factory=lambda: {d: math.nan for d in DIRECTIONS})  # rad
-    saturation: float = 0.999  # |u2| at or above this is full opening
-    steady_ticks: int = 0
-    saturated_ticks: int = 0
     _since: float = math.nan
     _joy: float = math.nan
     _moved: bool = False
 
-    def update(self, t: float, joy_boom: float, error: float, engaged: bool, u2: float = 0.0,
-               boom_rate: float = math.nan) -> None:
+    def update(self, t: float, joy_boom: float, error: float, engaged: bool, boom_rate: float = math.nan) -> None:
         """boom_rate (rad/s, the true or estimated theta1_dot); NaN = trust the command alone."""
         if not engaged or not math.isfinite(error) or not math.isfinite(joy_boom):
             self._since = math.nan
             return
         direction = _direction(joy_boom, self.deadband)
-        if boom_rate == boom_rate:
-            moving = abs(boom_rate) >= self.min_rate
-            consistent = (not moving) if direction == "standstill" else (moving and (boom_rate > 0) == (joy_boom > 0))
-        else:
+        if boom_rate == boom_rate and direction != "standstill":
+            consistent = abs(boom_rate) >= self.min_rate and (boom_rate > 0) == (joy_boom > 0)
+        else:  # standstill windows follow the command: the boom may still ring after a stop
             consistent = True
         if not consistent:
             self._since = math.nan
@@ -74,9 +69,6 @@ class SteadyErrorTracker:
             e = abs(error)
             w = self.worst[direction]
             self.worst[direction] = e if w != w else max(w, e)
-            if direction != "standstill":
-                self.steady_ticks += 1
-                self.saturated_ticks += abs(u2) >= self.saturation
 
     def steady_error(self) -> tuple[float, str]:
         """(rad, window): the motion windows' worst, else the standstill after motion."""
@@ -107,14 +99,15 @@ def cell_metrics(t: np.ndarray, error: np.ndarray, u2: np.ndarray, joy_boom: np.
     boom_rate: theta1_dot (rad/s) for the window rule, None = the command alone."""
     tracker = SteadyErrorTracker(settle_s=settle_s)
     rates = np.full(t.size, np.nan) if boom_rate is None else boom_rate
-    for ti, j, e, g, u, w in zip(t, joy_boom, error, engaged, u2, rates):
-        tracker.update(float(ti), float(j), float(e), bool(g), float(u), float(w))
+    for ti, j, e, g, w in zip(t, joy_boom, error, engaged, rates):
+        tracker.update(float(ti), float(j), float(e), bool(g), float(w))
     on = engaged.astype(bool) & np.isfinite(error)
     if on.sum() < 2:
         return {"steady_error_deg": None, "peak_error_deg": None, "rms_error_deg": None, "oscillation_hz": None,
                 "valve_activity": None, "steady_window": None, "steady_lowering_deg": None, "steady_lifting_deg": None,
                 "tilt_saturated_pct": None}
     e = error[on]
+    commanded = on & (np.abs(joy_boom) > tracker.deadband)
     duration = float(t[on][-1] - t[on][0])
     steady, window = tracker.steady_error()
     per_dir = tracker.report_deg()
@@ -131,6 +124,6 @@ def cell_metrics(t: np.ndarray, error: np.ndarray, u2: np.ndarray, joy_boom: np.
         "steady_window": window,
         "steady_lowering_deg": per_dir["lowering"],
         "steady_lifting_deg": per_dir["lifting"],
-        "tilt_saturated_pct": (round(100.0 * tracker.saturated_ticks / tracker.steady_ticks, 1)
-                               if tracker.steady_ticks else None),
+        "tilt_saturated_pct": (round(100.0 * float(np.mean(np.abs(u2[commanded]) >= 0.999)), 1)
+                               if commanded.any() else None),
     }

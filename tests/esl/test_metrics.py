@@ -47,8 +47,9 @@ def test_valve_activity_is_command_travel_per_second_and_saturation_share():
     m = cell_metrics(t, np.zeros_like(t), u2, joy, np.ones_like(t, bool), settle_s=1.0)
     assert m["valve_activity"] == pytest.approx(1.0, rel=0.02)
     assert m["tilt_saturated_pct"] == 0.0
-    m = cell_metrics(t, np.zeros_like(t), np.ones_like(t), joy, np.ones_like(t, bool), settle_s=1.0)
-    assert m["tilt_saturated_pct"] == 100.0
+    # full opening during the second half of the commanded boom motion
+    m = cell_metrics(t, np.zeros_like(t), np.where(t > 5.5, 1.0, 0.0), joy, np.ones_like(t, bool), settle_s=1.0)
+    assert m["tilt_saturated_pct"] == pytest.approx(50.0, abs=0.5)
 
 
 def test_override_and_disengaged_time_do_not_count():

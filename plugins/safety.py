@@ -32,9 +32,12 @@ class SafetyWatchdog(Plugin):
         stuck_s: float = Field(0.5, gt=0, le=60, description="bit-identical samples for this long are stuck [s]")
         clear_s: float = Field(0.5, ge=0, le=60, description="a fault clears after its condition is gone this long [s]")
         angle_margin_deg: float = Field(3.0, ge=0, le=30, description="allowed reading beyond the stroke limits [deg]")
-        angle_noise_max_deg: float = Field(0.3, gt=0, le=10, description="largest 2nd-difference RMS of an angle [deg]")
-        pressure_noise_max_bar: float = Field(15.0, gt=0, le=200, description="largest 2nd-difference RMS of a pressure [bar]")
-        extension_noise_max_m: float = Field(0.005, gt=0, le=0.1, description="largest 2nd-difference RMS of x1, x2 [m]")
+        angle_noise_max_deg: float = Field(0.25, gt=0, le=10, description="largest median |2nd difference| of an angle [deg]")
+        pressure_noise_max_bar: float = Field(60.0, gt=0, le=200, description="largest median |2nd difference| of a pressure [bar]")
+        # Clean runs of the scenario library with ESL reach a median |2nd difference| of 0.12 deg
+        # on the angles and 31 bar on the tilt pressures (the cylinder rings at ~27 Hz after valve
+        # moves): the defaults sit above those, far below a failed sensor's scatter.
+        extension_noise_max_m: float = Field(0.005, gt=0, le=0.1, description="largest median |2nd difference| of x1, x2 [m]")
         disagreement_max_m: float = Field(0.012, gt=0, le=0.2, description="largest |h(theta) - x| [m]")
         esl_sensors: list[str] = Field(["theta1", "theta2", "x1", "x2"], description="faults that switch ESL off")
         payload_sensors: list[str] = Field(["theta1", "theta2", "p1a", "p1b", "p2a", "p2b"],

@@ -1,11 +1,10 @@
-# The simulated machine: the plant runs in-process in lockstep with the scheduler and plays the
-# driver of its scenario (joystick, ESL switch, engine rpm, fills and dumps). Added by --sim.
+# The simulated machine: the standard firmware, with the plant in-process in lockstep with the
+# scheduler, playing the driver of its scenario (joystick, ESL switch, rpm, fills and dumps).
+# `felfw run --sim` adds this layer.
+extends: [firmware]
 machine:
   name: sim
 plugins:
   plant:
     type: sim.plant
     params: {scenario: work-cycle}
-  manual:
-    type: core.manual
-    params: {sections: [boom, tool]}

@@ -172,6 +172,24 @@ def format_validation_error(
     return f"{source}: {dotted}{shown}: {msg}"
 
 
+def _merge_file(data: dict[str, Any], path: Path, prov: Provenance, chain: tuple[Path, ...]) -> None:
+    """Merge one file; a machine layer may start from others with `extends: [name, ...]`
+    (names in deploy/machines/), merged before it, so profiles are written once."""
+    layer = read_yaml(path)
+    label = display_path(path)
+    parents = layer.pop("extends", [])
+    if isinstance(parents, str):
+        parents = [parents]
+    if not isinstance(parents, list) or not all(isinstance(x, str) for x in parents):
+        raise ConfigError(f"{label}: extends: expected a list of machine layer names")
+    for name in parents:
+        parent = layer_path("machines", name)
+        if parent.resolve() in chain or parent.resolve() == Path(path).resolve():
+            raise ConfigError(f"{label}: extends: {name!r} leads back to itself")
+        _merge_file(data, parent, prov, chain + (Path(path).resolve(),))
+    merge(data, layer, label, prov)
+
+
 def load_layers(
     loader: str | None = None,
     implement: str | None = None,
@@ -195,7 +213,7 @@ def load_layers(
             p = deploy_dir() / "machines" / f"{f}.yaml"
         paths.append(p)
     for p in paths:
-        merge(data, read_yaml(p), display_path(p), prov)
+        _merge_file(data, p, prov, ())
     if overrides:
         merge(data, overrides, "overrides", prov)
     return data, prov

@@ -21,7 +21,7 @@ class MonitorLimits:
     stuck_s: float  # bit-identical samples for this long are stuck (real sensors' noise > resolution)
     lo: float  # measuring range; outside it the reading is not a physical value
     hi: float
-    noise_max: float  # largest RMS of the second difference over the window (white noise x sqrt(6))
+    noise_max: float  # largest median |second difference| over the window (white noise: 1.65 sigma)
     window: int = 20  # samples for the noise estimate
 
 
@@ -61,24 +61,20 @@ class SignalMonitor:
             self._hist.append(value)
         if self.same_since is not None and stamp - self.same_since >= lim.stuck_s:
             kinds.append("stuck")
-        if len(self._hist) >= self._hist.maxlen and self.noise_rms() > lim.noise_max:
+        if len(self._hist) >= self._hist.maxlen and self.noise_level() > lim.noise_max:
             kinds.append("noisy")
         return kinds
 
-    def noise_rms(self) -> float:
-        """RMS of the second difference: a smooth motion contributes ~a dt^2, white noise sigma sqrt(6)."""
-        h = self._hist
+    def noise_level(self) -> float:
+        """Median |second difference| over the window. A smooth motion contributes ~a dt^2 and a
+        hydraulic transient only a few samples, which the median ignores; white noise of std
+        sigma gives 0.674 x sqrt(6) sigma = 1.65 sigma."""
+        h = list(self._hist)
         if len(h) < 3:
             return 0.0
-        acc = 0.0
-        n = 0
-        prev2, prev1 = h[0], h[1]
-        for x in list(h)[2:]:
-            d = x - 2.0 * prev1 + prev2
-            acc += d * d
-            n += 1
-            prev2, prev1 = prev1, x
-        return math.sqrt(acc / n)
+        d = sorted(abs(h[i] - 2.0 * h[i - 1] + h[i - 2]) for i in range(2, len(h)))
+        m = len(d)
+        return d[m // 2] if m % 2 else 0.5 * (d[m // 2 - 1] + d[m // 2])
 
 
 class Debounce:

@@ -61,7 +61,7 @@ class _DerivativePlugin(Plugin):
             d.value = float("nan")  # restart at rest on the first sample
 
     def update(self, t, dt):
-        for (src, out), diff in zip(self.pairs, self.diffs):
+        for (src, out), diff in zip(self.pairs, self.diffs, strict=True):
             if src.valid:
                 out.set(diff.update(src.value), t)
             else:

@@ -34,7 +34,8 @@ class EslGamma(Plugin):
     """gamma = theta1 + theta2 - 90 deg (eq. 3.14), plus the tractor pitch in the world frame."""
 
     class Params(PluginParams):
-        frame: Literal["world", "tractor"] = Field("world", description="hold gamma in the world (needs pitch) or the tractor frame")
+        frame: Literal["world", "tractor"] = Field("world", description="hold gamma in the world frame (needs pitch) "
+                                                   "or in the tractor frame")
         timeout_s: float = Field(0.05, gt=0, le=2, description="an input older than this makes gamma invalid [s]")
 
     phase = Phase.UPDATE
@@ -150,7 +151,8 @@ class EslController(Plugin):
         joystick_deadband: float = Field(0.05, ge=0, lt=1, description="tilt joystick beyond this overrides ESL")
         joystick_timeout_s: float = Field(0.1, gt=0, le=2, description="older joystick/switch samples: neutral [s]")
         input_timeout_s: float = Field(0.05, gt=0, le=2, description="older gamma/theta samples are a fault [s]")
-        boom_rate_k1: float | None = Field(None, gt=0, le=1000, description="HGO gain of the boom-rate estimate (mode, feed-forward), 1/s; None = the tuning's (below the boom mode)")
+        boom_rate_k1: float | None = Field(None, gt=0, le=1000, description="HGO gain of the boom-rate estimate "
+                                           "(mode, feed-forward), 1/s; None = the tuning's (below the boom mode)")
         tuning_bound_deg: float = Field(0.25, gt=0, le=10, description="ultimate bound the automatic tuning aims at [deg]; "
                                         "it takes the smallest bound the machine can guarantee")
         schedule_by_payload: bool = Field(True, description="pick the tuning row by the load the lift holds at engage "
@@ -163,7 +165,8 @@ class EslController(Plugin):
         stsmc: STSMCParams = STSMCParams()
         adrc: ADRCParams = ADRCParams()
         proposed: ProposedParams = ProposedParams()
-        report_settle_s: float = Field(STEADY_SETTLE_S, gt=0, le=30, description="steady-state windows start this long after a boom command change [s]")
+        report_settle_s: float = Field(STEADY_SETTLE_S, gt=0, le=30,
+                                       description="steady-state windows start this long after a boom command change [s]")
 
     phase = Phase.UPDATE
 

@@ -120,7 +120,8 @@ def _finite(v: Any) -> Any:
 def compare(
     loader: str = LoaderOpt,
     implement: str = ImplementOpt,
-    controllers: Optional[list[str]] = typer.Option(None, "--controllers", help=f"any of {', '.join(CONTROLLERS)} (repeat or comma-separate)"),
+    controllers: Optional[list[str]] = typer.Option(
+        None, "--controllers", help=f"any of {', '.join(CONTROLLERS)} (repeat or comma-separate)"),
     scenarios: Optional[list[str]] = typer.Option(None, "--scenarios", help="scenario names (repeat or comma-separate)"),
     payloads: Optional[list[str]] = typer.Option(None, "--payloads", help="empty, half, full or kg (repeat or comma-separate)"),
     feedforward: bool = typer.Option(True, "--feedforward/--no-feedforward", help="boom-rate feed-forward (eq. 4.4)"),
@@ -141,7 +142,8 @@ def compare(
         emit_json(out)
         return
     c = console()
-    cols = ["controller", "scenario", "payload_kg", "steady_error_deg", "peak_error_deg", "rms_error_deg", "oscillation_hz", "valve_activity"]
+    cols = ["controller", "scenario", "payload_kg", "steady_error_deg", "peak_error_deg", "rms_error_deg",
+            "oscillation_hz", "valve_activity"]
     c.print(table(f"ESL comparison {loader} + {implement}", cols, [[cell[k] for k in cols] for cell in out["cells"]]))
     for s in out["saturated"]:
         c.print(f"flow-limited: {s['controller']} {s['scenario']} {s['payload_kg']} kg: tilt at full opening "

@@ -99,7 +99,7 @@ def cell_metrics(t: np.ndarray, error: np.ndarray, u2: np.ndarray, joy_boom: np.
     boom_rate: theta1_dot (rad/s) for the window rule, None = the command alone."""
     tracker = SteadyErrorTracker(settle_s=settle_s)
     rates = np.full(t.size, np.nan) if boom_rate is None else boom_rate
-    for ti, j, e, g, w in zip(t, joy_boom, error, engaged, rates):
+    for ti, j, e, g, w in zip(t, joy_boom, error, engaged, rates, strict=True):
         tracker.update(float(ti), float(j), float(e), bool(g), float(w))
     on = engaged.astype(bool) & np.isfinite(error)
     if on.sum() < 2:

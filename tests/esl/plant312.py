@@ -12,7 +12,7 @@ plant is integrated with 1 ms steps (forward Euler on a 40 ms lag: 2.5 % per ste
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np

@@ -1,14 +1,177 @@
-"""felfw demo: the reference machine (RL-80, bucket-200) sim-in-the-loop through a work cycle."""
+"""felfw demo: the reference machine (RL-80, bucket-200) sim-in-the-loop through a work cycle.
+
+1. Calibrate the payload estimator on the simulated machine: lifts and lowerings with known
+   loads (what a dealer does once per machine), written to the report folder.
+2. Run the standard firmware (deploy/machines/firmware.yaml) with the plant in-process through
+   the work-cycle scenario: fill, lift with ESL, dump, lower with ESL. Every signal is on the
+   embedded Zenoh peer and logged to MCAP.
+3. Print what was measured and write the report folder: the figure, summary.json, the log and
+   the calibration. Every figure printed comes from this run.
+"""
 
 from __future__ import annotations
 
+import math
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
 import typer
 
+from felfw.cli.common import JsonOpt, console, emit_json, progress, table
 from felfw.errors import UserError
+
+LOADER, IMPLEMENT, SCENARIO = "RL-80", "bucket-200", "work-cycle"
+RECORD = ("theta1", "theta2", "theta1_true", "gamma", "gamma_ref", "gamma_true", "p1a", "p1b", "p2a", "p2b",
+          "u1", "u2", "joy_boom", "esl_enable", "payload_est_kg", "payload_std_kg", "payload_valid", "payload_kg")
+
+
+def calibrate_payload(out: Path, seed: int) -> Path:
+    """Known-load lifts and lowerings on the simulated machine -> a payload calibration file."""
+    from felfw.cli.common import load
+    from felfw.estimation.calibration_file import write_calibration
+    from felfw.estimation.offline import calibrate_dataset
+    from felfw.estimation.regressors import PayloadRegressors
+    from sim.recorder import record_dataset, standard_runs
+
+    ds = record_dataset(out / "calibration-data", LOADER, IMPLEMENT, standard_runs(test_payloads=()), seed=seed + 100)
+    terms = PayloadRegressors.from_config(load(LOADER, IMPLEMENT))
+    path = out / "payload-calibration.yaml"
+    write_calibration(path, calibrate_dataset(ds, terms))
+    return path
+
+
+def demo_config(calibration: Path, log: Path, seed: int, bus: bool, listen: str | None):
+    from felfw.config import load_config
+
+    overrides: dict[str, Any] = {
+        "plugins": {
+            "plant": {"params": {"scenario": SCENARIO, "seed": seed}},
+            "payload": {"type": "payload.rls", "params": {"calibration_file": str(calibration)}},
+            "log": {"type": "log.mcap", "params": {"path": str(log)}},
+        },
+        "bus": {"enabled": bus, **({"listen": [listen]} if listen else {})},
+    }
+    return load_config(LOADER, IMPLEMENT, files=["sim"], overrides=overrides)
+
+
+def payload_figures(t: np.ndarray, tr: dict[str, np.ndarray], full_scale_kg: float) -> dict[str, Any]:
+    """The trusted estimate at the end of each lift with a load, against the truth."""
+    loaded = tr["payload_kg"] > 0
+    valid = (tr["payload_valid"] > 0.5) & np.isfinite(tr["payload_est_kg"]) & loaded
+    if not valid.any():
+        return {"trusted": False, "reason": "no trusted estimate during the run"}
+    i = int(np.flatnonzero(valid)[-1])
+    est, truth = float(tr["payload_est_kg"][i]), float(tr["payload_kg"][i])
+    return {"trusted": True, "t_s": round(float(t[i]), 2), "estimate_kg": round(est, 1),
+            "std_kg": round(float(tr["payload_std_kg"][i]), 1), "truth_kg": round(truth, 1),
+            "error_fs_pct": round(100.0 * abs(est - truth) / full_scale_kg, 3),
+            "trusted_s": round(float(valid.sum()) * float(t[1] - t[0]), 2) if t.size > 1 else 0.0}
+
+
+def esl_figures(t: np.ndarray, tr: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Tracking error of the true implement angle against the reference while ESL is engaged."""
+    engaged = (tr["esl_enable"] > 0.5) & np.isfinite(tr["gamma_ref"])
+    err = np.degrees(tr["gamma_true"] - tr["gamma_ref"])
+    boom = np.degrees(np.gradient(tr["theta1_true"], t)) if t.size > 2 else np.zeros_like(t)
+    held = engaged & (np.abs(tr["joy_boom"]) > 0.05)
+    out = {}
+    for name, sel in (("lifting", held & (boom > 0.5)), ("lowering", held & (boom < -0.5))):
+        out[f"max_error_{name}_deg"] = round(float(np.max(np.abs(err[sel]))), 3) if sel.any() else None
+        out[f"rms_error_{name}_deg"] = round(float(np.sqrt(np.mean(err[sel] ** 2))), 3) if sel.any() else None
+    return out
 
 
 def register(app: typer.Typer) -> None:
     @app.command("demo")
-    def demo_cmd() -> None:
+    def demo_cmd(out: Path = typer.Option(Path("felfw-report"), "--out", "-o", help="report folder"),
+                 seed: int = typer.Option(0, "--seed", help="simulator random seed"),
+                 no_bus: bool = typer.Option(False, "--no-bus", help="don't publish on Zenoh"),
+                 json_out: bool = JsonOpt) -> None:
         """Run the reference machine through a scripted work cycle and write a report folder."""
-        raise UserError("the demo needs the plant simulator, which is not installed yet")
+        from felfw.bus.session import DEFAULT_ENDPOINT
+        from felfw.plots import demo_report, traces_from_arrays
+        from felfw.runtime import run
+        from sim.scenario import load_scenario
+
+        out.mkdir(parents=True, exist_ok=True)
+        con = console(stderr=json_out)
+        t0 = time.perf_counter()
+        con.print(f"felfw demo: {LOADER} + {IMPLEMENT}, scenario {SCENARIO}, report in {out}/")
+        con.print("1/3 calibrating the payload estimator on simulated lifts and lowerings with known loads ...")
+        calibration = calibrate_payload(out, seed)
+        duration = load_scenario(SCENARIO).duration_s
+        con.print(f"2/3 running the firmware sim-in-the-loop for {duration:g} s of machine time "
+                  f"({'bus on ' + DEFAULT_ENDPOINT if not no_bus else 'bus off'}) ...")
+        log = out / "run.mcap"
+        cfg = demo_config(calibration, log, seed, not no_bus, None)
+        with progress("simulating", enabled=not json_out) as bar:
+            try:
+                result = run(cfg, duration, record=RECORD, progress=bar)
+            except UserError as exc:
+                if no_bus or "cannot listen" not in str(exc):
+                    raise
+                con.print(f"   {DEFAULT_ENDPOINT} is taken ({exc}); using a free port instead")
+                cfg = demo_config(calibration, log, seed, True, "tcp/127.0.0.1:0")
+                result = run(cfg, duration, record=RECORD, progress=bar)
+        con.print("3/3 writing the report ...")
+        rep, tr = result.report, result.trace
+        summary = {
+            "loader": LOADER, "implement": IMPLEMENT, "scenario": SCENARIO, "seed": seed,
+            "sim_s": rep["sim_s"], "wall_s": rep["wall_s"], "realtime_factor": rep["realtime_factor"],
+            "ticks": rep["ticks"], "overruns": rep["overruns"], "tick_us": rep["tick_us"],
+            "esl": {"controller": rep.get("esl", {}).get("controller"),
+                    "steady_error_deg": rep.get("esl", {}).get("steady_error_deg"), **esl_figures(result.t, tr)},
+            "payload": {"full_scale_kg": cfg.full_scale_kg, **payload_figures(result.t, tr, cfg.full_scale_kg)},
+            "faults": rep["faults"],
+            "files": {"figure": str(out / "report.png"), "log": str(log), "calibration": str(calibration),
+                      "summary": str(out / "summary.json")},
+        }
+        figure = demo_report(traces_from_arrays(result.t, {k: v for k, v in tr.items()}), result.faults,
+                             out / "report.png", title=f"felfw demo: {LOADER} + {IMPLEMENT}, {SCENARIO}",
+                             full_scale_kg=cfg.full_scale_kg)
+        summary["files"]["figure"] = str(figure)
+        summary["total_wall_s"] = round(time.perf_counter() - t0, 2)
+        import json
+
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_nan_free) + "\n")
+        if json_out:
+            emit_json(summary)
+            return
+        _print(con, summary)
+
+
+def _nan_free(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    raise TypeError(type(obj).__name__)
+
+
+def _fmt(v: Optional[float], unit: str) -> str:
+    return "n/a" if v is None else f"{v:g} {unit}"
+
+
+def _print(con, s: dict[str, Any]) -> None:
+    esl, pay = s["esl"], s["payload"]
+    steady = esl.get("steady_error_deg") or {}
+    rows = [
+        ["machine time / wall time", f"{s['sim_s']:g} s / {s['wall_s']:.2f} s ({s['realtime_factor']}x real time)"],
+        ["ticks, overruns", f"{s['ticks']}, {s['overruns']}"],
+        ["tick time p50 / p99", f"{s['tick_us']['p50']:.0f} / {s['tick_us']['p99']:.0f} µs"],
+        [f"ESL ({esl['controller']}) steady error, lifting", _fmt(steady.get("lifting"), "deg")],
+        [f"ESL ({esl['controller']}) steady error, lowering", _fmt(steady.get("lowering"), "deg")],
+        ["ESL max error while lifting / lowering",
+         f"{_fmt(esl.get('max_error_lifting_deg'), 'deg')} / {_fmt(esl.get('max_error_lowering_deg'), 'deg')}"],
+    ]
+    if pay.get("trusted"):
+        rows.append(["payload: estimate vs truth",
+                     f"{pay['estimate_kg']:g} ± {pay['std_kg']:g} kg vs {pay['truth_kg']:g} kg "
+                     f"({pay['error_fs_pct']:g} % of {pay['full_scale_kg']:g} kg FS)"])
+    else:
+        rows.append(["payload", pay.get("reason", "no estimate")])
+    rows.append(["faults", str(len(s["faults"])) if s["faults"] else "none"])
+    con.print(table("felfw demo: what this run measured", ["what", "value"], rows))
+    for f in s["faults"][:10]:
+        con.print(f"  fault {f['code']} from {f['plugin']} at t={f['t']:.2f} s: {f['message']}")
+    con.print(f"report: {s['files']['figure']}, {s['files']['summary']}, log {s['files']['log']}")

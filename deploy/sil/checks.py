@@ -11,6 +11,8 @@ reporting `ok`, so the caller sees the numbers behind the verdict.
   subscription (the control that the path works).
 - link_cut: the plant publishes at a fixed rate, its link is cut and restored; the firmware
   host sees the gap, then the samples again (the client reconnects by itself).
+- firmware_link_cut: the same cut under a running firmware and plant (deploy/sil/split.py):
+  safe state within the joystick and sensor timeouts, recovery once the samples return.
 """
 
 from __future__ import annotations
@@ -95,8 +97,14 @@ def link_cut(rig, rate_hz: float = 50.0, before_s: float = 2.0, cut_s: float = 3
             "cut_s": cut_s, "largest_gap_s": round(largest, 3), "received_after_restore": len(after)}
 
 
+def firmware_link_cut(rig) -> dict:
+    from felfw.cli.sil import deploy_module
+
+    return deploy_module("sil/split.py").link_fault_run(rig)
+
+
 ALL = {"isolation": isolation, "credentials": credentials, "tool_cannot_command": tool_cannot_command,
-       "link_cut": link_cut}
+       "link_cut": link_cut, "firmware_link_cut": firmware_link_cut}
 
 
 def run_checks(rig, names: list[str] | None = None) -> dict:

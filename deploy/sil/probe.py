@@ -4,6 +4,8 @@
     probe.py connect CONFIG                      can this client open a session with the router?
     probe.py publish CONFIG KEY [--count N] [--rate-hz R] [--payload P]
     probe.py listen CONFIG KEY --seconds S [--ready-file F]
+    probe.py wait CONFIG KEY --timeout S [--liveliness | --above X]
+                                                 until a sample (a liveliness token; a signal > X) is there
 
 listen counts samples per (key, payload) and records arrival times (monotonic s since start),
 so the caller can see what arrived, what did not, and where the gaps were. It writes its
@@ -14,10 +16,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import struct
 import sys
 import threading
 import time
 from pathlib import Path
+
+SIGNAL = struct.Struct("<ddQB")  # felfw signal v1: stamp, value, seq, valid (felfw/bus/encoding.py)
 
 
 def _open(config: str):
@@ -78,6 +83,36 @@ def listen(args) -> dict:
         return {"counts": counts, "arrivals": arrivals}
 
 
+def wait(args) -> dict:
+    arrived = threading.Event()
+    t0 = time.monotonic()
+    session = _open(args.config)
+    try:
+        if args.liveliness:
+            while not arrived.is_set() and time.monotonic() - t0 < args.timeout:
+                if any(r.ok is not None for r in session.liveliness().get(args.key, timeout=0.5)):
+                    arrived.set()
+                else:
+                    time.sleep(0.05)
+        else:
+            def on_sample(sample) -> None:
+                if args.above is None:
+                    arrived.set()
+                    return
+                payload = sample.payload.to_bytes()
+                if len(payload) == SIGNAL.size:
+                    _stamp, value, _seq, valid = SIGNAL.unpack(payload)
+                    if valid and value > args.above:
+                        arrived.set()
+
+            sub = session.declare_subscriber(args.key, on_sample)
+            arrived.wait(args.timeout)
+            sub.undeclare()
+    finally:
+        session.close()
+    return {"arrived": arrived.is_set(), "after_s": round(time.monotonic() - t0, 3), "key": args.key}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Zenoh probes for felfw sim-in-the-loop")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -95,8 +130,14 @@ def main(argv: list[str] | None = None) -> int:
     li.add_argument("key")
     li.add_argument("--seconds", type=float, required=True)
     li.add_argument("--ready-file", default=None)
+    w = sub.add_parser("wait")
+    w.add_argument("config")
+    w.add_argument("key")
+    w.add_argument("--timeout", type=float, required=True)
+    w.add_argument("--liveliness", action="store_true")
+    w.add_argument("--above", type=float, default=None, help="wait for a valid signal sample above this value")
     args = ap.parse_args(argv)
-    result = {"connect": connect, "publish": publish, "listen": listen}[args.cmd](args)
+    result = {"connect": connect, "publish": publish, "listen": listen, "wait": wait}[args.cmd](args)
     print(json.dumps(result), flush=True)
     return 0
 

@@ -1,9 +1,10 @@
 """felfw sil: distributed sim-in-the-loop across network namespaces (deploy/sil, needs root).
 
     felfw sil check [--only NAME] [--json]     network, credentials, ACL and link-cut checks
-    felfw sil run --scenario S [--duration D] [--json]
+    felfw sil run [--scenario S] [--duration D] [--json]
                                                the scenario split over firmware, plant and tools
                                                hosts in lockstep, compared with the in-process run
+    felfw sil firmware | plant ...             the two sides of a split run (used by the rig)
 
 The rig (deploy/sil/rig.py) lives in the deploy folder, next to the router and the Zenoh
 configs it uses, so an installed cab computer runs it from $FELFW_DEPLOY_DIR like the rest.
@@ -12,6 +13,7 @@ configs it uses, so an installed cab computer runs it from $FELFW_DEPLOY_DIR lik
 from __future__ import annotations
 
 import importlib.util
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -45,6 +47,45 @@ def sil_module(name: str):
     return deploy_module(f"sil/{name}.py")
 
 
+class SignalTracer:
+    """Every signal's value, validity and stamp after every tick (the trace of a split run)."""
+
+    def __init__(self, sched, duration_s: float) -> None:
+        import numpy as np
+
+        n = int(round(duration_s * sched.rate_hz))
+        self.names = sched.signals.names()
+        self._sigs = [sched.signals[name] for name in self.names]
+        self.t = np.full(n, np.nan)
+        self.value = np.full((len(self._sigs), n), np.nan)
+        self.valid = np.zeros((len(self._sigs), n), dtype=bool)
+        self.stamp = np.full((len(self._sigs), n), np.nan)
+        self.n = 0
+        sched.after_tick.append(self)
+
+    def __call__(self, k: int, t: float) -> None:
+        i = self.n
+        if i >= self.t.size:
+            return
+        self.t[i] = t
+        for j, sig in enumerate(self._sigs):
+            self.value[j, i] = sig.value
+            self.valid[j, i] = sig.valid
+            self.stamp[j, i] = sig.stamp
+        self.n = i + 1
+
+    def save(self, path: Path) -> None:
+        import numpy as np
+
+        n = self.n
+        arrays = {"t": self.t[:n]}
+        for j, name in enumerate(self.names):
+            arrays[f"sig.{name}"] = self.value[j, :n]
+            arrays[f"valid.{name}"] = self.valid[j, :n]
+            arrays[f"stamp.{name}"] = self.stamp[j, :n]
+        np.savez(path, **arrays)
+
+
 def _rig(workdir: Optional[Path]):
     rig_mod = sil_module("rig")
     reason = rig_mod.unavailable_reason()
@@ -68,7 +109,7 @@ def register(app: typer.Typer) -> None:
 
     @sil_app.command("check")
     def check_cmd(
-        only: Optional[list[str]] = typer.Option(None, "--only", help="isolation, credentials, tool_cannot_command, link_cut"),
+        only: Optional[list[str]] = typer.Option(None, "--only", help="isolation, credentials, tool_cannot_command, link_cut, firmware_link_cut"),
         workdir: Optional[Path] = typer.Option(None, "--workdir", help="folder for configs and logs (default: a new temp folder)"),
         json_out: bool = JsonOpt,
     ) -> None:
@@ -86,20 +127,42 @@ def register(app: typer.Typer) -> None:
         if not result["ok"]:
             raise typer.Exit(1)
 
+    @sil_app.command("run")
+    def run_cmd(
+        scenario: str = typer.Option("work-cycle", "--scenario", "-s", help="scenario (felfw sim --list)"),
+        duration: float = typer.Option(20.0, "--duration", "-d", help="seconds of scenario time"),
+        seed: int = typer.Option(3, "--seed", help="sensor noise seed"),
+        payload: Optional[str] = typer.Option("half", "--payload", help="empty | half | full | kg"),
+        loader: str = LoaderOpt,
+        implement: str = ImplementOpt,
+        workdir: Optional[Path] = typer.Option(None, "--workdir", help="folder for configs, traces and the log"),
+        json_out: bool = JsonOpt,
+    ) -> None:
+        """Split run in lockstep across the hosts; exit 1 unless bit-identical to the in-process run."""
+        split = sil_module("split")
+        with _rig(workdir) as rig:
+            result = split.lockstep_run(rig, scenario, duration, seed, payload, loader, implement)
+        if json_out:
+            emit_json(result)
+        else:
+            c = result["comparison"]
+            verdict = "bit-identical" if c["identical"] else f"DIFFERENT in {', '.join(c['mismatched']) or 'the clock'}"
+            typer.echo(f"{scenario}: {result['ticks']} ticks over the network in {result['wall_s']} s, "
+                       f"{c['signals']} signals {verdict}; logger {result['logger']}")
+        if not result["ok"]:
+            raise typer.Exit(1)
+
     @sil_app.command("firmware")
     def firmware_cmd(
-        out: Path = typer.Argument(..., help="the trace file to write (.npz: t and one array per signal)"),
+        out: Path = typer.Argument(..., help="the trace file to write (.npz: t and per signal value, valid, stamp)"),
         loader: str = LoaderOpt,
         implement: str = ImplementOpt,
         config: Optional[list[Path]] = ConfigOpt,
         duration: float = typer.Option(..., "--duration", "-d", help="seconds of loop time to run"),
-        record: list[str] = typer.Option(["*"], "--record", help="signals to record (* for all)"),
         realtime: bool = typer.Option(False, "--realtime", help="wall clock; default stepped (paced by the lockstep)"),
         json_out: bool = JsonOpt,
     ) -> None:
         """The firmware side of a split run: the loop with the bus on, every signal traced."""
-        import numpy as np
-
         from felfw.runtime import run
 
         if out.suffix != ".npz":
@@ -107,13 +170,55 @@ def register(app: typer.Typer) -> None:
         if not out.parent.is_dir():
             raise UserError(f"{out}: folder {out.parent} does not exist")
         cfg = load(loader, implement, config)
-        result = run(cfg, duration, realtime=realtime, bus=True, record=record)
-        np.savez(out, t=result.t, **{f"sig.{name}": values for name, values in result.trace.items()})
-        summary = {"trace": str(out), "ticks": result.report["ticks"], "signals": sorted(result.trace),
-                   "faults": result.faults}
+        tracer: dict = {}
+        result = run(cfg, duration, realtime=realtime, bus=True,
+                     on_started=lambda sched: tracer.setdefault("t", SignalTracer(sched, duration)))
+        tracer["t"].save(out)
+        summary = {"trace": str(out), "ticks": result.report["ticks"], "signals": sorted(tracer["t"].names),
+                   "overruns": result.report["overruns"], "faults": result.faults}
         if json_out:
             emit_json(summary)
         else:
             typer.echo(f"{out}: {summary['ticks']} ticks, {len(summary['signals'])} signals, {len(result.faults)} faults")
+
+    @sil_app.command("plant")
+    def plant_cmd(
+        loader: str = LoaderOpt,
+        implement: str = ImplementOpt,
+        config: Optional[list[Path]] = ConfigOpt,
+        zenoh_config: Path = typer.Option(..., "--zenoh-config", help="the plant's Zenoh client config (deploy/zenoh)"),
+        scenario: str = typer.Option("work-cycle", "--scenario", "-s", help="scenario name (felfw sim --list) or YAML path"),
+        lockstep: bool = typer.Option(False, "--lockstep", help="in lockstep with the firmware's ticks"),
+        realtime: bool = typer.Option(False, "--realtime", help="on the wall clock"),
+        seed: int = typer.Option(0, "--seed", help="sensor noise and fault seed"),
+        payload: Optional[str] = typer.Option(None, "--payload", help="empty | half | full | kg"),
+        duration: Optional[float] = typer.Option(None, "--duration", help="seconds (lockstep default: until the firmware stops)"),
+        timeout: float = typer.Option(10.0, "--timeout", help="give up after this long without the firmware [s]"),
+        json_out: bool = JsonOpt,
+    ) -> None:
+        """The remote plant (sim/remote.py) as an authenticated client of the router."""
+        from felfw.bus.session import make_config, open_session
+        from felfw.cli.sim import _payload
+        from sim.remote import RemotePlant
+        from sim.session import SimSession
+
+        if lockstep == realtime:
+            raise UserError("sil plant: give one of --lockstep, --realtime")
+        cfg = load(loader, implement, config)
+        sim = SimSession(cfg, scenario, seed=seed, payload=_payload(payload) if payload else None)
+        session = open_session(make_config(config_file=str(zenoh_config)))
+        stop = {"now": False}
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
+        try:
+            plant = RemotePlant(session, sim, cfg.machine.name, timeout_s=timeout)
+            report = plant.run_lockstep(duration) if lockstep else plant.run_realtime(
+                duration if duration is not None else sim.scenario.duration_s, stop=lambda: stop["now"])
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+            session.close()
+        if json_out:
+            emit_json(report)
+        else:
+            typer.echo(f"plant ({report['mode']}): {report['ticks']} ticks, stopped by {report['stopped_by']}")
 
     app.add_typer(sil_app, name="sil")

@@ -9,6 +9,7 @@ from tests.deploy.conftest import deploy_module
 
 rig_mod = deploy_module("sil/rig.py")
 checks = deploy_module("sil/checks.py")
+split = deploy_module("sil/split.py")
 REASON = rig_mod.unavailable_reason()
 
 pytestmark = [pytest.mark.netns, pytest.mark.skipif(REASON is not None, reason=f"no network namespaces: {REASON}")]
@@ -37,12 +38,34 @@ def test_an_authenticated_tool_cannot_publish_commands(rig):
     assert (result["firmware_saw_from_tool"], result["firmware_saw_from_plant"]) == (0, 50)
 
 
-def test_cutting_the_plants_link_stops_its_samples_and_restoring_it_brings_them_back(rig):
-    result = checks.link_cut(rig, rate_hz=50.0, before_s=1.5, cut_s=2.0, after_s=3.0)
-    # nothing crosses a cut link; the client reconnects by itself within the lease + retry
-    assert result["largest_gap_s"] >= 2.0
-    assert result["received_after_restore"] >= 50  # at least 1 s of the 3 s after the restore
-    assert result["received"] < result["published"]  # what was sent into the cut is lost, not queued
+def test_a_scenario_split_across_the_hosts_in_lockstep_is_bit_identical_to_the_in_process_run(rig):
+    result = split.lockstep_run(rig, scenario="work-cycle", duration_s=10.0, seed=3, payload="half")
+    comparison = result["comparison"]
+    assert comparison["mismatched"] == {} and comparison["same_clock"] and comparison["identical"]
+    assert comparison["ticks"] == [1000, 1000] and comparison["signals"] >= 40
+    assert comparison["only_in_reference"] == [] and comparison["only_in_split"] == []
+    assert result["firmware_faults"] == [] and result["plant"]["stopped_by"] == "firmware stopped"
+    # the tools host recorded the run through the router without a gap in any sequence
+    assert result["logger"]["lost"] == 0 and result["logger"]["signals"] >= 40
+
+
+def test_cutting_the_plants_link_gives_the_safe_state_within_the_timeouts_and_restoring_it_recovers(rig):
+    r = split.link_fault_run(rig, scenario="lift-slow", cut_s=2.0, duration_s=9.0, joystick_timeout_s=0.1,
+                             sensor_timeout_s=0.05)
+    tick = r["tick_s"]
+    assert r["u1_before_cut"] == 0.45  # the driver was lifting when the link went
+    assert r["outage_s"][1] - r["outage_s"][0] >= 2.0 - tick  # nothing crossed the cut link
+    # neutral valve command at the first tick the joystick sample is older than its timeout
+    assert r["safe_latency_s"] <= 0.1 + tick + 1e-9
+    # the sensor watchdog flagged the stale angles within its timeout (+ the tick it runs in)
+    assert r["detect_latency_s"] <= 0.05 + tick + 1e-9
+    assert {"sensor.stale.theta1", "sensor.stale.p1a"} <= set(r["sensor_faults"])
+    assert r["ticks_commanding_on_stale_data"] == 0
+    # after the restore: fresh joystick samples drive the lift section again within the same
+    # joystick timeout that took it to neutral, and the watchdog's flags come back once its
+    # faults cleared
+    assert r["u1_follows_joystick_after"] and r["reengaged_at_s"] - r["outage_s"][1] <= 0.1 + 1e-9
+    assert r["watchdog_healthy_again_at_s"] > r["outage_s"][1]
 
 
 def test_a_rig_that_fails_to_start_leaves_no_namespace_behind(tmp_path, monkeypatch):

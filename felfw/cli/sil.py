@@ -47,43 +47,36 @@ def sil_module(name: str):
     return deploy_module(f"sil/{name}.py")
 
 
-class SignalTracer:
-    """Every signal's value, validity and stamp after every tick (the trace of a split run)."""
+def signal_tracer(sched, duration_s: float):
+    """The runtime's trace recorder for every signal, plus each sample's stamp (for staleness)."""
+    import numpy as np
 
-    def __init__(self, sched, duration_s: float) -> None:
-        import numpy as np
+    from felfw.runtime import TraceRecorder
 
-        n = int(round(duration_s * sched.rate_hz))
-        self.names = sched.signals.names()
-        self._sigs = [sched.signals[name] for name in self.names]
-        self.t = np.full(n, np.nan)
-        self.value = np.full((len(self._sigs), n), np.nan)
-        self.valid = np.zeros((len(self._sigs), n), dtype=bool)
-        self.stamp = np.full((len(self._sigs), n), np.nan)
-        self.n = 0
-        sched.after_tick.append(self)
+    class SignalTracer(TraceRecorder):
+        def __init__(self) -> None:
+            super().__init__(sched, ["*"], int(round(duration_s * sched.rate_hz)))
+            self.stamp = np.full_like(self.data, np.nan)
 
-    def __call__(self, k: int, t: float) -> None:
-        i = self.n
-        if i >= self.t.size:
-            return
-        self.t[i] = t
-        for j, sig in enumerate(self._sigs):
-            self.value[j, i] = sig.value
-            self.valid[j, i] = sig.valid
-            self.stamp[j, i] = sig.stamp
-        self.n = i + 1
+        def __call__(self, k: int, t: float) -> None:
+            i = self.n
+            super().__call__(k, t)
+            if i < self.n:
+                for j, sig in enumerate(self._sigs):
+                    self.stamp[j, i] = sig.stamp
 
-    def save(self, path: Path) -> None:
-        import numpy as np
+        def save(self, path: Path) -> None:
+            n = self.n
+            arrays = {"t": self.t[:n]}
+            for j, name in enumerate(self.names):
+                arrays[f"sig.{name}"] = self.data[j, :n]
+                arrays[f"valid.{name}"] = self.valid[j, :n]
+                arrays[f"stamp.{name}"] = self.stamp[j, :n]
+            np.savez(path, **arrays)
 
-        n = self.n
-        arrays = {"t": self.t[:n]}
-        for j, name in enumerate(self.names):
-            arrays[f"sig.{name}"] = self.value[j, :n]
-            arrays[f"valid.{name}"] = self.valid[j, :n]
-            arrays[f"stamp.{name}"] = self.stamp[j, :n]
-        np.savez(path, **arrays)
+    tracer = SignalTracer()
+    sched.after_tick.append(tracer)
+    return tracer
 
 
 def _rig(workdir: Optional[Path]):
@@ -172,7 +165,7 @@ def register(app: typer.Typer) -> None:
         cfg = load(loader, implement, config)
         tracer: dict = {}
         result = run(cfg, duration, realtime=realtime, bus=True,
-                     on_started=lambda sched: tracer.setdefault("t", SignalTracer(sched, duration)))
+                     on_started=lambda sched: tracer.setdefault("t", signal_tracer(sched, duration)))
         tracer["t"].save(out)
         summary = {"trace": str(out), "ticks": result.report["ticks"], "signals": sorted(tracer["t"].names),
                    "overruns": result.report["overruns"], "faults": result.faults}

@@ -12,10 +12,12 @@ from typing import Mapping
 import numpy as np
 
 
-def load_trace(path) -> dict[str, np.ndarray]:
-    """A `felfw sil firmware` trace (.npz): {'t': ..., name: values}."""
+def load_trace(path, part: str = "sig") -> dict[str, np.ndarray]:
+    """A `felfw sil firmware` trace (.npz) as {'t': ..., name: array}; part: sig, valid or stamp."""
     with np.load(path) as data:
-        return {("t" if key == "t" else key.removeprefix("sig.")): data[key].copy() for key in data.files}
+        out = {"t": data["t"].copy()}
+        out.update({key.split(".", 1)[1]: data[key].copy() for key in data.files if key.startswith(part + ".")})
+        return out
 
 
 def _first_difference(a: np.ndarray, b: np.ndarray) -> int | None:

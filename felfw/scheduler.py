@@ -310,7 +310,7 @@ class Scheduler:
         out = []
         for sig in self.signals:
             slot = self.slots[sig.writer]
-            rate = self.rate_hz / slot.divider
+            rate = min(sig.rate_hz, self.rate_hz / slot.divider) if sig.rate_hz else self.rate_hz / slot.divider
             out.append({"name": sig.name, "unit": sig.unit, "plane": sig.plane, "writer": sig.writer,
                         "rate_hz": rate / dec.get(sig.name, 1), "description": sig.description})
         return out

@@ -29,6 +29,7 @@ class Output:
     plane: str = "sig"
     safe: float | None = None
     description: str = ""
+    rate_hz: float | None = None  # the sample rate when it differs from the writer's (a 10 Hz sensor)
 
     def __post_init__(self) -> None:
         if self.plane not in PLANES:
@@ -42,7 +43,7 @@ class Output:
 class Signal:
     """One slot of the table. Attribute access only: this is the hot path."""
 
-    __slots__ = ("name", "unit", "plane", "safe", "description", "writer", "value", "stamp", "valid", "seq")
+    __slots__ = ("name", "unit", "plane", "safe", "description", "rate_hz", "writer", "value", "stamp", "valid", "seq")
 
     def __init__(self, spec: Output, writer: str) -> None:
         self.name = spec.name
@@ -50,6 +51,7 @@ class Signal:
         self.plane = spec.plane
         self.safe = spec.safe
         self.description = spec.description
+        self.rate_hz = spec.rate_hz
         self.writer = writer
         self.value = spec.safe if spec.safe is not None else math.nan
         self.stamp = math.nan

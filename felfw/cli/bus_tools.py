@@ -86,8 +86,11 @@ def register(app: typer.Typer) -> None:
             return
         if not rows:
             raise UserError(f"no signals seen on {connect} in {duration:g} s: is felfw run going?")
-        console().print(table(f"live signals ({duration:g} s)", ["key", "unit", "Hz", "configured Hz", "value", "valid"],
-                              [[r["key"], r["unit"], r["rate_hz"], r["configured_rate_hz"], r["value"], r["valid"]] for r in rows]))
+        machines = sorted({r["machine"] for r in rows})
+        console().print(table(f"live signals of {', '.join(machines)} ({duration:g} s)",
+                              ["plane", "signal", "unit", "Hz", "configured Hz", "value", "valid"],
+                              [[r["plane"], r["name"], r["unit"], r["rate_hz"], r["configured_rate_hz"], r["value"], r["valid"]]
+                               for r in rows]))
 
     @app.command("echo")
     def echo_cmd(key: str = typer.Argument(..., help="a signal name (theta1) or a key expression (fel/demo/sig/*)"),

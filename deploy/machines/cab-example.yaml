@@ -1,11 +1,13 @@
-# A real machine on the cab computer: sensors and valves on SocketCAN can0 (250 kbit/s,
-# deploy/can/felfw.dbc), the tractor IMU on /dev/felfw-imu (deploy/udev), the driver's
-# joystick straight to the valves, and the systemd watchdog fed from the loop.
+# A real machine on the cab computer: the standard firmware (machines/firmware.yaml: manual
+# boom, world-frame gamma, self-levelling on the tilt section, sensor watchdog) fed by the
+# sensors on SocketCAN can0 (250 kbit/s, deploy/can/felfw.dbc) and the tractor IMU on
+# /dev/felfw-imu (deploy/udev), commands out on can0, and the systemd watchdog fed from the loop.
 #
 # Layered by deploy/systemd/felfw-firmware.service after the loader and implement layers and
 # before /etc/felfw/machine.yaml (this machine's name, calibration, Zenoh client config).
-# Replace `control` by the self-levelling controller once it is registered (felfw config
-# validate lists what a layer builds).
+# `felfw config validate -c cab-example` lists what it builds.
+extends: [firmware]
+
 machine:
   name: cab
 
@@ -31,11 +33,9 @@ plugins:
   imu:
     type: imu.xsens
     params: {port: /dev/felfw-imu, baudrate: 115200}
-  control:
-    type: core.manual
   valves:
     type: can.valves
     params: {interface: socketcan, channel: can0}
-  watchdog:
+  sd_notify:
     type: core.sd_notify
     rate_hz: 10     # WatchdogSec=1s in felfw-firmware.service: 10 pings per timeout

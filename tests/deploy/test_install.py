@@ -85,8 +85,10 @@ print(json.dumps({{"felfw": felfw.__file__, "machine": cfg.machine.name, "FM_m":
     # the wheel's felfw, not the checkout's editable install
     assert got["felfw"].startswith(str(staged / "opt/felfw/venv"))
     assert got["machine"] == "cab-17" and got["bus"] == "/etc/felfw/zenoh/firmware.json5" and got["rt"] == 80
-    assert got["plugins"] == {"sensors": "can.sensors", "imu": "imu.xsens", "control": "core.manual",
-                              "valves": "can.valves", "watchdog": "core.sd_notify"}
+    # the standard firmware (machines/firmware.yaml, via extends) fed by the cab's drivers
+    assert got["plugins"] == {"manual": "core.manual", "gamma": "esl.gamma", "esl": "esl.controller",
+                              "watchdog": "safety.watchdog", "sensors": "can.sensors", "imu": "imu.xsens",
+                              "valves": "can.valves", "sd_notify": "core.sd_notify"}
     assert got["dbc"] == str(staged / "opt/felfw/deploy/can/felfw.dbc") and got["frames"] >= 5
     # the loader and implement layers are RL-60's and the pallet fork's, not the defaults
     from felfw.config import load_config

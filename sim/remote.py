@@ -97,8 +97,9 @@ class RemotePlant:
         wall0 = time.perf_counter()
         try:
             if not wait_for(lambda: pub.matching_status.matching, self.timeout_s):
-                raise UserError(f"felfw sim --lockstep: no firmware subscribed to {keys.tick_key(self.machine, 'plant')} "
+                raise UserError(f"sim --lockstep: no firmware subscribed to {keys.tick_key(self.machine, 'plant')} "
                                 f"within {self.timeout_s:g} s (is `felfw run` with sim.remote running and connected?)")
+            wall0 = time.perf_counter()  # the factor counts the ticks, not the wait for the firmware
             sim.start()
             k = 0
             pub.put(encode_json({"tick": 0, "t": 0.0, "hw": hw_message(sim), "truth": truth_message(sim)}))

@@ -18,6 +18,9 @@ from felfw.cli.common import ConfigOpt, ImplementOpt, JsonOpt, LoaderOpt, consol
 from felfw.errors import UserError
 
 
+PLANT_ENDPOINT = "tcp/127.0.0.1:7450"  # beside the firmware's default 7447 on one host
+
+
 def _list(json_out: bool) -> None:
     from sim.scenario import load_scenario, list_scenarios
 
@@ -51,7 +54,10 @@ def _remote(cfg, scenario: str, lockstep: bool, seed: int, payload: Optional[str
     from sim.session import SimSession
 
     sim = SimSession(cfg, scenario, seed=seed, payload=_payload(payload) if payload else None, effects=effects)  # type: ignore[arg-type]
-    conf = make_config("peer", listen, connect, cfg.bus.scouting_multicast)
+    try:
+        conf = make_config("peer", listen, connect, cfg.bus.scouting_multicast)
+    except Exception as exc:
+        raise UserError(f"sim --listen {listen} --connect {connect}: {str(exc).splitlines()[0][:160]}") from None
     session = open_session(conf)
     stop = {"now": False}
     previous = signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
@@ -80,8 +86,8 @@ def register(app: typer.Typer) -> None:
         effects: str = typer.Option("scenario", "--effects", help="hidden effects: scenario | none | all"),
         duration: Optional[float] = typer.Option(None, "--duration", help="seconds (default: lockstep until the firmware stops, realtime the scenario's)"),
         timeout: float = typer.Option(10.0, "--timeout", help="lockstep: give up after this long without the firmware [s]"),
-        listen: Optional[list[str]] = typer.Option(None, "--listen", help="Zenoh endpoint(s) the plant listens on"),
-        connect: Optional[list[str]] = typer.Option(None, "--connect", help="Zenoh endpoint(s) of the firmware"),
+        listen: Optional[list[str]] = typer.Option(None, "--listen", help=f"Zenoh endpoint(s) the plant listens on (default {PLANT_ENDPOINT})"),
+        connect: Optional[list[str]] = typer.Option(None, "--connect", help="Zenoh endpoint(s) to connect to (default none: the firmware connects)"),
         batch: Optional[str] = typer.Option(None, "--batch", help="comma-separated scenarios to run in parallel processes"),
         processes: Optional[int] = typer.Option(None, "--processes", help="worker processes for --batch"),
         record: Optional[Path] = typer.Option(None, "--record", help="write a data set (CSV + dataset.json) to this folder"),
@@ -131,7 +137,7 @@ def register(app: typer.Typer) -> None:
             return
         cfg = load(loader, implement, config)
         out = _remote(cfg, scenario, lockstep, seed, payload, effects, duration, timeout,
-                      list(listen or cfg.bus.listen), list(connect or cfg.bus.connect))
+                      [e for e in (listen or [PLANT_ENDPOINT]) if e], [e for e in (connect or []) if e])
         if json_out:
             emit_json(out)
         else:

@@ -92,19 +92,8 @@ class ValveStack:
         is served first; the tilt section gets what is left of the pump flow at the supply
         pressure (thesis 4.2). A load-check valve stops back-flow into the supply."""
         pt, margin = self.pt, self.margin
-        # supply-side chamber pressure of each open section (its load pressure)
-        if S1 > 0.0:
-            pl1, k1 = p1a, self.c_sa * S1
-        elif S1 < 0.0:
-            pl1, k1 = p1b, -self.c_sb * S1
-        else:
-            pl1, k1 = -1.0, 0.0
-        if S2 > 0.0:
-            pl2, k2 = p2a, self.c_sa * S2
-        elif S2 < 0.0:
-            pl2, k2 = p2b, -self.c_sb * S2
-        else:
-            pl2, k2 = -1.0, 0.0
+        pl1, k1 = self._load(S1, p1a, p1b)
+        pl2, k2 = self._load(S2, p2a, p2b)
         p_load = pl1 if pl1 > pl2 else pl2
         if p_load < pt:
             p_load = pt
@@ -142,6 +131,14 @@ class ValveStack:
         q1a, q1b, g1a, g1b = self._chamber_flows(S1, q1, dd1, p1a, p1b)
         q2a, q2b, g2a, g2b = self._chamber_flows(S2, q2, dd2, p2a, p2b)
         return q1a, q1b, q2a, q2b, g1a, g1b, g2a, g2b
+
+    def _load(self, S: float, pa: float, pb: float) -> tuple[float, float]:
+        """(load pressure, c S) of a section: its supply-side chamber; (-1, 0) when closed."""
+        if S > 0.0:
+            return pa, self.c_sa * S
+        if S < 0.0:
+            return pb, -self.c_sb * S
+        return -1.0, 0.0
 
     def _chamber_flows(self, S: float, q_in: float, g_in: float, pa: float, pb: float):
         """(qa, qb, dqa/dpa, dqb/dpb): the supply flow into one chamber, the other draining to

@@ -1,12 +1,13 @@
 """A scenario split across the rig's hosts (deploy/sil/rig.py), and its network faults.
 
-lockstep_run: the firmware (`felfw sil firmware`, sim.remote in lockstep) on the fw host, the
+lockstep_run: the standard firmware (`felfw sil firmware`, machines/firmware.yaml with
+sim.remote in lockstep instead of the in-process plant) on the fw host, the
 plant (`felfw sil plant --lockstep`) on the plant host, the logger (`felfw log record`) on the
-tools host, all clients of the router; then the same scenario in-process (sim.plant) and a
-bit-for-bit comparison of every signal the two firmwares computed.
+tools host, all clients of the router; then the same scenario in-process (the `sim` layer,
+as `felfw run --sim`) and a bit-for-bit comparison of every signal the two firmwares computed.
 
-link_fault_run: the plant on the wall clock (`--realtime`), the firmware on the wall clock
-with sim.remote realtime and manual control; the plant's link is cut and restored. From the
+link_fault_run: the plant on the wall clock (`--realtime`), the same firmware on the wall clock
+with sim.remote realtime; the plant's link is cut and restored. From the
 firmware's own trace (values, validity, stamps per tick): the time from the last fresh
 joystick sample to the neutral command (the safe state, bounded by the joystick timeout),
 that no tick of the cut commands motion, and the time from the restore to the first tick
@@ -36,31 +37,30 @@ def _felfw(rig, *args) -> list[str]:
 
 
 def firmware_layer(rig, path: Path, mode: str, remote_timeout_s: float, joystick_timeout_s: float = 0.1,
-                   sensor_timeout_s: float | None = None) -> Path:
-    """The firmware of a split run: the remote plant's sensors in, manual control, commands out,
-    and (sensor_timeout_s given) the sensor watchdog that flags stale angles and pressures."""
+                   sensor_timeout_s: float = 0.05) -> Path:
+    """The firmware of a split run: the standard firmware (machines/firmware.yaml: manual boom,
+    gamma, ESL, sensor watchdog) fed by the remote plant instead of the in-process one."""
     plugins = {"remote": {"type": "sim.remote", "params": {"mode": mode, "truth": True, "timeout_s": remote_timeout_s}},
-               "manual": {"type": "core.manual", "params": {"joystick_timeout_s": joystick_timeout_s}}}
-    if sensor_timeout_s is not None:
-        plugins["safety"] = {"type": "safety.watchdog", "params": {"timeout_s": sensor_timeout_s}}
+               "manual": {"params": {"joystick_timeout_s": joystick_timeout_s}},
+               "watchdog": {"params": {"timeout_s": sensor_timeout_s}}}
     if mode == "lockstep":
         plugins["remote_cmd"] = {"type": "sim.remote_cmd", "params": {"mode": mode, "timeout_s": remote_timeout_s}}
-    path.write_text(yaml.safe_dump({"machine": {"name": MACHINE}, "bus": {"config_file": str(rig.config("firmware"))},
-                                    "plugins": plugins}))
+    path.write_text(yaml.safe_dump({"extends": ["firmware"], "machine": {"name": MACHINE},
+                                    "bus": {"config_file": str(rig.config("firmware"))}, "plugins": plugins}))
     return path
 
 
 def reference_run(loader: str, implement: str, scenario: str, seed: int, payload: str | None, duration_s: float,
-                  joystick_timeout_s: float = 0.1) -> dict[str, np.ndarray]:
-    """The same scenario with the plant in-process (sim.plant), as `felfw run --sim` runs it."""
+                  joystick_timeout_s: float = 0.1, sensor_timeout_s: float = 0.05) -> dict[str, np.ndarray]:
+    """The same scenario with the plant in-process: the `sim` layer, as `felfw run --sim` runs it."""
     from felfw.config import load_config
     from felfw.runtime import run_stepped
 
     params = {"scenario": scenario, "seed": seed, **({"payload": payload} if payload else {})}
-    cfg = load_config(loader, implement, overrides={
+    cfg = load_config(loader, implement, files=["sim"], overrides={
         "machine": {"name": MACHINE}, "bus": {"enabled": False},
-        "plugins": {"plant": {"type": "sim.plant", "params": params},
-                    "manual": {"type": "core.manual", "params": {"joystick_timeout_s": joystick_timeout_s}}}})
+        "plugins": {"plant": {"params": params}, "manual": {"params": {"joystick_timeout_s": joystick_timeout_s}},
+                    "watchdog": {"params": {"timeout_s": sensor_timeout_s}}}})
     result = run_stepped(cfg, duration_s, record=["*"])
     return {"t": result.t, **result.trace}
 
@@ -182,6 +182,9 @@ def analyse_link_fault(trace_path: Path, joystick_timeout_s: float, sensor_timeo
     tripped = np.flatnonzero(flag[a:b] == 0.0)
     t_tripped = float(t[a + tripped[0]]) if tripped.size else float("nan")
     on_stale = int(np.count_nonzero((u1[a:b] != 0.0) & (joy_age[a:b] > joystick_timeout_s)))
+    # the tilt section: the ESL must not act on angles older than the sensor timeout either
+    angle_age = t - stamp["theta1"]
+    tilt_on_stale = int(np.count_nonzero((value["u2"][a:b] != 0.0) & (angle_age[a:b] > sensor_timeout_s + dt)))
     # recovery: fresh joystick samples drive the lift section again, and the watchdog clears
     driven = np.flatnonzero((joy_age[b:] <= dt / 2) & (u1[b:] != 0.0))
     t_driven = float(t[b + driven[0]]) if driven.size else float("nan")
@@ -192,7 +195,7 @@ def analyse_link_fault(trace_path: Path, joystick_timeout_s: float, sensor_timeo
     detect_latency = t_tripped - last_angle
     lifting = bool(a > 0 and u1[a - 1] > 0)
     ok = (lifting and safe_latency <= joystick_timeout_s + dt + 1e-9 and detect_latency <= sensor_timeout_s + dt + 1e-9
-          and on_stale == 0 and follows and np.isfinite(t_healthy))
+          and on_stale == 0 and tilt_on_stale == 0 and follows and np.isfinite(t_healthy))
     return {
         "ok": bool(ok), "tick_s": round(dt, 6), "outage_s": [round(float(t[a]), 3), round(float(t[b - 1]), 3)],
         "u1_before_cut": float(u1[a - 1]) if a > 0 else None,
@@ -200,6 +203,7 @@ def analyse_link_fault(trace_path: Path, joystick_timeout_s: float, sensor_timeo
         "safe_latency_s": round(safe_latency, 4), "joystick_timeout_s": joystick_timeout_s,
         "stale_detected_at_s": round(t_tripped, 3), "detect_latency_s": round(detect_latency, 4),
         "sensor_timeout_s": sensor_timeout_s, "ticks_commanding_on_stale_data": on_stale,
+        "ticks_tilting_on_stale_angles": tilt_on_stale,
         "reengaged_at_s": round(t_driven, 3), "u1_follows_joystick_after": follows,
         "watchdog_healthy_again_at_s": round(t_healthy, 3),
     }

@@ -60,7 +60,7 @@ def test_cutting_the_plants_link_gives_the_safe_state_within_the_timeouts_and_re
     # the sensor watchdog flagged the stale angles within its timeout (+ the tick it runs in)
     assert r["detect_latency_s"] <= 0.05 + tick + 1e-9
     assert {"sensor.stale.theta1", "sensor.stale.p1a"} <= set(r["sensor_faults"])
-    assert r["ticks_commanding_on_stale_data"] == 0
+    assert r["ticks_commanding_on_stale_data"] == 0 and r["ticks_tilting_on_stale_angles"] == 0
     # after the restore: fresh joystick samples drive the lift section again within the same
     # joystick timeout that took it to neutral, and the watchdog's flags come back once its
     # faults cleared

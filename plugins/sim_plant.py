@@ -100,6 +100,15 @@ class SimPlant(Plugin):
         self.started = True
         self.writer.write(t, s.readings, s.joystick, s.truth)
 
+    def on_params(self, params):
+        """The payload changes live (a fill or dump from outside); the rest applies from the next activation."""
+        old, self.params = self.params, params
+        s = getattr(self, "session", None)
+        if s is not None and params.payload != old.payload and params.payload is not None:
+            from sim.profiles import Constant
+
+            s.profiles.payload_kg = Constant(s.scenario.payload_resolver(s.plant.model.full_scale_kg)(params.payload))
+
     def report(self):
         return self.session.report() if getattr(self, "session", None) is not None else {}
 

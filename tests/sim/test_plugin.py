@@ -95,3 +95,21 @@ def test_effects_none_removes_hidden_sensor_errors():
     # a fault is not a hidden effect: it stays; a static offset would have gone
     d = r.trace["p1a"] - r.trace["p1a_true"]
     assert abs(np.mean(d[r.t < 4.9])) < 0.3e5 and np.mean(d[r.t > 5.1]) == pytest.approx(10e5, abs=0.3e5)
+
+
+def test_payload_param_changes_live():
+    from felfw.scheduler import Scheduler
+
+    sched = Scheduler(_cfg(scenario="lift-medium", payload="empty"))
+    sched.start()
+    plant = sched.slots["plant"].plugin
+    try:
+        plant.update(0.0, 0.01)
+        plant.on_params(plant.Params.model_validate({**plant.params.model_dump(), "payload": "full"}))
+        for k in range(1, 30):
+            plant.update(k * 0.01, 0.01)
+        assert sched.signals["payload_kg"].value == 1200.0
+        # the loader sags onto the new load at once, then holds: p1a rises by the payload's torque
+        assert sched.signals["p1a_true"].value > 60e5
+    finally:
+        sched.stop()

@@ -28,7 +28,9 @@ class XsensImu(Plugin):
         port: str = Field("/dev/ttyUSB0", description="serial device of the IMU")
         baudrate: int = Field(115200, gt=0, description="bit/s")
         timeout_s: float = Field(0.05, gt=0, le=5, description="a message older than this is stale [s]")
-        pitch_offset_deg: float = Field(0.0, ge=-30, le=30, description="mounting pitch, subtracted [deg]")
+        sensor_y_left: bool = Field(True, description="the IMU is mounted x forward, y left, z up (Xsens's frame); "
+                                    "false: y right (z down)")
+        pitch_offset_deg: float = Field(0.0, ge=-30, le=30, description="mounting pitch, nose up > 0, subtracted [deg]")
         roll_offset_deg: float = Field(0.0, ge=-30, le=30, description="mounting roll, subtracted [deg]")
         mtdata_orientation: OrientationMode = Field(OrientationMode.EULER, description="legacy MTData layout")
         mtdata_calibrated: bool = Field(True, description="legacy MTData carries acc, gyr, mag")
@@ -85,7 +87,10 @@ class XsensImu(Plugin):
         rp = s.roll_pitch()
         if rp is not None:
             self.roll.set(rp[0] - math.radians(p.roll_offset_deg), t)
-            self.pitch.set(rp[1] - math.radians(p.pitch_offset_deg), t)
+            # felfw's pitch is nose up > 0 (it rotates the loader like theta1). About a y axis
+            # pointing left a positive Z-Y-X pitch dips the nose, so that mounting flips the sign.
+            pitch = -rp[1] if p.sensor_y_left else rp[1]
+            self.pitch.set(pitch - math.radians(p.pitch_offset_deg), t)
         for attr, sigs in self.vectors:
             vec = getattr(s, attr)
             if vec is not None:

@@ -81,7 +81,8 @@ def test_imu_plugin_publishes_pitch_roll_rates_and_invalidates_when_the_stream_s
             time.sleep(0.005)
         sched.step(0)
         sig = sched.signals
-        assert abs(sig["pitch"].value - (0.1 - math.radians(1.0))) < 1e-6 and sig["pitch"].valid
+        # Xsens pitch +0.1 rad about y-left dips the nose: felfw's nose-up pitch is -0.1 rad, less the mounting
+        assert abs(sig["pitch"].value - (-0.1 - math.radians(1.0))) < 1e-6 and sig["pitch"].valid
         assert abs(sig["roll"].value - 0.02) < 1e-6
         assert abs(sig["imu_wx"].value - 0.03) < 1e-6 and abs(sig["imu_az"].value - 9.81) < 1e-5
         time.sleep(0.08)  # the IMU falls silent for longer than timeout_s

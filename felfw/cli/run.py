@@ -44,6 +44,12 @@ def build_config(loader: str, implement: str, config: list[Path] | None, sim: bo
     return load(loader, implement, files, overrides or None)
 
 
+def lockstep_remote(cfg) -> bool:
+    """The config waits on a remote plant's tick messages (sim.remote in lockstep)."""
+    return any(spec.enabled and spec.type == "sim.remote" and spec.params.get("mode", "lockstep") == "lockstep"
+               for spec in cfg.plugins.values())
+
+
 def print_summary(report: dict) -> None:
     con = console()
     rows = [["sim time", f"{report['sim_s']:.2f} s"], ["wall time", f"{report['wall_s']:.2f} s"],
@@ -79,9 +85,10 @@ def register(app: typer.Typer) -> None:
         from felfw.runtime import run
 
         cfg = build_config(loader, implement, config, sim, scenario, seed, rate)
-        wall = realtime or not sim  # a real machine always runs on the wall clock
+        # a real machine runs on the wall clock; the in-process plant or a lockstep remote plant step it
+        wall = realtime or not (sim or lockstep_remote(cfg))
         if duration is None and not wall:
-            raise UserError("--sim without --realtime needs --duration (a stepped run is as fast as the CPU allows)")
+            raise UserError("a stepped run (--sim or a lockstep remote plant) needs --duration; add --realtime for the wall clock")
         with progress("running", enabled=not json_out and duration is not None and not wall) as bar:
             result = run(cfg, duration if duration is not None else float("inf"), realtime=wall,
                          bus=False if no_bus else None, progress=bar)

@@ -33,7 +33,7 @@ def make_config(mode: str = "peer", listen: list[str] | None = None, connect: li
     if config_file:
         path = Path(config_file)
         if not path.is_file():
-            raise ConfigError(f"bus.config_file = {config_file!r}: file not found")
+            raise ConfigError(f"{config_file}: Zenoh config file not found")
         try:
             return zenoh.Config.from_file(str(path))
         except Exception as exc:
@@ -63,9 +63,10 @@ def open_session(conf):
 
 
 @contextmanager
-def tool_session(connect: str | None = None, mode: str = "peer") -> Iterator[Any]:
-    """A short-lived session for CLI tools: connects to the firmware's endpoint, listens nowhere."""
-    conf = make_config(mode=mode, listen=[], connect=[connect or DEFAULT_ENDPOINT])
+def tool_session(connect: str | None = None, mode: str = "peer", config_file: str | None = None) -> Iterator[Any]:
+    """A short-lived session for CLI tools: connects to the firmware's endpoint, listens nowhere;
+    or, with config_file, whatever that Zenoh config says (a router login)."""
+    conf = make_config(mode=mode, listen=[], connect=[connect or DEFAULT_ENDPOINT], config_file=config_file)
     session = open_session(conf)
     try:
         yield session

@@ -11,7 +11,7 @@ import typer
 
 from felfw.bus import keys
 from felfw.bus.encoding import decode_signal, encode_json, zenoh_encoding
-from felfw.cli.common import ConnectOpt, JsonOpt, MachineOpt, console, emit_json, parse_assignments, table
+from felfw.cli.common import ConnectOpt, JsonOpt, MachineOpt, ZenohConfigOpt, console, emit_json, parse_assignments, table
 from felfw.errors import UserError
 
 
@@ -45,7 +45,8 @@ def fetch_catalogue(session, machine: str) -> dict[str, dict]:
 def register(app: typer.Typer) -> None:
     @app.command("ls")
     def ls_cmd(duration: float = typer.Option(2.0, "--duration", "-d", help="seconds to listen"),
-               machine: str = MachineOpt, connect: str = ConnectOpt, json_out: bool = JsonOpt) -> None:
+               machine: str = MachineOpt, connect: str = ConnectOpt, zenoh_config: Optional[str] = ZenohConfigOpt,
+               json_out: bool = JsonOpt) -> None:
         """List live signals with their measured and configured rates."""
         from felfw.bus.session import tool_session
 
@@ -63,7 +64,7 @@ def register(app: typer.Typer) -> None:
                 e[0] += 1
                 e[1] = s
 
-        with tool_session(connect) as session:
+        with tool_session(connect, config_file=zenoh_config) as session:
             cat = fetch_catalogue(session, machine)
             subs = [session.declare_subscriber(f"{keys.PREFIX}/{machine}/{plane}/**", on_sample)
                     for plane in ("sig", "cmd", "sim/truth")]
@@ -96,7 +97,8 @@ def register(app: typer.Typer) -> None:
     def echo_cmd(key: str = typer.Argument(..., help="a signal name (theta1) or a key expression (fel/demo/sig/*)"),
                  count: Optional[int] = typer.Option(None, "--count", "-n", help="stop after N samples"),
                  duration: Optional[float] = typer.Option(None, "--duration", "-d", help="stop after S seconds"),
-                 machine: str = MachineOpt, connect: str = ConnectOpt, json_out: bool = JsonOpt) -> None:
+                 machine: str = MachineOpt, connect: str = ConnectOpt, zenoh_config: Optional[str] = ZenohConfigOpt,
+                 json_out: bool = JsonOpt) -> None:
         """Print the samples of a signal as they arrive."""
         from felfw.bus.session import tool_session
 
@@ -128,7 +130,7 @@ def register(app: typer.Typer) -> None:
             if count is not None and len(samples) >= count:
                 done.set()
 
-        with tool_session(connect) as session:
+        with tool_session(connect, config_file=zenoh_config) as session:
             subs = [session.declare_subscriber(sel, on_sample) for sel in selectors]
             try:
                 done.wait(timeout=duration)
@@ -145,24 +147,27 @@ def register(app: typer.Typer) -> None:
     param_app = typer.Typer(help="read or change a running plugin's parameters", no_args_is_help=True)
 
     @param_app.command("get")
-    def param_get(plugin: str, machine: str = MachineOpt, connect: str = ConnectOpt, json_out: bool = JsonOpt) -> None:
+    def param_get(plugin: str, machine: str = MachineOpt, connect: str = ConnectOpt,
+                  zenoh_config: Optional[str] = ZenohConfigOpt, json_out: bool = JsonOpt) -> None:
         """Show a plugin's current parameters."""
-        _param_call(plugin, None, machine, connect, json_out)
+        _param_call(plugin, None, machine, connect, zenoh_config, json_out)
 
     @param_app.command("set")
     def param_set(plugin: str, assignments: list[str] = typer.Argument(..., help="key=value ..."),
-                  machine: str = MachineOpt, connect: str = ConnectOpt, json_out: bool = JsonOpt) -> None:
+                  machine: str = MachineOpt, connect: str = ConnectOpt, zenoh_config: Optional[str] = ZenohConfigOpt,
+                  json_out: bool = JsonOpt) -> None:
         """Change parameters; the plugin's own model validates them and the running loop takes them next tick."""
-        _param_call(plugin, parse_assignments(assignments), machine, connect, json_out)
+        _param_call(plugin, parse_assignments(assignments), machine, connect, zenoh_config, json_out)
 
     app.add_typer(param_app, name="param")
 
 
-def _param_call(plugin: str, changes: dict | None, machine: str, connect: str, json_out: bool) -> None:
+def _param_call(plugin: str, changes: dict | None, machine: str, connect: str, zenoh_config: str | None,
+                json_out: bool) -> None:
     from felfw.bus.session import tool_session
 
     keys.chunk(plugin, "plugin name")
-    with tool_session(connect) as session:
+    with tool_session(connect, config_file=zenoh_config) as session:
         replies = query_json(session, f"{keys.PREFIX}/{machine}/param/{plugin}", {"set": changes} if changes else {})
     if not replies:
         raise UserError(f"no firmware answered for plugin {plugin!r} on {connect}: is felfw run going?")

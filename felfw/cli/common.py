@@ -18,6 +18,8 @@ ConfigOpt = typer.Option(None, "--config", "-c", help="machine layer(s) on top: 
 JsonOpt = typer.Option(False, "--json", help="print one JSON object on stdout")
 ConnectOpt = typer.Option("tcp/127.0.0.1:7447", "--connect", help="Zenoh endpoint of the firmware")
 MachineOpt = typer.Option("*", "--machine", "-m", help="machine name (key chunk); * for any")
+ZenohConfigOpt = typer.Option(None, "--zenoh-config", help="a Zenoh JSON5 client config (router login on a cab computer); "
+                              "replaces --connect")
 
 
 def load(loader: str, implement: str, config: Optional[list[Path]] = None, overrides: dict | None = None):

@@ -102,11 +102,12 @@ class RemotePlant:
             wall0 = time.perf_counter()  # the factor counts the ticks, not the wait for the firmware
             sim.start()
             k = 0
-            pub.put(encode_json({"tick": 0, "t": 0.0, "hw": hw_message(sim), "truth": truth_message(sim)}))
+            last = encode_json({"tick": 0, "t": 0.0, "hw": hw_message(sim), "truth": truth_message(sim)})
+            pub.put(last)
             self._put_truth(0.0)
             while k < n_max:
                 try:
-                    msg = decode_json(inbox.get(timeout=self.timeout_s))
+                    msg = decode_json(self._next(inbox, pub, last))
                 except queue.Empty:
                     self.stopped_by = f"no firmware tick for {self.timeout_s:g} s"
                     break
@@ -119,7 +120,8 @@ class RemotePlant:
                 cmd = msg.get("cmd", {})
                 sim.tick(k + 1, float(cmd.get("u1", 0.0)), float(cmd.get("u2", 0.0)))
                 k += 1
-                pub.put(encode_json({"tick": k, "t": sim.t, "hw": hw_message(sim), "truth": truth_message(sim)}))
+                last = encode_json({"tick": k, "t": sim.t, "hw": hw_message(sim), "truth": truth_message(sim)})
+                pub.put(last)
                 self._put_truth(sim.t)
             else:
                 self.stopped_by = "duration reached"
@@ -128,6 +130,19 @@ class RemotePlant:
             sub.undeclare()
             pub.undeclare()
         return self.report(time.perf_counter() - wall0, "lockstep")
+
+    def _next(self, inbox: queue.Queue, pub, last: bytes, resend_s: float = 0.2) -> bytes:
+        """The firmware's next message. The tick message is put again every resend_s while waiting:
+        the first one can go to whichever subscriber matched first (a logger on fel/**) before the
+        firmware's, and the firmware ignores a tick it has already taken."""
+        deadline = time.monotonic() + self.timeout_s
+        while True:
+            try:
+                return inbox.get(timeout=min(resend_s, max(0.0, deadline - time.monotonic())))
+            except queue.Empty:
+                if time.monotonic() >= deadline:
+                    raise
+                pub.put(last)
 
     # -- realtime -------------------------------------------------------------------------
     def run_realtime(self, duration_s: float | None = None, stop=None) -> dict[str, Any]:

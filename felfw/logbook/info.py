@@ -96,9 +96,10 @@ def signal_info(tr: SignalTrace, step: int | None = None) -> dict[str, Any]:
         "seq_step_from": source,
         "invalid": int(n - np.count_nonzero(tr.valid)),
     }
-    span = float(tr.stamp[-1] - tr.stamp[0]) if n > 1 else 0.0
+    stamps = tr.stamp[np.isfinite(tr.stamp)]  # a sample never written carries no time
+    span = float(stamps[-1] - stamps[0]) if stamps.size > 1 else 0.0
     info["duration_s"] = span
-    info["rate_hz"] = (n - 1) / span if span > 0 else None
+    info["rate_hz"] = (stamps.size - 1) / span if span > 0 else None
     info.update(seq_completeness(tr.seq, step))
     return info
 
@@ -109,7 +110,8 @@ def log_info(log: LogData) -> dict[str, Any]:
     signals = {name: signal_info(tr, steps.get(tr.name)) for name, tr in sorted(log.signals.items())}
     status = log.logger_status()
     events = {topic: len(items) for topic, items in sorted(log.events.items())}
-    stamps = [(tr.stamp[0], tr.stamp[-1]) for tr in log.signals.values() if tr.stamp.size]
+    finite = [tr.stamp[np.isfinite(tr.stamp)] for tr in log.signals.values()]
+    stamps = [(st[0], st[-1]) for st in finite if st.size]
     return {
         "files": [
             {"path": f.path, "bytes": f.size, "complete": f.complete, "unread_bytes": f.unread_bytes,

@@ -1,0 +1,231 @@
+"""The declared model: one of the payload estimator's quasi-static models (eq. 5.1-5.2,
+felfw.estimation.quasi_static), less some of its effects or with some library effects forced in.
+
+``--model`` spells it ``METHOD[-family ...][+family ...]``: ``friction`` is the payload tool's
+default model as configured; ``friction-pressure_friction`` is the same with Coulomb and
+viscous friction only; ``paper-c+inertia`` is Paper C with the library's inertia terms. Every
+column of a payload model belongs to one family of the library vocabulary
+(felfw.identify.library.FAMILIES), so "what the declared model already has" and "what a
+candidate would add" are the same names.
+
+The samples are the payload tool's: constant-velocity regions of each run
+(felfw.estimation.offline.run_samples), lifting and lowering for calibration runs, and for test
+runs the direction the payload tool would weigh in. Everything here is in SI units.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from felfw.dataset import Dataset, Run
+from felfw.errors import DataError, UserError
+from felfw.estimation.motion import RegionCriteria
+from felfw.estimation.offline import choose_direction, run_samples
+from felfw.estimation.quasi_static import METHODS, MotionSamples, QuasiStaticModel
+from felfw.estimation.regressors import PayloadRegressors
+
+DEFAULT_MODEL = "friction"
+# payload-model column name (suffix after lift_/tilt_) -> family
+COLUMN_FAMILIES = {
+    "coulomb_N": "coulomb_friction",
+    "mu_a": "pressure_friction",
+    "mu_b": "pressure_friction",
+    "viscous_Ns_per_m": "viscous_friction",
+    "force_bias_N": "pressure_offset",
+}
+GRAVITY_COLUMNS = ("M1MX1_kgm", "M1MY1_kgm")  # eq. 5.2's boom terms: every model has them
+# the families each payload method has (those that data can take away: pressure_offset needs
+# lifting and lowering, temperature an oil temperature column)
+METHOD_FAMILIES = {
+    "paper-c": frozenset(),
+    "friction": frozenset({"coulomb_friction", "pressure_friction", "viscous_friction", "pressure_offset", "inertia", "temperature"}),
+    "moment": frozenset({"coulomb_friction", "pressure_friction", "viscous_friction", "pressure_offset", "inertia", "temperature"}),
+}
+# Oil temperatures closer together than this over the calibration cannot show a temperature effect.
+MIN_TEMPERATURE_SPREAD_DEGC = 5.0
+
+
+def column_family(name: str) -> str:
+    if name in GRAVITY_COLUMNS:
+        return "gravity"
+    for suffix, fam in COLUMN_FAMILIES.items():
+        if name.endswith(suffix):
+            return fam
+    raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A parsed --model: the payload method, families taken out of it, families forced in."""
+
+    method: str
+    removed: tuple[str, ...] = ()
+    added: tuple[str, ...] = ()
+
+    @property
+    def text(self) -> str:
+        return self.method + "".join(f"-{f}" for f in self.removed) + "".join(f"+{f}" for f in self.added)
+
+    @classmethod
+    def parse(cls, text: str, families: tuple[str, ...]) -> "ModelSpec":
+        text = (text or DEFAULT_MODEL).strip()
+        method = next((m for m in sorted(METHODS, key=len, reverse=True) if text == m or text.startswith(m + "-") or text.startswith(m + "+")), None)
+        if method is None:
+            raise UserError(f"--model {text}: expected a payload method ({', '.join(METHODS)}) optionally followed by -family / +family")
+        rest = text[len(method):]
+        removed, added = [], []
+        for op, fam in re.findall(r"([+-])([^+-]*)", rest):
+            if fam not in families or fam == "none":
+                raise UserError(f"--model {text}: unknown family {fam!r} (families: {', '.join(f for f in families if f != 'none')})")
+            (removed if op == "-" else added).append(fam)
+        if "".join(op + f for op, f in re.findall(r"([+-])([^+-]*)", rest)) != rest:
+            raise UserError(f"--model {text}: cannot read {rest!r} (write METHOD-family+family)")
+        both = set(removed) & set(added)
+        if both:
+            raise UserError(f"--model {text}: {', '.join(sorted(both))} is both removed and added")
+        return cls(method, tuple(dict.fromkeys(removed)), tuple(dict.fromkeys(added)))
+
+
+@dataclass
+class RunPart:
+    """One run's samples for identification.
+
+    full: every sample of the run (derivatives from the angles); index: the constant-velocity
+    samples used; direction: +1 lifting / -1 lowering of each used sample; payload_kg: the
+    known payload of a calibration run (None for a test run: its truth is kept apart, in
+    truth_kg, for scoring only)."""
+
+    file: str
+    role: str
+    full: MotionSamples
+    inst: MotionSamples  # full, with each pressure replaced by its instrument on the used samples
+    t: np.ndarray
+    index: np.ndarray
+    direction: np.ndarray
+    payload_kg: float | None
+    truth_kg: float | None
+    columns: tuple[str, ...]  # the columns the run's CSV had
+
+    def __len__(self) -> int:
+        return int(self.index.size)
+
+
+def prepare_runs(ds: Dataset, criteria: RegionCriteria = RegionCriteria()) -> tuple[list[RunPart], list[str]]:
+    """The calibration and test runs' constant-velocity samples, and one note per run that has none."""
+    parts, notes = [], []
+    for run in ds.runs:
+        truth = run.payload_kg
+        seen = run if run.role == "calibration" else run.blinded()
+        s, regions = run_samples(seen, criteria)
+        if run.role == "calibration":
+            use = [r for r in regions]
+        else:
+            d = choose_direction(regions, "auto")
+            use = [r for r in regions if r.direction == d] if d is not None else []
+        if not use:
+            notes.append(f"{run.file}: no constant-velocity lifting or lowering; left out")
+            continue
+        index = np.concatenate([np.arange(r.start, r.stop) for r in use])
+        direction = np.concatenate([np.full(r.stop - r.start, r.direction) for r in use])
+        parts.append(RunPart(run.file, run.role, s, instrumented(s, use), run.t, index, direction,
+                             float(run.payload_kg) if run.role == "calibration" else None, truth, tuple(run.columns)))
+    return parts, notes
+
+
+# Degree of the per-region polynomial in the boom angle that instruments the pressures.
+INSTRUMENT_DEGREE = 3
+PRESSURES = ("p1a", "p1b", "p2a", "p2b")
+
+
+def instrumented(s: MotionSamples, regions) -> MotionSamples:
+    """The samples with each pressure, inside each constant-velocity region, replaced by its
+    least-squares polynomial in the boom angle over that region (degree INSTRUMENT_DEGREE).
+
+    The measured torque y is built from the measured pressures, so a regressor built from the
+    same pressures carries y's own measurement noise and "explains" it (errors in variables:
+    a pressure-gain column fitted this way finds a gain in noise-only data). The polynomial is
+    an instrument in the two-stage least-squares sense: it keeps the pressure's slow course
+    through the motion, which is what the quasi-static model explains, and it is built from the
+    angle, whose noise is independent of the pressures' noise. Outside the regions the
+    measured pressures are kept (never used)."""
+    out = {n: np.array(getattr(s, n), dtype=float) for n in PRESSURES}
+    for r in regions:
+        sl = slice(r.start, r.stop)
+        th = s.theta1[sl]
+        span = float(np.ptp(th))
+        x = (th - float(np.mean(th))) / (span if span > 0 else 1.0)
+        deg = min(INSTRUMENT_DEGREE, max(0, r.stop - r.start - 2))
+        V = np.vander(x, deg + 1)
+        for n in PRESSURES:
+            coef, *_ = np.linalg.lstsq(V, out[n][sl], rcond=None)
+            out[n][sl] = V @ coef
+    return replace(s, **out)
+
+
+def has_column(parts: list[RunPart], column: str) -> bool:
+    return bool(parts) and all(column in p.columns for p in parts)
+
+
+def temperature_spread(parts: list[RunPart]) -> float:
+    """Range of the oil temperature over the used samples (degC), 0 without a temperature column."""
+    if not has_column(parts, "temperature"):
+        return 0.0
+    temps = np.concatenate([p.full.temperature[p.index] for p in parts])
+    return float(np.ptp(temps)) if temps.size and np.isfinite(temps).all() else 0.0
+
+
+class DeclaredModel:
+    """The declared model's regression for a data set's runs: y = X theta + m r + e (N m)."""
+
+    def __init__(self, terms: PayloadRegressors, spec: ModelSpec, calibration: list[RunPart]) -> None:
+        self.terms = terms
+        self.spec = spec
+        dirs = sorted({int(d) for p in calibration for d in np.unique(p.direction)})
+        self.directions = dirs
+        removed = set(spec.removed)
+        cannot = sorted(removed - METHOD_FAMILIES[spec.method])
+        if cannot:
+            raise UserError(f"--model {spec.text}: the {spec.method} model has no {', '.join(cannot)} to take out")
+        self.qs = QuasiStaticModel(terms, spec.method, viscous="viscous_friction" not in removed, inertia="inertia" not in removed)
+        names = self.qs.column_names(dirs)
+        self._keep = [i for i, n in enumerate(names) if column_family(n) not in removed]
+        self.names = [names[i] for i in self._keep]
+        present = {column_family(n) for n in self.names} - {"gravity"}
+        if self.qs.inertia:
+            present.add("inertia")
+        # the viscous friction follows the ISO VG 46 oil viscosity prior when the data have an oil temperature
+        temps = [p.full.temperature[p.index] for p in calibration]
+        has_temp = has_column(calibration, "temperature") and all(np.isfinite(x).all() for x in temps)
+        self.temperature_ref_degC = float(np.mean(np.concatenate(temps))) if has_temp and temps else None
+        if self.qs.viscous and has_temp and "temperature" not in removed:
+            self.qs.temperature_ref_degC = self.temperature_ref_degC
+            present.add("temperature")
+        self.families = present
+
+    def regression(self, s: MotionSamples, inst: MotionSamples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(y, X, r) (N m, N m per parameter, N m/kg): y from the measured samples s, the
+        columns from the same samples with instrumented pressures (instrumented())."""
+        y, _, _ = self.qs.regression(s, self.directions)
+        _, X, r = self.qs.regression(inst, self.directions)
+        return y, X[:, self._keep], r
+
+    def base_names(self) -> list[str]:
+        return list(self.names)
+
+
+def shifted(s: MotionSamples, t: np.ndarray, delay_s: float) -> MotionSamples:
+    """The angle signals (and their derivatives) delay_s later than measured: theta(t - delay_s),
+    to line them up with pressures that lag them by delay_s (linear interpolation, ends held)."""
+    if delay_s == 0.0:
+        return s
+    tq = t - delay_s
+    f = {n: np.interp(tq, t, getattr(s, n)) for n in ("theta1", "theta2", "theta1_dot", "theta2_dot", "theta1_ddot", "theta2_ddot")}
+    return replace(s, **f)
+
+
+def lift_angle_deg(s: MotionSamples) -> float:
+    return math.degrees(float(np.mean(s.theta1)))

@@ -1,0 +1,266 @@
+"""Ranking the library against what the declared model leaves, and forward selection.
+
+For each candidate group C (k columns), with the current model's design D projected out:
+
+  err    the error-reduction ratio: the share of the residual energy that the part of C
+         orthogonal to D explains (the first step of forward-regression orthogonal least
+         squares with D forced in);
+  score  the partial F statistic of that ERR, (err / k) / ((1 - err) / (n - q - k)): the ERR
+         per parameter against what is left, so that a two-parameter group must explain more
+         than a one-parameter group to rank above it (the ranking key);
+  p      the partial F-test of C's coefficients with a Newey-West (HAC) covariance
+         (statsmodels), because neighbouring windows' residuals are correlated;
+  cv     cross-validation grouped by run: each calibration run in turn is held out, the model
+         with and without C is fitted to the others, and the held-out squared error compared.
+         The median over runs of the relative reduction (a run the declared model extrapolates
+         to badly must not decide alone) and the pooled reduction must both be positive.
+
+A candidate is added when it ranks first, is a physical effect (not the placebo), its F-test is
+significant at ALPHA and the held-out error improves; then the rest are ranked again with it in
+the model, until nothing significant is left.
+
+Collinearity: the condition number of [D, C] (unit-RMS columns) says how well C can be told
+from the model at all; between the leading candidate A and a rival B, encompassing F-tests (does
+B add anything to A, does A add anything to B?) decide: when neither adds anything, the two are
+"not distinguishable on this data", and the one with fewer parameters is preferred (and the
+ambiguity reported), never a guess passed off as a finding.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from statsmodels.regression.linear_model import OLS
+
+from felfw.identify.declared import DeclaredModel, RunPart
+from felfw.identify.design import Block, Fit, build, fit, scaled_lstsq
+from felfw.identify.library import Candidate
+
+# Significance of each test: 1 % over the library's dozen candidates (Bonferroni).
+ALPHA = 1e-3
+# A rival explaining less than this share of what the leader explains is not a rival.
+RIVAL_SHARE = 0.5
+# Above this condition number a candidate's columns are nearly inside the declared model's.
+COLLINEAR_CONDITION = 1e3
+
+
+@dataclass
+class Score:
+    family: str
+    name: str
+    k: int
+    err: float
+    score: float
+    p: float
+    cv: float
+    cv_pooled: float
+    cv_improved: int
+    folds: int
+    condition: float
+    not_distinguishable_from: list[str] = field(default_factory=list)
+
+    @property
+    def validated(self) -> bool:
+        return self.cv > 0.0 and self.cv_pooled > 0.0
+
+    @property
+    def significant(self) -> bool:
+        return self.p < ALPHA
+
+    def as_dict(self) -> dict:
+        return {
+            "family": self.family, "name": self.name, "parameters": self.k, "err": _r(self.err, 4), "score": _r(self.score, 2),
+            "p_value": float(f"{self.p:.3g}"), "cv": _r(self.cv, 4), "cv_pooled": _r(self.cv_pooled, 4),
+            "cv_runs_improved": f"{self.cv_improved}/{self.folds}", "condition_number": float(f"{self.condition:.3g}"),
+            "not_distinguishable_from": list(self.not_distinguishable_from),
+        }
+
+
+def _r(x: float, n: int) -> float | None:
+    return None if not math.isfinite(x) else round(float(x), n)
+
+
+def _scale(A: np.ndarray) -> np.ndarray:
+    s = np.sqrt(np.mean(A * A, axis=0))
+    s[s == 0] = 1.0
+    return A / s
+
+
+def _orthogonal(D: np.ndarray, C: np.ndarray) -> np.ndarray:
+    Q, _ = np.linalg.qr(_scale(D))
+    return C - Q @ (Q.T @ C)
+
+
+def err_of(D: np.ndarray, y: np.ndarray, C: np.ndarray) -> float:
+    """Share of the residual of y on D that C explains once D is projected out of it."""
+    e = _orthogonal(D, y[:, None])[:, 0]
+    Cp = _orthogonal(D, C)
+    g, *_ = np.linalg.lstsq(_scale(Cp), e, rcond=None)
+    ee = float(e @ e)
+    return float(np.sum((_scale(Cp) @ g) ** 2) / ee) if ee > 0 else 0.0
+
+
+def wald_p(D: np.ndarray, y: np.ndarray, C: np.ndarray, lags: int) -> float:
+    """p-value of the HAC partial F-test that C's coefficients are zero in y = [D C] b + e."""
+    A = _scale(np.column_stack([D, C]))
+    k = C.shape[1]
+    R = np.zeros((k, A.shape[1]))
+    R[:, D.shape[1]:] = np.eye(k)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = OLS(y, A).fit(cov_type="HAC", cov_kwds={"maxlags": lags})
+        p = float(res.f_test(R).pvalue)
+    return p if math.isfinite(p) else 1.0
+
+
+def grouped_cv(D: np.ndarray, y: np.ndarray, C: np.ndarray, run: np.ndarray) -> tuple[float, float, int, int]:
+    """(median relative reduction, pooled reduction, runs improved, runs) of the held-out
+    squared error when C joins D, each calibration run held out in turn."""
+    A = np.column_stack([D, C])
+    s0, s1 = [], []
+    for g in np.unique(run):
+        test = run == g
+        train = ~test
+        b0 = scaled_lstsq(D[train], y[train])
+        b1 = scaled_lstsq(A[train], y[train])
+        s0.append(float(np.sum((y[test] - D[test] @ b0) ** 2)))
+        s1.append(float(np.sum((y[test] - A[test] @ b1) ** 2)))
+    s0a, s1a = np.array(s0), np.array(s1)
+    rel = 1.0 - s1a / np.where(s0a > 0, s0a, 1.0)
+    return float(np.median(rel)), float(1.0 - s1a.sum() / s0a.sum()), int(np.sum(rel > 0)), len(s0)
+
+
+def condition(D: np.ndarray, C: np.ndarray) -> float:
+    return float(np.linalg.cond(_scale(np.column_stack([D, C]))))
+
+
+def score_candidates(blk: Block, D: np.ndarray, offered: list[Candidate], lags: int) -> list[Score]:
+    """Every offered candidate's figures against design D, ranked best first."""
+    y = blk.target
+    n, q = D.shape
+    out = []
+    for c in offered:
+        C = blk.effect(c.family)
+        e = err_of(D, y, C)
+        dof = max(1, n - q - c.k)
+        f = (e / c.k) / max(1.0 - e, 1e-12) * dof
+        cv, pooled, improved, folds = grouped_cv(D, y, C, blk.run)
+        out.append(Score(c.family, c.name, c.k, e, f, wald_p(D, y, C, lags), cv, pooled, improved, folds, condition(D, C)))
+    out.sort(key=lambda s: -s.score)
+    return out
+
+
+def _rivals(blk: Block, D: np.ndarray, ranked: list[Score], lags: int) -> list[Score]:
+    """The ranking with the leader's ambiguities resolved: rivals that encompass it take its
+    place; rivals that neither add to it nor are added to by it are not distinguishable from
+    it (recorded on both), and the one with fewer parameters leads."""
+    if len(ranked) < 2:
+        return ranked
+    y = blk.target
+    lead = ranked[0]
+    C = {s.family: blk.effect(s.family) for s in ranked}
+    tied, better = [], []
+    for s in ranked[1:]:
+        if s.family == "none" or s.err < RIVAL_SHARE * lead.err:
+            continue
+        b_adds = wald_p(np.column_stack([D, C[lead.family]]), y, C[s.family], lags) < ALPHA
+        a_adds = wald_p(np.column_stack([D, C[s.family]]), y, C[lead.family], lags) < ALPHA
+        if not a_adds and not b_adds:
+            tied.append(s)
+        elif b_adds and not a_adds:
+            better.append(s)
+    if better:
+        top = max(better, key=lambda s: s.score)
+        rest = [s for s in ranked if s is not top]
+        return _rivals(blk, D, [top] + rest, lags) if top is not ranked[0] else [top] + rest
+    if tied:
+        group = [lead] + tied
+        for s in group:
+            s.not_distinguishable_from = [o.family for o in group if o is not s]
+        order = sorted(group, key=lambda s: (s.k, -s.score))
+        rest = [s for s in ranked if s not in group]
+        return order + rest
+    return ranked
+
+
+@dataclass
+class Step:
+    """One forward-selection step: the ranking against the model so far, and the decision."""
+
+    model: list[str]  # families in the model before this step (beyond the declared ones)
+    ranking: list[Score]
+    chosen: str | None
+    reason: str
+
+    def as_dict(self) -> dict:
+        return {"model": list(self.model), "chosen": self.chosen, "reason": self.reason,
+                "ranking": [s.as_dict() for s in self.ranking]}
+
+
+@dataclass
+class Selection:
+    baseline: Fit
+    final: Fit
+    steps: list[Step]
+    offered: list[Candidate]
+    unavailable: dict[str, str]
+
+    @property
+    def selected(self) -> list[str]:
+        return [s.chosen for s in self.steps if s.chosen]
+
+    @property
+    def first_ranking(self) -> list[Score]:
+        return self.steps[0].ranking if self.steps else []
+
+
+def decide(top: Score) -> tuple[bool, str]:
+    if top.family == "none":
+        return False, "the placebo ranks first: nothing left explains more than noise does"
+    if not top.significant:
+        return False, f"{top.family}: not significant (p = {top.p:.2g} >= {ALPHA:g})"
+    if not top.validated:
+        return False, (f"{top.family}: the held-out error does not improve (median over runs {top.cv:+.3f}, "
+                       f"pooled {top.cv_pooled:+.3f})")
+    return True, f"{top.family}: p = {top.p:.2g}, held-out error -{100 * top.cv:.1f} % (median over runs)"
+
+
+def forward_select(model: DeclaredModel, calibration: list[RunPart], library: list[Candidate], forced: list[Candidate],
+                   lags: int) -> Selection:
+    """Rank the library against the declared model (plus forced effects) and add effects while
+    they are significant and improve the held-out error."""
+    unavailable: dict[str, str] = {}
+    offered: list[Candidate] = []
+    for c in library:
+        if c.family in model.families:
+            unavailable[c.family] = "in the declared model"
+        elif any(f.family == c.family for f in forced):
+            unavailable[c.family] = "forced into the model (--model +family)"
+        else:
+            why = c.unavailable(model, calibration)
+            if why:
+                unavailable[c.family] = why
+            else:
+                offered.append(c)
+    current = fit(model, calibration, list(forced), lags)
+    baseline = current
+    steps: list[Step] = []
+    remaining = list(offered)
+    while remaining:
+        blk = build(model, calibration, current.corrections, current.effects + remaining, current.theta)
+        D = np.column_stack([blk.X] + [blk.effect(e.family) for e in current.effects])
+        ranked = _rivals(blk, D, score_candidates(blk, D, remaining, lags), lags)
+        ok, reason = decide(ranked[0])
+        chosen = ranked[0].family if ok else None
+        steps.append(Step([e.family for e in current.effects], ranked, chosen, reason))
+        if not ok:
+            break
+        cand = next(c for c in remaining if c.family == chosen)
+        remaining.remove(cand)
+        current = fit(model, calibration, current.effects + [cand], lags)
+    if not remaining and (not steps or steps[-1].chosen):
+        steps.append(Step([e.family for e in current.effects], [], None, "every candidate is in the model"))
+    return Selection(baseline, current, steps, offered, unavailable)

@@ -117,3 +117,4 @@ class McapLogger(Plugin):
         finally:
             if getattr(self, "_started", False):
                 self.rec.close(self.params.close_timeout_s)
+                self._check_health()  # a write error the last flush met is reported too

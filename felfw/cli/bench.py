@@ -67,6 +67,13 @@ def bench_put(n: int = 20000) -> dict:
     return {"samples": n, "put_with_encode_us": round(put_ns / 1000, 3), "encode_only_us": round(enc_ns / 1000, 3)}
 
 
+def firmware_plugins() -> dict:
+    """The standard firmware's plugins (deploy/machines/firmware.yaml): boom lever, gamma, ESL, watchdog."""
+    from felfw.config.loader import layer_path, read_yaml
+
+    return read_yaml(layer_path("machines", "firmware"))["plugins"]
+
+
 def register(app: typer.Typer) -> None:
     @app.command("bench")
     def bench_cmd(seconds: float = typer.Option(3.0, "--seconds", help="wall seconds per core measurement"),
@@ -90,6 +97,10 @@ def register(app: typer.Typer) -> None:
                 from sim import bench as sim_bench
 
                 out["sim"] = sim_bench.report()
+                firmware = firmware_plugins()
+                out["sim"]["single_run_standard_firmware"] = {
+                    "scenario": "work-cycle", "plugins": sorted(firmware), "effects": "all",
+                    "realtime_factor": round(sim_bench.realtime_factor(controllers=firmware), 1)}
             bar(4, 4)
         if json_out:
             emit_json(out)

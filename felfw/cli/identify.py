@@ -1,0 +1,149 @@
+"""felfw identify: the declared model's residual on measured data, the effect behind it, the
+augmented model, and the payload error before and after (felfw.identify)."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from felfw.cli.common import ConfigOpt, JsonOpt, console, emit_json, table
+from felfw.errors import DataError, UserError
+
+
+def load_input(paths: list[Path], tests: list[Path], loader: Optional[str], implement: Optional[str]):
+    """A data set folder (or its dataset.json), or MCAP logs: each log one run, calibration for
+    the positional logs (their known payload from the log's constant payload_kg truth), test
+    for those given with --test (their truth, if any, only scores)."""
+    from felfw.dataset import read_dataset
+
+    logs = [p for p in paths if p.suffix == ".mcap"]
+    if not logs:
+        if len(paths) != 1 or tests:
+            raise UserError("give one data set folder (or its dataset.json), or MCAP logs (--test only with logs)")
+        return read_dataset(paths[0])
+    if len(logs) != len(paths):
+        raise UserError("give either one data set folder or MCAP logs, not both")
+    bad = [p for p in tests if p.suffix != ".mcap"]
+    if bad:
+        raise UserError(f"--test {bad[0]}: expected an MCAP log (.mcap)")
+    from felfw.logbook.export import export_dataset
+
+    with tempfile.TemporaryDirectory(prefix="felfw-identify-") as tmp:
+        try:
+            export_dataset([[str(p)] for p in logs], tmp, loader, implement, "calibration")
+            if tests:
+                export_dataset([[str(p)] for p in tests], tmp, loader, implement, "test")
+            ds = read_dataset(tmp)
+        except DataError as exc:  # name the logs, not the scratch folder
+            raise DataError(str(exc).replace(f"{tmp}/dataset.json", "the logs").replace(tmp, "the logs")) from None
+    return replace(ds, root=logs[0].parent)
+
+
+def write_report(ident, out: Path, report: dict) -> list[Path]:
+    """The report folder: identify.json, report.md and the figures."""
+    import matplotlib.pyplot as plt
+
+    from felfw.identify.figures import report_figures
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--report {out}: cannot create the folder: {exc.strerror or exc}") from None
+    written = []
+    try:
+        (out / "identify.json").write_text(json.dumps(report, indent=1, allow_nan=False) + "\n")
+        written.append(out / "identify.json")
+        (out / "report.md").write_text(markdown(report))
+        written.append(out / "report.md")
+        for name, fig in report_figures(ident).items():
+            fig.tight_layout()
+            fig.savefig(out / name, dpi=110)
+            plt.close(fig)
+            written.append(out / name)
+    except OSError as exc:
+        raise UserError(f"--report {out}: cannot write: {exc.strerror or exc}") from None
+    return written
+
+
+def markdown(r: dict) -> str:
+    """The report's text: before and after, the ranking, the parameters, the notes."""
+    b, a = r["baseline"], r["after"]
+    lines = [f"# felfw identify: {r['loader']} + {r['implement']} (FS {r['full_scale_kg']:g} kg)", "",
+             "| | model | residual RMS [N m] (1 s means) | per sample [N m] | test runs | max error [% FS] | RMS error [% FS] |",
+             "|---|---|---|---|---|---|---|"]
+    for label, m in (("before", b), ("after", a)):
+        lines.append(f"| {label} | `{m['model']}` | {m['residual_rms_Nm']} | {m['sample_residual_rms_Nm']} | {m.get('test_runs_scored', 0)} "
+                     f"| {m.get('max_error_fs_pct', '')} | {m.get('rms_error_fs_pct', '')} |")
+    lines += ["", f"Selected: {', '.join(r['selected']) or 'nothing (no effect left is significant)'}", "",
+              "## Candidates against the declared model", "",
+              "| rank | family | score (partial F) | ERR | p (HAC F-test) | held-out (median over runs) | condition | selected | not distinguishable from |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for i, c in enumerate(r["candidates"], 1):
+        lines.append(f"| {i} | {c['family']} | {c['score']} | {c['err']} | {c['p_value']} | {c['cv']} | {c['condition_number']} "
+                     f"| {'yes' if c['selected'] else ''} | {', '.join(c['not_distinguishable_from'])} |")
+    if r["not_offered"]:
+        lines += ["", "Not offered: " + "; ".join(f"{k} ({v})" for k, v in r["not_offered"].items())]
+    lines += ["", "## Steps", ""] + [f"- {s['chosen'] or 'stop'}: {s['reason']}" for s in r["steps"]]
+    lines += ["", "## Parameters after (value +- std, SI units)", ""]
+    lines += [f"- {p['name']}: {p['value']:.6g} +- {p['std']:.3g}" for p in a["parameters"]]
+    lines += ["", "## Runs", "", "| file | role | truth [kg] | before [kg] | after [kg] | error before [% FS] | error after [% FS] |",
+              "|---|---|---|---|---|---|---|"]
+    for run in r["runs"]:
+        lines.append(f"| {run['file']} | {run['role']} | {run.get('truth_kg', '')} | {run['estimate_before_kg']} | "
+                     f"{run['estimate_after_kg']} | {run.get('error_before_fs_pct', '')} | {run.get('error_after_fs_pct', '')} |")
+    if r["notes"]:
+        lines += ["", "## Notes", ""] + [f"- {n}" for n in r["notes"]]
+    return "\n".join(lines) + "\n"
+
+
+def identify_cmd(
+    dataset: list[Path] = typer.Argument(..., help="data set folder (dataset.json + CSV runs), or MCAP log(s) of calibration runs"),
+    model: str = typer.Option("friction", "--model", "-M", help="declared model: METHOD[-family][+family] (METHOD: paper-c, friction, moment)"),
+    report: Optional[Path] = typer.Option(None, "--report", help="folder for identify.json, report.md and the residual figures"),
+    test: list[Path] = typer.Option([], "--test", help="with MCAP input: a log of a test run (truth only scores)"),
+    loader: Optional[str] = typer.Option(None, "--loader", "-l", help="with MCAP input: the loader, if the log does not name it"),
+    implement: Optional[str] = typer.Option(None, "--implement", "-i", help="with MCAP input: the implement, if the log does not name it"),
+    config: Optional[list[Path]] = ConfigOpt,
+    json_out: bool = JsonOpt,
+) -> None:
+    """Fit the declared model on the calibration runs, trace its residual to the effect it
+    lacks, add what the data support, and weigh every run before and after."""
+    from felfw.cli.common import load
+    from felfw.estimation.regressors import PayloadRegressors
+    from felfw.identify.pipeline import identify
+
+    t0 = time.perf_counter()
+    ds = load_input(dataset, test, loader, implement)
+    terms = PayloadRegressors.from_config(load(ds.loader, ds.implement, config))
+    ident = identify(ds, terms, model)
+    out = ident.as_dict()
+    out["elapsed_s"] = round(time.perf_counter() - t0, 2)
+    if report is not None:
+        out["report"] = [str(p) for p in write_report(ident, report, out)]
+    if json_out:
+        emit_json(out)
+        return
+    con = console()
+    b, a = out["baseline"], out["after"]
+    con.print(table(f"felfw identify {ds.loader} + {ds.implement} (FS {out['full_scale_kg']:g} kg)",
+                    ["name", "residual RMS N m", "max error % FS", "rms error % FS"],
+                    [[f"before: {b['model']}", b["residual_rms_Nm"], b.get("max_error_fs_pct"), b.get("rms_error_fs_pct")],
+                     [f"after: {a['model']}", a["residual_rms_Nm"], a.get("max_error_fs_pct"), a.get("rms_error_fs_pct")]]))
+    con.print(table("candidates (ranked against the declared model)", ["name", "score", "err", "p", "cv", "selected"],
+                    [[c["family"], c["score"], c["err"], c["p_value"], c["cv"], "yes" if c["selected"] else ""] for c in out["candidates"]]))
+    for s in out["steps"]:
+        con.print(f"{s['chosen'] or 'stop'}: {s['reason']}")
+    for n in out["notes"]:
+        con.print(f"note: {n}")
+    if report is not None:
+        con.print(f"report: {report}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("identify", no_args_is_help=True)(identify_cmd)

@@ -368,6 +368,34 @@ class MTDataLayout:
         return n + (2 if self.sample_counter else 0)
 
 
+# What an MTi-class IMU can report: +-16 g, +-2000 deg/s (with margin), unit quaternions, Euler
+# angles in their ranges. Anything else is a corrupt message that passed the checksum.
+MAX_ACCELERATION = 200.0  # m/s^2
+MAX_RATE_OF_TURN = 40.0  # rad/s
+QUATERNION_NORM_TOL = 0.01
+
+
+def plausible(s: "ImuSample") -> bool:
+    def finite_within(vec, bound: float) -> bool:
+        return vec is None or all(math.isfinite(v) and abs(v) <= bound for v in vec)
+
+    if not (finite_within(s.acceleration, MAX_ACCELERATION) and finite_within(s.free_acceleration, MAX_ACCELERATION)
+            and finite_within(s.rate_of_turn, MAX_RATE_OF_TURN) and finite_within(s.magnetic_field, 100.0)):
+        return False
+    if s.quaternion is not None:
+        if not all(math.isfinite(v) for v in s.quaternion):
+            return False
+        if abs(math.sqrt(sum(v * v for v in s.quaternion)) - 1.0) > QUATERNION_NORM_TOL:
+            return False
+    if s.euler_rad is not None:
+        roll, pitch, yaw = s.euler_rad
+        if not (finite_within((roll, yaw), math.pi + 1e-6) and finite_within((pitch,), math.pi / 2 + 1e-6)):
+            return False
+    if s.temperature_degC is not None and not (math.isfinite(s.temperature_degC) and -60 <= s.temperature_degC <= 150):
+        return False
+    return True
+
+
 class XsensDecoder:
     """Payload decoding and message accounting. `well_formed` is the parser's accept check."""
 
@@ -381,6 +409,9 @@ class XsensDecoder:
         self._last_counter: int | None = None
 
     def well_formed(self, mid: int, data: bytes) -> bool:
+        """Structure and physics: the 8-bit checksum passes 1 in 256 corrupt candidates (a
+        truncated message completed by the bytes of the next), so a message must also say
+        something an IMU on a tractor can measure."""
         if mid == MID_MTDATA2:
             packets = _mtdata2_packets(data)
             if packets is None or not packets:
@@ -389,9 +420,13 @@ class XsensDecoder:
                 size = _expected_size(did)
                 if size is not None and size != len(raw):
                     return False
-            return True
+            sample = self._decode_mtdata2(data)
+            return sample is not None and plausible(sample)
         if mid == MID_MTDATA:
-            return len(data) == self.layout.size
+            if len(data) != self.layout.size:
+                return False
+            sample = self._decode_mtdata(data)
+            return sample is not None and plausible(sample)
         return True
 
     def decode(self, frame: XsensFrame) -> ImuSample | None:

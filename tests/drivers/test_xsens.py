@@ -30,7 +30,8 @@ DEG = math.pi / 180
 def imu_sample(k: int, euler: bool = False) -> ImuSample:
     """A plausible tractor IMU reading that changes with k, so every message is distinct."""
     roll, pitch, yaw = 0.05 * math.sin(0.1 * k), -0.08 * math.cos(0.07 * k), 0.01 * k
-    s = ImuSample(MID_MTDATA2, counter=k & 0xFFFF, rate_of_turn=(0.01 * k, -0.02, 0.003 * k),
+    # rates stay within an MTi's +-2000 deg/s: the decoder rejects what no IMU can measure
+    s = ImuSample(MID_MTDATA2, counter=k & 0xFFFF, rate_of_turn=(0.01 * (k % 1000), -0.02, 0.003 * (k % 1000)),
                   acceleration=(0.3, -0.1 * math.sin(k), 9.81))
     if euler:
         s.euler_rad = (roll, pitch, yaw)
@@ -173,7 +174,7 @@ def test_fuzz_truncated_packets_in_garbage_recover_every_whole_message(pieces, c
     got += dec.finish()
     assert [s.counter for s in got] == sent
     for s in got:
-        assert s.rate_of_turn[0] == pytest.approx(0.01 * s.counter, abs=1e-6)
+        assert s.rate_of_turn[0] == pytest.approx(0.01 * (s.counter % 1000), abs=1e-6)
 
 
 def test_truncated_header_before_the_last_message_is_recovered_at_end_of_stream():
@@ -186,6 +187,18 @@ def test_truncated_header_before_the_last_message_is_recovered_at_end_of_stream(
         got += dec.feed(bytes([b]))
     got += dec.finish()
     assert [s.counter for s in got] == [1] and dec.summary()["corrupt"] == 1
+
+
+def test_physically_impossible_readings_are_corrupt_messages():
+    """The 8-bit checksum lets 1 in 256 corrupt candidates through: what no IMU can measure
+    (a non-unit quaternion, 50 rad/s, 30 g) is rejected as corrupt, not decoded."""
+    bad = [imu_sample(1), imu_sample(2), imu_sample(3)]
+    bad[0].quaternion = (0.9, 0.1, 0.0, 0.0)
+    bad[1].rate_of_turn = (50.0, 0.0, 0.0)
+    bad[2].acceleration = (0.0, 0.0, 300.0)
+    dec = XsensStreamDecoder()
+    got = dec.feed(b"".join(encode_mtdata2(s) for s in bad) + encode_mtdata2(imu_sample(4)))
+    assert [s.counter for s in got] == [4] and dec.summary()["corrupt"] == 3
 
 
 def test_long_noisy_stream_one_hour_like_the_thesis_count():

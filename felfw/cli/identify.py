@@ -75,10 +75,10 @@ def markdown(r: dict) -> str:
     """The report's text: before and after, the ranking, the parameters, the notes."""
     b, a = r["baseline"], r["after"]
     lines = [f"# felfw identify: {r['loader']} + {r['implement']} (FS {r['full_scale_kg']:g} kg)", "",
-             "| | model | residual RMS [N m] (1 s means) | per sample [N m] | test runs | max error [% FS] | RMS error [% FS] |",
-             "|---|---|---|---|---|---|---|"]
+             "| | model | residual RMS [N m] (1 s windows) | test runs | max error [% FS] | RMS error [% FS] |",
+             "|---|---|---|---|---|---|"]
     for label, m in (("before", b), ("after", a)):
-        lines.append(f"| {label} | `{m['model']}` | {m['residual_rms_Nm']} | {m['sample_residual_rms_Nm']} | {m.get('test_runs_scored', 0)} "
+        lines.append(f"| {label} | `{m['model']}` | {m['residual_rms_Nm']} | {m.get('test_runs_scored', 0)} "
                      f"| {m.get('max_error_fs_pct', '')} | {m.get('rms_error_fs_pct', '')} |")
     lines += ["", f"Selected: {', '.join(r['selected']) or 'nothing (no effect left is significant)'}", "",
               "## Candidates against the declared model", "",

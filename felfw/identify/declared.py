@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -90,28 +90,137 @@ class ModelSpec:
         return cls(method, tuple(dict.fromkeys(removed)), tuple(dict.fromkeys(added)))
 
 
+# The quasi-static model explains the slow part of the torque: the regression works on one-second
+# windows of each constant-velocity region, every half second (overlapping). Averaging keeps
+# the transducers' white noise and the boom's hydraulic oscillation (a few Hz on its oil
+# springs) out of both sides of the regression.
+WINDOW_S = 1.0
+STEP_S = 0.5
+# Degree of the per-region polynomial in the boom angle that instruments the pressures.
+INSTRUMENT_DEGREE = 3
+PRESSURES = ("p1a", "p1b", "p2a", "p2b")
+
+
+def windows(index: np.ndarray, direction: np.ndarray, dt_s: float, window_s: float = WINDOW_S,
+            step_s: float = STEP_S) -> tuple[np.ndarray, np.ndarray]:
+    """(start, stop) positions, into a run's used samples, of the windows: inside each
+    constant-velocity region (never across a gap or a change of direction), window_s long
+    every step_s; a region shorter than a window is one window."""
+    w = max(1, int(round(window_s / dt_s)))
+    st = max(1, int(round(step_s / dt_s)))
+    breaks = np.flatnonzero((np.diff(index) != 1) | (np.diff(direction) != 0)) + 1
+    edges = np.concatenate([[0], breaks, [len(index)]])
+    starts, stops = [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b - a <= w:
+            starts.append(a), stops.append(b)
+            continue
+        s0 = np.arange(a, b - w + 1, st)
+        starts.extend(s0), stops.extend(s0 + w)
+    return np.asarray(starts, dtype=int), np.asarray(stops, dtype=int)
+
+
+def window_means(x: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """Mean of x (rows) over each [start, stop) window."""
+    x2 = x if x.ndim > 1 else x[:, None]
+    c = np.vstack([np.zeros((1, x2.shape[1])), np.cumsum(x2, axis=0)])
+    out = (c[stops] - c[starts]) / (stops - starts)[:, None]
+    return out if x.ndim > 1 else out[:, 0]
+
+
 @dataclass
 class RunPart:
     """One run's samples for identification.
 
     full: every sample of the run (derivatives from the angles); index: the constant-velocity
-    samples used; direction: +1 lifting / -1 lowering of each used sample; payload_kg: the
-    known payload of a calibration run (None for a test run: its truth is kept apart, in
-    truth_kg, for scoring only)."""
+    samples used; direction: +1 lifting / -1 lowering of each used sample; starts/stops: the
+    windows (positions into the used samples); payload_kg: the known payload of a calibration
+    run (None for a test run: its truth is kept apart, in truth_kg, for scoring only)."""
 
     file: str
     role: str
     full: MotionSamples
-    inst: MotionSamples  # full, with each pressure replaced by its instrument on the used samples
     t: np.ndarray
     index: np.ndarray
     direction: np.ndarray
     payload_kg: float | None
     truth_kg: float | None
     columns: tuple[str, ...]  # the columns the run's CSV had
+    starts: np.ndarray = None  # type: ignore[assignment]
+    stops: np.ndarray = None  # type: ignore[assignment]
+    medians: dict = None  # type: ignore[assignment]  # pressure -> window medians of the measured pressure
+    instruments: dict = None  # type: ignore[assignment]  # pressure -> window values of its instrument
+
+    def __post_init__(self) -> None:
+        if self.starts is None:
+            self.starts, self.stops = windows(self.index, self.direction, self.full.dt_s)
+        if self.medians is None:
+            used = self.full.select(self.index)
+            self.medians = {n: np.array([np.median(getattr(used, n)[a:b]) for a, b in zip(self.starts, self.stops)])
+                            for n in PRESSURES}
+        if self.instruments is None:
+            self.instruments = self._instruments()
 
     def __len__(self) -> int:
-        return int(self.index.size)
+        """Number of windows."""
+        return int(self.starts.size)
+
+    @property
+    def window_direction(self) -> np.ndarray:
+        return self.direction[self.starts]
+
+    @property
+    def window_t(self) -> np.ndarray:
+        return window_means(self.t[self.index], self.starts, self.stops)
+
+    @property
+    def window_region(self) -> np.ndarray:
+        """Which constant-velocity region each window lies in (0, 1, ...)."""
+        breaks = np.flatnonzero((np.diff(self.index) != 1) | (np.diff(self.direction) != 0)) + 1
+        return np.searchsorted(breaks, self.starts, side="right")
+
+    def windowed(self, full: MotionSamples) -> MotionSamples:
+        """The (corrected) run signals as one sample per window: means of the used samples,
+        and for the pressures the medians of the measured ones (corrections never change a
+        pressure). A pressure transducer cannot read below zero: where a chamber is near tank
+        pressure (the rod side while an overrunning load is lowered) its noise is clipped on
+        one side and the mean reading is biased upwards by a good part of the noise; the median
+        of clipped noise is not, while the true pressure is above zero."""
+        used = full.select(self.index)
+        vals = {}
+        for f in fields(MotionSamples):
+            if f.name == "dt_s":
+                continue
+            vals[f.name] = self.medians[f.name] if f.name in PRESSURES else window_means(getattr(used, f.name), self.starts, self.stops)
+        return MotionSamples(**vals, dt_s=full.dt_s)
+
+    def instrumented(self, ws: MotionSamples) -> MotionSamples:
+        """Window samples with each pressure replaced by its instrument."""
+        return replace(ws, **self.instruments)
+
+    def _instruments(self) -> dict:
+        """Each pressure's least-squares polynomial in the boom angle over each region (degree
+        INSTRUMENT_DEGREE), at the windows.
+
+        The measured torque y is built from the measured pressures, so a regressor built from
+        the same pressures carries y's own measurement noise and "explains" it (errors in
+        variables: a pressure-gain column built that way finds a gain in noise-only data). The
+        polynomial is an instrument in the two-stage least-squares sense: it keeps the
+        pressure's slow course through the motion, which is what the quasi-static model
+        explains, and it is built from the angle, whose noise is independent of the pressures'."""
+        th = window_means(self.full.theta1[self.index], self.starts, self.stops)
+        region = self.window_region
+        out = {n: np.array(self.medians[n], dtype=float) for n in PRESSURES}
+        for g in np.unique(region):
+            m = region == g
+            x = th[m]
+            span = float(np.ptp(x))
+            x = (x - float(np.mean(x))) / (span if span > 0 else 1.0)
+            V = np.vander(x, min(INSTRUMENT_DEGREE, max(0, int(m.sum()) - 2)) + 1)
+            for n in PRESSURES:
+                coef, *_ = np.linalg.lstsq(V, self.medians[n][m], rcond=None)
+                out[n][m] = V @ coef
+        return out
 
 
 def prepare_runs(ds: Dataset, criteria: RegionCriteria = RegionCriteria()) -> tuple[list[RunPart], list[str]]:
@@ -122,7 +231,7 @@ def prepare_runs(ds: Dataset, criteria: RegionCriteria = RegionCriteria()) -> tu
         seen = run if run.role == "calibration" else run.blinded()
         s, regions = run_samples(seen, criteria)
         if run.role == "calibration":
-            use = [r for r in regions]
+            use = list(regions)
         else:
             d = choose_direction(regions, "auto")
             use = [r for r in regions if r.direction == d] if d is not None else []
@@ -131,39 +240,9 @@ def prepare_runs(ds: Dataset, criteria: RegionCriteria = RegionCriteria()) -> tu
             continue
         index = np.concatenate([np.arange(r.start, r.stop) for r in use])
         direction = np.concatenate([np.full(r.stop - r.start, r.direction) for r in use])
-        parts.append(RunPart(run.file, run.role, s, instrumented(s, use), run.t, index, direction,
+        parts.append(RunPart(run.file, run.role, s, run.t, index, direction,
                              float(run.payload_kg) if run.role == "calibration" else None, truth, tuple(run.columns)))
     return parts, notes
-
-
-# Degree of the per-region polynomial in the boom angle that instruments the pressures.
-INSTRUMENT_DEGREE = 3
-PRESSURES = ("p1a", "p1b", "p2a", "p2b")
-
-
-def instrumented(s: MotionSamples, regions) -> MotionSamples:
-    """The samples with each pressure, inside each constant-velocity region, replaced by its
-    least-squares polynomial in the boom angle over that region (degree INSTRUMENT_DEGREE).
-
-    The measured torque y is built from the measured pressures, so a regressor built from the
-    same pressures carries y's own measurement noise and "explains" it (errors in variables:
-    a pressure-gain column fitted this way finds a gain in noise-only data). The polynomial is
-    an instrument in the two-stage least-squares sense: it keeps the pressure's slow course
-    through the motion, which is what the quasi-static model explains, and it is built from the
-    angle, whose noise is independent of the pressures' noise. Outside the regions the
-    measured pressures are kept (never used)."""
-    out = {n: np.array(getattr(s, n), dtype=float) for n in PRESSURES}
-    for r in regions:
-        sl = slice(r.start, r.stop)
-        th = s.theta1[sl]
-        span = float(np.ptp(th))
-        x = (th - float(np.mean(th))) / (span if span > 0 else 1.0)
-        deg = min(INSTRUMENT_DEGREE, max(0, r.stop - r.start - 2))
-        V = np.vander(x, deg + 1)
-        for n in PRESSURES:
-            coef, *_ = np.linalg.lstsq(V, out[n][sl], rcond=None)
-            out[n][sl] = V @ coef
-    return replace(s, **out)
 
 
 def has_column(parts: list[RunPart], column: str) -> bool:
@@ -213,9 +292,6 @@ class DeclaredModel:
         _, X, r = self.qs.regression(inst, self.directions)
         return y, X[:, self._keep], r
 
-    def base_names(self) -> list[str]:
-        return list(self.names)
-
 
 def shifted(s: MotionSamples, t: np.ndarray, delay_s: float) -> MotionSamples:
     """The angle signals (and their derivatives) delay_s later than measured: theta(t - delay_s),
@@ -225,7 +301,3 @@ def shifted(s: MotionSamples, t: np.ndarray, delay_s: float) -> MotionSamples:
     tq = t - delay_s
     f = {n: np.interp(tq, t, getattr(s, n)) for n in ("theta1", "theta2", "theta1_dot", "theta2_dot", "theta1_ddot", "theta2_ddot")}
     return replace(s, **f)
-
-
-def lift_angle_deg(s: MotionSamples) -> float:
-    return math.degrees(float(np.mean(s.theta1)))

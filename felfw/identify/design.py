@@ -12,6 +12,9 @@ residual to its parameters at the current fit, Z = -d(y - X theta)/dp, W = dr/dp
 least-squares step gives its increment; the signals are then corrected exactly and the step
 repeated until the increments vanish.
 
+Every row is one window of a constant-velocity region (felfw.identify.declared.windows): the
+model is evaluated on the window's mean angles and speeds and median pressures.
+
 Column scaling and the tiny relative ridge are the payload calibration's (least_squares_hac),
 so the declared model's own fit here is the payload tool's fit.
 """
@@ -24,46 +27,37 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from felfw.estimation.quasi_static import CALIBRATION_RIDGE, MotionSamples, least_squares_hac
-from felfw.identify.declared import DeclaredModel, RunPart
+from felfw.identify.declared import STEP_S, WINDOW_S, DeclaredModel, RunPart
 from felfw.identify.library import Candidate, Correction, TimeDelay
 
-# The quasi-static model explains the slow part of the torque: averaging over a second keeps the
-# pressure transducers' white noise and the boom's hydraulic oscillation (a few Hz on its oil
-# springs) out of both sides of the regression. Averaging y and every column over the same
-# windows keeps y = A beta exact (the model is linear in its parameters), and it keeps a
-# column built from a measured pressure from "explaining" that pressure's own noise in y.
-WINDOW_S = 1.0
-STEP_S = 0.5
 GAUSS_NEWTON_STEPS = 6
 # a correction has converged when its increment is below this fraction of its sensitivity step
 GN_TOLERANCE = 1e-3
 ANGLE_STEP_RAD = 1e-3  # for the time-delay chain rule
 
 
-Signals = tuple[MotionSamples, MotionSamples]  # (measured, instrumented) signals of a run
+Signals = tuple[MotionSamples, MotionSamples]  # (measured, instrumented) window samples of a run
 
 
-def corrected(part: RunPart, corrections: dict[str, tuple[Correction, np.ndarray]], skip: str | None = None) -> Signals:
-    """The run's full signals, measured and instrumented, with every correction applied (in the
-    order chosen) but the one named by skip."""
-    full, inst = part.full, part.inst
+def corrected(part: RunPart, corrections: dict[str, tuple[Correction, np.ndarray]], skip: str | None = None) -> MotionSamples:
+    """The run's full-rate signals with every correction applied (in the order chosen) but the
+    one named by skip."""
+    full = part.full
     for fam, (cand, p) in corrections.items():
         if fam != skip:
-            full, inst = cand.correct(full, part.t, p), cand.correct(inst, part.t, p)
-    return full, inst
+            full = cand.correct(full, part.t, p)
+    return full
 
 
-def _select(sig: Signals, index: np.ndarray) -> Signals:
-    return sig[0].select(index), sig[1].select(index)
-
-
-def _correct(cand: Correction, sig: Signals, t: np.ndarray, p: np.ndarray) -> Signals:
-    return cand.correct(sig[0], t, p), cand.correct(sig[1], t, p)
+def signals(part: RunPart, full: MotionSamples) -> Signals:
+    """(measured, instrumented) window samples of a run's (corrected) signals."""
+    ws = part.windowed(full)
+    return ws, part.instrumented(ws)
 
 
 @dataclass
 class Block:
-    """The stacked regression over runs: one row per averaging window."""
+    """The stacked regression over runs: one row per window."""
 
     y: np.ndarray  # N m
     X: np.ndarray  # declared columns
@@ -82,100 +76,69 @@ class Block:
         return Z + self.m[:, None] * W
 
 
-def _evaluate(model: DeclaredModel, sig: Signals, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(y - X theta, r) of the (selected) samples, all from the instrumented pressures: a
-    sensitivity is a regressor, and the measured pressures' noise must stay out of it."""
-    inst = sig[1]
+def _evaluate(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(y - X theta, r) with every pressure instrumented: a sensitivity is a regressor, and the
+    measured pressures' noise must stay out of it."""
     y, X, r = model.regression(inst, inst)
     return y - X @ theta, r
 
 
-def _sensitivity(model: DeclaredModel, cand: Correction, part: RunPart, sig: Signals, theta: np.ndarray, p: np.ndarray):
+def _sensitivity(model: DeclaredModel, cand: Correction, part: RunPart, full: MotionSamples, theta: np.ndarray, p: np.ndarray):
     """(Z, W) of a correction at parameters p: Z = -d(y - X theta)/dp, W = dr/dp (central differences)."""
     if isinstance(cand, TimeDelay):
-        return _delay_sensitivity(model, part, _select(_correct(cand, sig, part.t, p), part.index), theta)
-    n = len(part)
-    Z = np.empty((n, cand.k))
-    W = np.empty((n, cand.k))
+        return _delay_sensitivity(model, signals(part, cand.correct(full, part.t, p))[1], theta)
+    Z = np.empty((len(part), cand.k))
+    W = np.empty((len(part), cand.k))
     for i, h in enumerate(cand.steps):
         dp = np.zeros(cand.k)
         dp[i] = h
-        q_hi, r_hi = _evaluate(model, _select(_correct(cand, sig, part.t, p + dp), part.index), theta)
-        q_lo, r_lo = _evaluate(model, _select(_correct(cand, sig, part.t, p - dp), part.index), theta)
+        q_hi, r_hi = _evaluate(model, signals(part, cand.correct(full, part.t, p + dp))[1], theta)
+        q_lo, r_lo = _evaluate(model, signals(part, cand.correct(full, part.t, p - dp))[1], theta)
         Z[:, i] = -(q_hi - q_lo) / (2 * h)
         W[:, i] = (r_hi - r_lo) / (2 * h)
     return Z, W
 
 
-def _delay_sensitivity(model: DeclaredModel, part: RunPart, sig: Signals, theta: np.ndarray):
+def _delay_sensitivity(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray):
     """d/dtau of theta(t - tau) is -dtheta/dt: the chain rule on the angle sensitivities keeps
     the sensor noise out of the column (a finite difference in time would difference it)."""
-    s, inst = sig
-    q_sum = np.zeros(len(part))
-    r_sum = np.zeros(len(part))
+    q_sum = np.zeros(len(inst))
+    r_sum = np.zeros(len(inst))
     h = ANGLE_STEP_RAD
-    for name, rate in (("theta1", s.theta1_dot), ("theta2", s.theta2_dot)):
-        def moved(d, name=name):
-            return replace(s, **{name: getattr(s, name) + d}), replace(inst, **{name: getattr(inst, name) + d})
-
-        q_hi, r_hi = _evaluate(model, moved(h), theta)
-        q_lo, r_lo = _evaluate(model, moved(-h), theta)
+    for name, rate in (("theta1", inst.theta1_dot), ("theta2", inst.theta2_dot)):
+        q_hi, r_hi = _evaluate(model, replace(inst, **{name: getattr(inst, name) + h}), theta)
+        q_lo, r_lo = _evaluate(model, replace(inst, **{name: getattr(inst, name) - h}), theta)
         q_sum += -rate * (q_hi - q_lo) / (2 * h)
         r_sum += -rate * (r_hi - r_lo) / (2 * h)
     return -q_sum[:, None], r_sum[:, None]
 
 
-def windows(part: RunPart, window_s: float = WINDOW_S, step_s: float = STEP_S) -> tuple[np.ndarray, np.ndarray]:
-    """(start, stop) positions, into the run's used samples, of the averaging windows: inside
-    each constant-velocity region (never across a gap or a change of direction), window_s
-    long every step_s; a region shorter than a window is one window."""
-    dt = float(np.median(np.diff(part.t)))
-    w = max(1, int(round(window_s / dt)))
-    st = max(1, int(round(step_s / dt)))
-    breaks = np.flatnonzero((np.diff(part.index) != 1) | (np.diff(part.direction) != 0)) + 1
-    edges = np.concatenate([[0], breaks, [len(part)]])
-    starts, stops = [], []
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b - a <= w:
-            starts.append(a), stops.append(b)
-            continue
-        s0 = np.arange(a, b - w + 1, st)
-        starts.extend(s0), stops.extend(s0 + w)
-    return np.asarray(starts, dtype=int), np.asarray(stops, dtype=int)
-
-
-def window_means(x: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
-    """Mean of x (rows) over each [start, stop) window."""
-    x2 = x if x.ndim > 1 else x[:, None]
-    c = np.vstack([np.zeros((1, x2.shape[1])), np.cumsum(x2, axis=0)])
-    out = (c[stops] - c[starts]) / (stops - starts)[:, None]
-    return out if x.ndim > 1 else out[:, 0]
+def columns(model: DeclaredModel, part: RunPart, full: MotionSamples, inst: MotionSamples, cand: Candidate,
+            corrections: dict[str, tuple[Correction, np.ndarray]], theta: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(Z, W) of one candidate on one run at the current corrections."""
+    if isinstance(cand, Correction):
+        own = corrections.get(cand.family, (cand, np.zeros(cand.k)))[1]
+        base = full if cand.family not in corrections else corrected(part, corrections, skip=cand.family)
+        return _sensitivity(model, cand, part, base, theta, own)
+    Z, W = cand.columns(model, inst, part)
+    return Z, (np.zeros_like(Z) if W is None else W)
 
 
 def build(model: DeclaredModel, parts: list[RunPart], corrections: dict[str, tuple[Correction, np.ndarray]],
-          candidates: list[Candidate], theta: np.ndarray | None, averaged: bool = True) -> Block:
-    """The stacked regression of parts at the given corrections, averaged over windows() (or
-    one row per sample), with the columns of every candidate (a correction's sensitivity needs
-    the declared parameters theta)."""
+          candidates: list[Candidate], theta: np.ndarray | None) -> Block:
+    """The stacked regression of parts at the given corrections, one row per window, with the
+    columns of every candidate (a correction's sensitivity needs the declared parameters theta)."""
     ys, Xs, rs, ms, runs = [], [], [], [], []
     cols: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {c.family: [] for c in candidates}
     for i, part in enumerate(parts):
-        sig = corrected(part, corrections)
-        s, inst = _select(sig, part.index)
-        y, X, r = model.regression(s, inst)
-        a, b = windows(part) if averaged else (np.arange(len(part)), np.arange(len(part)) + 1)
-        ys.append(window_means(y, a, b)), Xs.append(window_means(X, a, b)), rs.append(window_means(r, a, b))
-        ms.append(np.full(len(a), np.nan if part.payload_kg is None else part.payload_kg))
-        runs.append(np.full(len(a), i))
+        full = corrected(part, corrections)
+        ws, inst = signals(part, full)
+        y, X, r = model.regression(ws, inst)
+        ys.append(y), Xs.append(X), rs.append(r)
+        ms.append(np.full(len(part), np.nan if part.payload_kg is None else part.payload_kg))
+        runs.append(np.full(len(part), i))
         for c in candidates:
-            if isinstance(c, Correction):
-                own = corrections.get(c.family, (c, np.zeros(c.k)))[1]
-                base = sig if c.family not in corrections else corrected(part, corrections, skip=c.family)
-                Z, W = _sensitivity(model, c, part, base, theta, own)
-            else:
-                Z, W = c.columns(model, inst, part)
-                W = np.zeros_like(Z) if W is None else W
-            cols[c.family].append((window_means(Z, a, b), window_means(W, a, b)))
+            cols[c.family].append(columns(model, part, full, inst, c, corrections, theta))
     return Block(np.concatenate(ys), np.concatenate(Xs), np.concatenate(rs), np.concatenate(ms), np.concatenate(runs),
                  {f: (np.concatenate([z for z, _ in v]), np.concatenate([w for _, w in v])) for f, v in cols.items()})
 

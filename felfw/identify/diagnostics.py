@@ -22,7 +22,7 @@ import numpy as np
 from statsmodels.stats.diagnostic import acorr_ljungbox
 
 from felfw.identify.declared import DeclaredModel, RunPart
-from felfw.identify.design import STEP_S, WINDOW_S, window_means, windows
+from felfw.identify.declared import STEP_S, WINDOW_S
 
 DEG = math.pi / 180.0
 LAG_S = 2.0
@@ -39,11 +39,9 @@ def window_signals(model: DeclaredModel, parts: list[RunPart]) -> dict[str, np.n
     """Window means of the measured signals the diagnostics use, stacked like design.build()."""
     out: dict[str, list[np.ndarray]] = {n: [] for n in SIGNALS}
     for p in parts:
-        a, b = windows(p)
-        s = p.full.select(p.index)
+        s = p.windowed(p.full)
         for n in SIGNALS:
-            v = model.terms.lift.position(s.theta1) if n == "x1" else getattr(s, n)
-            out[n].append(window_means(np.asarray(v, dtype=float), a, b))
+            out[n].append(np.asarray(model.terms.lift.position(s.theta1) if n == "x1" else getattr(s, n), dtype=float))
     return {n: np.concatenate(v) for n, v in out.items()}
 
 
@@ -141,11 +139,7 @@ def conditional_means(residual: np.ndarray, run: np.ndarray, direction: np.ndarr
 
 
 def window_directions(parts: list[RunPart]) -> np.ndarray:
-    out = []
-    for p in parts:
-        a, b = windows(p)
-        out.append(p.direction[a])
-    return np.concatenate(out) if out else np.zeros(0)
+    return np.concatenate([p.window_direction for p in parts]) if parts else np.zeros(0)
 
 
 def diagnose(model: DeclaredModel, parts: list[RunPart], residual: np.ndarray, run: np.ndarray) -> dict:

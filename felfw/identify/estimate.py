@@ -15,7 +15,7 @@ import numpy as np
 
 from felfw.estimation.quasi_static import least_squares_hac
 from felfw.identify.declared import DeclaredModel, RunPart
-from felfw.identify.design import Fit, _select, corrected, window_means, windows
+from felfw.identify.design import Fit, corrected, signals
 from felfw.identify.library import ColumnEffect, Correction
 
 GRADIENT_STEP = 1e-3  # of a correction's sensitivity step, for dm/dp
@@ -36,26 +36,21 @@ def _direction(part: RunPart) -> int:
 
 def _equation(model: DeclaredModel, part: RunPart, f: Fit, corrections, direction: int):
     """(y', r', X, columns) over the run's windows in one direction, with the fit's columns."""
-    keep = part.direction == direction
-    sig = corrected(part, corrections)
-    s, inst = _select(sig, part.index)
-    sub = RunPart(part.file, part.role, part.full, part.inst, part.t, part.index[keep], part.direction[keep], None, None, part.columns)
-    s, inst = s.select(np.flatnonzero(keep)), inst.select(np.flatnonzero(keep))
-    a, b = windows(sub)
-    y, X, r = model.regression(s, inst)
-    y, X, r = window_means(y, a, b), window_means(X, a, b), window_means(r, a, b)
+    keep = part.window_direction == direction
+    full = corrected(part, corrections)
+    ws, inst = signals(part, full)
+    y, X, r = model.regression(ws, inst)
     yp = y - X @ f.theta
     rp = r.copy()
     cols = []
     for c in f.effects:
         if isinstance(c, ColumnEffect):
-            Z, W = c.columns(model, inst, sub)
-            Z = window_means(Z, a, b)
-            W = np.zeros_like(Z) if W is None else window_means(W, a, b)
+            Z, W = c.columns(model, inst, part)
+            W = np.zeros_like(Z) if W is None else W
             yp = yp - Z @ f.beta[c.family]
             rp = rp + W @ f.beta[c.family]
-            cols.append(Z)
-    return yp, rp, X, cols
+            cols.append(Z[keep])
+    return yp[keep], rp[keep], X[keep], cols
 
 
 def estimate_run(model: DeclaredModel, part: RunPart, f: Fit, lags: int) -> RunEstimate:

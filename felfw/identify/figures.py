@@ -15,7 +15,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from felfw.identify.design import window_means, windows  # noqa: E402
 from felfw.identify.diagnostics import window_directions  # noqa: E402
 from felfw.identify.library import Signal, by_family  # noqa: E402
 
@@ -24,11 +23,7 @@ GOAL_FS_PCT = 1.0
 
 
 def _window_values(ident, signal: Signal) -> np.ndarray:
-    out = []
-    for p in ident.calibration:
-        a, b = windows(p)
-        out.append(window_means(np.asarray(signal.values(p.full.select(p.index), p, ident.model.terms), dtype=float), a, b))
-    return np.concatenate(out)
+    return np.concatenate([np.asarray(signal.values(p.windowed(p.full), p, ident.model.terms), dtype=float) for p in ident.calibration])
 
 
 def residual_time(ident):

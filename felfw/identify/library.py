@@ -22,7 +22,7 @@ v = dtheta1/dt, F_a = n p1a A1a and F_b = n p1b A1b the chamber forces):
   viscous_friction      l'^2 v                           force proportional to the rod speed
   pressure_friction     sign(v) l' F_a, sign(v) l' F_b   seal force growing with each chamber's pressure (Paper D)
   inertia               eq. 3.15 A theta'' + C theta'    accelerating the boom, tool and payload
-  boom_cog_vs_extension x1 g s1, x1 g c1                 a boom mass (hoses, oil) whose COG moves with the cylinder stroke x1
+  boom_cog_vs_extension x1 g s1                          a boom mass (hoses, oil) whose COG moves along the boom with the stroke x1
   pressure_offset       l'                               a constant pressure-transducer zero error (a force bias)
   pressure_gain         l' F_a, -l' F_b                  a pressure-transducer gain error on each chamber
   temperature           sign(v) l' dT, l'^2 v dT, l'^2 v dT^2   friction changing with oil temperature dT (viscosity)
@@ -45,6 +45,8 @@ from scipy.signal import lfilter
 from felfw.estimation.friction import friction_columns, oil_viscosity_ratio
 from felfw.estimation.quasi_static import MotionSamples, QuasiStaticModel
 
+from felfw.identify.declared import window_means
+
 if TYPE_CHECKING:  # pragma: no cover
     from felfw.identify.declared import DeclaredModel, RunPart
 
@@ -66,10 +68,11 @@ class Signal:
     factor: float = 1.0
 
     def values(self, s: MotionSamples, part: "RunPart", terms) -> np.ndarray:
+        """At the run's windows (s: its window samples), in the display unit."""
         if self.name == "x1":
             return terms.lift.position(s.theta1) * self.factor
         if self.name == "t":
-            return part.t[part.index] * self.factor
+            return part.window_t * self.factor
         return np.asarray(getattr(s, self.name), dtype=float) * self.factor
 
 
@@ -99,7 +102,7 @@ class ColumnEffect(Candidate):
     kind = "columns"
 
     def columns(self, model: "DeclaredModel", s: MotionSamples, part: "RunPart") -> tuple[np.ndarray, np.ndarray | None]:
-        """(Z, W) of samples s (with instrumented pressures): N x k torque columns (N m per parameter unit) and the payload-proportional
+        """(Z, W) at the run's windows (s: window samples with instrumented pressures): N x k torque columns (N m per parameter unit) and the payload-proportional
         part (N m/kg per parameter unit, or None where the effect does not scale with payload)."""
         raise NotImplementedError
 
@@ -109,7 +112,8 @@ class Correction(Candidate):
     steps: tuple[float, ...] = ()  # finite-difference steps of the sensitivity, in the parameters' units
 
     def correct(self, full: MotionSamples, t: np.ndarray, p: np.ndarray) -> MotionSamples:
-        """The run's signals corrected by parameters p."""
+        """The run's full-rate signals corrected by parameters p (never a pressure: the
+        windows keep the measured pressures' medians)."""
         raise NotImplementedError
 
 
@@ -169,14 +173,14 @@ class Inertia(ColumnEffect):
 
 class BoomCogVsExtension(ColumnEffect):
     name, family = "boom mass whose COG moves with the lift-cylinder stroke", "boom_cog_vs_extension"
-    params, units = ("moving_mass_along_kg", "moving_mass_across_kg"), ("kg", "kg")  # mass x COG shift per m of stroke
+    params, units = ("moving_mass_along_kg",), ("kg",)  # mass x its COG's shift along the boom per m of stroke
     signal = Signal("x1", "m")
-    physics = "hoses and oil on the boom: a first moment of mass M1 MX1 + c x1 that changes with the stroke x1"
+    physics = "hoses and oil riding on the boom: a first moment of mass M1 MX1 + c x1 that grows with the stroke x1 (the COG moves along the boom)"
 
     def columns(self, model, s, part):
         x1 = model.terms.lift.position(s.theta1)
         phi = model.terms.gravity_columns(s.theta1, s.theta2, s.pitch, s.roll)
-        return np.stack([x1 * phi[3], x1 * phi[4]], axis=-1), None
+        return (x1 * phi[3])[:, None], None
 
 
 class PressureOffset(ColumnEffect):
@@ -230,7 +234,7 @@ class Placebo(ColumnEffect):
         a = math.exp(-dt / PLACEBO_TIME_CONSTANT_S)
         rng = np.random.default_rng(zlib.crc32(part.file.encode()))
         w = lfilter([math.sqrt(1 - a * a)], [1.0, -a], rng.standard_normal(len(part.t)))
-        return w[part.index][:, None], None
+        return window_means(w[part.index], part.starts, part.stops)[:, None], None
 
 
 class AngleOffset(Correction):

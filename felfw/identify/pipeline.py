@@ -15,7 +15,7 @@ from felfw.errors import DataError
 from felfw.estimation.motion import RegionCriteria
 from felfw.estimation.regressors import PayloadRegressors
 from felfw.identify.declared import DeclaredModel, ModelSpec, RunPart, prepare_runs
-from felfw.identify.design import Fit, build, hac_lags, rms
+from felfw.identify.design import Fit, build, hac_lags
 from felfw.identify.diagnostics import diagnose
 from felfw.identify.estimate import RunEstimate, estimate_run
 from felfw.identify.library import FAMILIES, Candidate, by_family, library
@@ -66,8 +66,6 @@ class Identification:
     runs: list[RunResult]
     diagnostics_before: dict
     diagnostics_after: dict
-    sample_rms_before: float
-    sample_rms_after: float
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -114,12 +112,11 @@ class Identification:
             "loader": self.loader,
             "implement": self.implement,
             "baseline": {"model": self.spec.text, "residual_rms_Nm": round(self.before.rms_Nm, 2),
-                         "sample_residual_rms_Nm": round(self.sample_rms_before, 1), "families": sorted(self.model.families),
+                         "families": sorted(self.model.families),
                          **self.summary("before"), "parameters": _params(self.before), "diagnostics": self.diagnostics_before},
             "candidates": self.candidates(),
             "selected": list(self.selected),
-            "after": {"model": self.after_model, "residual_rms_Nm": round(self.after.rms_Nm, 2),
-                      "sample_residual_rms_Nm": round(self.sample_rms_after, 1), **self.summary("after"),
+            "after": {"model": self.after_model, "residual_rms_Nm": round(self.after.rms_Nm, 2), **self.summary("after"),
                       "parameters": _params(self.after), "diagnostics": self.diagnostics_after},
             "not_offered": dict(self.selection.unavailable),
             "steps": [s.as_dict() for s in self.selection.steps],
@@ -132,14 +129,6 @@ class Identification:
 
 def _params(f: Fit) -> list[dict]:
     return [{"name": p["name"], "value": float(f"{p['value']:.6g}"), "std": float(f"{p['std']:.3g}")} for p in f.parameters()]
-
-
-def _sample_rms(model: DeclaredModel, parts: list[RunPart], f: Fit) -> float:
-    """RMS of the per-sample residual (sensor noise included) of a fit."""
-    blk = build(model, parts, f.corrections, f.effects, f.theta, averaged=False)
-    A = np.column_stack([blk.X] + [blk.effect(c.family) for c in f.effects])
-    sol = np.concatenate([f.theta] + [f.beta[c.family] if c.kind == "columns" else np.zeros(c.k) for c in f.effects])
-    return rms(blk.target - A @ sol)
 
 
 def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = None,
@@ -189,4 +178,4 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     diag_before = diagnose(model, cal, sel.baseline.residual, sel.baseline.block.run)
     diag_after = diagnose(model, cal, sel.final.residual, sel.final.block.run)
     return Identification(ds.loader, ds.implement, terms.full_scale_kg, spec, model, cal, tests, sel, runs, diag_before, diag_after,
-                          _sample_rms(model, cal, sel.baseline), _sample_rms(model, cal, sel.final), notes)
+                          notes)

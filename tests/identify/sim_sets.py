@@ -12,7 +12,7 @@ effect: ``felfw identify --model``) and the family that must be found. The magni
 a real machine shows: a 1 deg boom-sensor zero error, a 3 % pressure-transducer gain error, a
 5 bar offset (the transducers' accuracy is 4 bar), 0.1 s of transport delay on the pressure
 channels, an unmeasured 4 deg yard slope, the simulator's default seal friction and oil
-temperature effect. The moving boom mass is 100 kg whose COG moves 1.2 m along the boom per m
+temperature effect. The moving boom mass is 150 kg whose COG moves 1.5 m along the boom per m
 of stroke (a valve block, hoses and oil): the simulator's default (45 kg, 0.6 m/m) is absorbed
 by the boom COG parameters of eq. 5.2 and changes no payload estimate (docs/identify.md).
 
@@ -72,7 +72,7 @@ EFFECTS = {e.name: e for e in [
     HiddenEffect("oil-temperature", "temperature", model="friction-temperature",
                  plant={"oil_temperature": {"enabled": True}}, temperatures=True),
     HiddenEffect("boom-extra-mass", "boom_cog_vs_extension",
-                 plant={"boom_extra_mass": {"enabled": True, "mass_kg": 100.0, "along_per_m_x1": 1.2}}),
+                 plant={"boom_extra_mass": {"enabled": True, "mass_kg": 150.0, "along_per_m_x1": 1.5}}),
     HiddenEffect("angle-offset", "angle_offset", sensors={"theta1": {"offset": 1.0}}),
     HiddenEffect("pressure-offset", "pressure_offset", model="friction-pressure_offset", sensors={"p1a": {"offset": 5.0}}),
     HiddenEffect("pressure-gain", "pressure_gain", sensors={"p1a": {"gain": 0.03}}),

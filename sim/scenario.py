@@ -189,7 +189,7 @@ def _fault_matrix() -> dict[str, dict[str, Any]]:
         m = mags[unit]
         for kind in FAULT_KINDS:
             fault: dict[str, Any] = {"kind": kind, "start_s": start}
-            if kind in ("offset", "gain"):
+            if kind in ("offset", "gain", "noisy"):
                 fault["value"] = m[kind]
             elif kind == "delay":
                 fault["delay_s"] = m["delay_s"]

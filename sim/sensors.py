@@ -1,6 +1,6 @@
 """Sensor models: every sensor of loaders.json with its rate, resolution, noise and range, plus the
 errors and faults a scenario can give each one: offset, gain error, delay, dropouts, a stuck value,
-out-of-range readings.
+out-of-range readings, extra white noise.
 
 A sensor samples the plant's true value at its own rate; between samples the firmware keeps the
 last one (the signal is simply not written, so its stamp ages). A dropped sample is not written
@@ -23,7 +23,7 @@ from felfw.errors import ConfigError
 
 DEG = math.pi / 180.0
 BAR = 1e5
-FAULT_KINDS = ("offset", "gain", "delay", "dropout", "stuck", "out-of-range")
+FAULT_KINDS = ("offset", "gain", "delay", "dropout", "stuck", "out-of-range", "noisy")
 _NOISE_BLOCK = 512
 
 
@@ -83,10 +83,11 @@ def sensor_specs(sensors: Mapping[str, Any]) -> dict[str, SensorSpec]:
 class SensorFault(BaseModel):
     """A fault from start_s (to end_s, or to the end). `value` per kind: offset in the user unit
     (deg, bar, m, ...), gain as a relative error, out-of-range the reading sent (default 10 % past
-    the range); delay_s for a delay; probability for dropouts (1 = every sample in the window)."""
+    the range), noisy the std of the extra white noise in the user unit; delay_s for a delay;
+    probability for dropouts (1 = every sample in the window)."""
 
     model_config = ConfigDict(extra="forbid")
-    kind: Literal["offset", "gain", "delay", "dropout", "stuck", "out-of-range"]
+    kind: Literal["offset", "gain", "delay", "dropout", "stuck", "out-of-range", "noisy"]
     start_s: float = Field(0.0, ge=0)
     end_s: float | None = Field(None, gt=0)
     value: float | None = None
@@ -97,6 +98,8 @@ class SensorFault(BaseModel):
     def _needs(self):
         if self.kind in ("offset", "gain") and self.value is None:
             raise ValueError(f"fault {self.kind}: needs a value")
+        if self.kind == "noisy" and not (self.value is not None and self.value > 0):
+            raise ValueError("fault noisy: needs a value > 0 (noise std in the sensor's unit)")
         if self.kind == "delay" and self.delay_s <= 0:
             raise ValueError("fault delay: needs delay_s > 0")
         if self.end_s is not None and self.end_s <= self.start_s:
@@ -139,6 +142,8 @@ class Sensor:
         self.last: float | None = None
         self.faults = errors.faults
         self.sent = self.dropped = 0
+        # a noisy fault draws from its own stream, so the sensor's own noise stays the same sequence
+        self._fault_rng = rng.spawn(1)[0] if any(f.kind == "noisy" for f in errors.faults) else None
 
     def _gauss(self) -> float:
         if self._i >= self._noise.size:
@@ -170,6 +175,8 @@ class Sensor:
                 if f.probability >= 1.0 or self.rng.random() < f.probability:
                     self.dropped += 1
                     return None
+            elif kind == "noisy":
+                noise += self._fault_rng.standard_normal() * f.value * self.spec.user_scale
             elif kind == "stuck":
                 if self.last is not None:
                     override = self.last

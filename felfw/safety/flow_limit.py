@@ -1,0 +1,274 @@
+"""Flow limitation (thesis 4.2, issue 8): when the pump cannot feed the lift and the tilt
+sections at once, the driver's boom command is reduced until self-levelling keeps up. No I/O.
+
+Every tick, from the joint angles (rad):
+
+- the cylinder positions x1, x2 through h1, h2 (felfw.model) and their velocities from
+  high-gain observers (eq. 6.2-6.3, k1 = 9 1/s, k2 = k1^2/4 = 20.25 1/s^2 as in 6.2);
+- r_ref (eq. 4.4): the tilt inflow per lift inflow that self-levelling needs at this pose,
+  from the ESL feed-forward's geometry (FlowRatioFeedForward.flows: lowering fills the lift's
+  rod side and the tilt's rod side, lifting the two piston sides);
+- r_act (eq. 4.5): the same ratio from the estimated velocities, (A2f x2') / (A1f x1') with the
+  filling chambers' areas. It equals r_ref exactly when dtheta2 = -dtheta1 (the thesis prints
+  a minus sign in 4.5 that belongs to its own sign of x2; with h1, h2 of loaders.md both
+  cylinders retract while lowering with ESL, so the quotient is positive);
+- r_difference = 1 - r_act / r_ref: 0 while the tilt keeps up, 1 when it stands still.
+
+The mitigation acts on a *level*: the largest boom command magnitude passed to the lift
+section in the current motion (1 = no limit).
+
+1. Detect (thesis): the ratio is judged only while ESL is engaged and not overridden, the boom
+   moves in the commanded direction faster than min_boom_rate (r_act divides by x1') and the
+   tilt command is at full opening in the levelling direction (the tilt is asking for all it
+   can get: a lagging but unsaturated law is the law's business, not a flow shortage).
+   r_difference above short_on, or an ESL lag above lag_on (a small deficit integrates into
+   the lag), for confirm_s starts a reduction.
+2. Reduce (thesis): level' = -gain x r_difference, from the command the boom gets now, until
+   r_difference falls below short_off (or the tilt leaves full opening). The level at that
+   maximum reduction is the saturation level found (`saturation_level`, signed as u1).
+3. Settle: while the tilt still sits at full opening with the boom moving at the level, the
+   flow is still what limits ESL (the tilt is partly starved: the supply sinks below the
+   compensator margin), so the level's opening decays at settle_rate until the tilt has
+   headroom. Leaving the tilt pinned would wind up the ESL law against a valve that delivers
+   less than its map says, and it overshoots the moment flow returns.
+4. Catch up (beyond the thesis): while limited, the bucket has fallen behind by `lag` (rad,
+   gamma - gamma_ref in the direction the boom moves it). The opening beyond the dead zone is
+   scaled by c = clip(1 - (lag - catchup_start) / catchup_span, 0, 1), falling at once and
+   rising at most catchup_release per second: ESL gets the flow to recover what it lost while
+   the shortage was being detected, and the boom speeds up again gradually.
+5. Release (beyond the thesis): the pump is fixed-displacement, so the flow available scales
+   with the engine rpm. An rpm rise of rpm_rise over the rpm at the find releases the level
+   (it rises at release_rate, no step in u1); if the new flow is still short, steps 1-3 find
+   the new level. An rpm fall scales the level's opening down with the pump flow at once
+   (the lift section is pressure-compensated: its flow is proportional to its opening).
+   A pressure signal cannot show surplus flow (an open-centre compensator bypasses it at the
+   same margin), so without rpm the level holds for the rest of the motion.
+
+No limit cycle: the level only moves down on a measured shortage (r_difference above
+short_on with the tilt fully open, or the tilt pinned at full opening) and only moves up on an
+exogenous rpm rise, once per rise. Settled, the tilt has headroom, r_difference stays near 0
+and nothing re-triggers; there is no probing upward that would find the boundary again and
+again. The catch-up factor is a monotone function of the error with a rate-limited rise: a
+first-order loop slowed below the valve and boom lags. The level is forgotten
+when the boom command rests for rest_s, a reversal, or ESL disengaging.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from felfw.control.differentiators import HighGainObserver
+from felfw.control.feedforward import FlowRatioFeedForward
+from felfw.model.geometry import LoaderGeometry
+
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class FlowLimitSettings:
+    gain: float = 1.0  # 1/s: level reduction per second per unit of r_difference (thesis: "a constant")
+    short_on: float = 0.3  # r_difference that starts a reduction
+    short_off: float = 0.1  # r_difference below which the reduction stops: the level is found
+    lag_on: float = 1.0 * DEG  # rad: ESL lag with the tilt fully open that is a shortage too
+    confirm_s: float = 0.1  # s: a shortage must last this long (an ESL transient at full opening is shorter)
+    min_boom_rate: float = 2.0 * DEG  # rad/s: slower booms are not judged (r_act divides by x1')
+    tilt_open: float = 0.95  # |u2| from which the tilt section counts as fully open
+    floor_opening: float = 0.05  # the smallest opening beyond the dead zone a reduction leaves (the boom still moves)
+    catchup_start: float = 0.25 * DEG  # rad: lag from which the boom is slowed for ESL to catch up
+    catchup_span: float = 2.5 * DEG  # rad: lag over which the boom's opening goes from the level to 0
+    catchup_release: float = 2.0  # 1/s: fastest rise of the catch-up factor
+    settle_rate: float = 2.0  # 1/s: decay rate of the level's opening while the tilt stays fully open
+    release_rate: float = 1.0  # 1/s: fastest rise of the level when flow returns
+    rpm_rise: float = 0.05  # relative rpm rise over the rpm at the find that releases the level
+    rest_s: float = 0.5  # s: a boom command at rest this long ends the motion
+    deadband: float = 0.05  # boom command magnitude that counts as a motion
+    k1: float = 9.0  # 1/s: HGO gain of the cylinder velocity estimates (6.2)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.short_off < self.short_on:
+            raise ValueError(f"flow limit: expected 0 < short_off ({self.short_off}) < short_on ({self.short_on})")
+        for name in ("gain", "min_boom_rate", "catchup_span", "catchup_release", "settle_rate", "release_rate", "k1"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"flow limit: {name} = {getattr(self, name)!r}: expected > 0")
+        if not 0.0 < self.tilt_open <= 1.0 or not 0.0 <= self.floor_opening < 1.0:
+            raise ValueError("flow limit: tilt_open in (0, 1], floor_opening in [0, 1)")
+
+
+class FlowRatioLimiter:
+    """The driver's boom command -> the lift command u1 under flow limitation.
+
+    dead_zone: (bl, br) normalised current of the lift section (Fig. 3.1); the level and the
+    catch-up act on the opening beyond it, where the compensated flow is proportional.
+    """
+
+    def __init__(self, geometry: LoaderGeometry, dt: float, dead_zone: tuple[float, float],
+                 settings: FlowLimitSettings = FlowLimitSettings(), mitigation: bool = True) -> None:
+        bl, br = float(dead_zone[0]), float(dead_zone[1])
+        if not -1.0 < bl <= 0.0 <= br < 1.0:
+            raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
+        self.ff = FlowRatioFeedForward(geometry)
+        self.lift, self.tilt = geometry.lift, geometry.tilt
+        self.dt = float(dt)
+        self.dz = {-1: -bl, 1: br}  # dead-zone edge magnitude per command direction
+        self.s = settings
+        self.mitigation = bool(mitigation)
+        self.x1_rate = HighGainObserver(settings.k1, dt)
+        self.x2_rate = HighGainObserver(settings.k1, dt)
+        self.reset()
+        self.saturation_level: float | None = None  # the last level found, signed as u1 (kept across motions)
+        self.finds = 0
+        self.releases = 0
+
+    def reset(self) -> None:
+        """Forget the motion: no limit."""
+        self.direction = 0
+        self.level = 1.0
+        self.limited = False
+        self.reducing = False
+        self.catchup = 1.0
+        self.rest_since: float | None = None
+        self.short_since: float | None = None
+        self._level_at_start = 1.0
+        self._opening_found = math.nan
+        self._rpm_found = math.nan
+        self.r_ref = self.r_act = self.r_difference = math.nan
+        self.theta1_dot = math.nan
+        self._asked = 0.0
+        self.judged = False  # the ratio was judged this tick (the conditions of 1. hold)
+
+    # -- the ratios -------------------------------------------------------------------
+    def _ratios(self, theta1: float, theta2: float) -> None:
+        x1_dot = self.x1_rate.update(float(self.lift.position(theta1)))  # m/s
+        x2_dot = self.x2_rate.update(float(self.tilt.position(theta2)))
+        self.theta1_dot = x1_dot / self.lift.lever(theta1)  # rad/s
+        if abs(self.theta1_dot) < self.s.min_boom_rate:
+            self.r_ref = self.r_act = self.r_difference = math.nan
+            return
+        flows = self.ff.flows(theta1, theta2, self.theta1_dot)
+        if x1_dot < 0.0:  # lowering: the rod sides fill (4.4)
+            area1, area2 = self.lift.area_b, self.tilt.area_a
+        else:  # lifting: the piston sides fill
+            area1, area2 = self.lift.area_a, self.tilt.area_b
+        self.r_ref = flows.ratio
+        self.r_act = (area2 * x2_dot) / (area1 * x1_dot)  # eq. 4.5
+        self.r_difference = 1.0 - self.r_act / self.r_ref
+
+    # -- the command ------------------------------------------------------------------
+    def _opening(self, magnitude: float, d: int) -> float:
+        dz = self.dz[d]
+        return max(0.0, (magnitude - dz) / (1.0 - dz))
+
+    def _magnitude(self, opening: float, d: int) -> float:
+        dz = self.dz[d]
+        return dz + min(1.0, max(0.0, opening)) * (1.0 - dz)
+
+    def step(self, t: float, joy_boom: float, theta1: float | None, theta2: float | None, *, engaged: bool,
+             overriding: bool = False, u2: float = 0.0, error: float = math.nan, rpm: float | None = None) -> float:
+        """One tick at time t (s): the lift command u1 for the driver's joy_boom (-1..1).
+
+        theta1, theta2: joint angles (rad) or None when not fresh (the ratios are then not judged);
+        engaged: ESL holds a reference; overriding: the driver's tilt joystick drives the tilt;
+        u2: the tilt command this tick; error: gamma - gamma_ref (rad), NaN when unknown;
+        rpm: engine speed, None when unknown.
+        """
+        s = self.s
+        joy = min(1.0, max(-1.0, joy_boom))
+        d = 1 if joy > s.deadband else (-1 if joy < -s.deadband else 0)
+        if theta1 is not None and theta2 is not None:
+            self._ratios(theta1, theta2)
+        else:
+            self.r_ref = self.r_act = self.r_difference = math.nan
+        self.judged = False
+        if not engaged:
+            self._forget()
+            return joy
+        if d == 0:
+            if self.rest_since is None:
+                self.rest_since = t
+            elif t - self.rest_since >= s.rest_s - 1e-9:
+                self._forget()
+            return joy
+        self.rest_since = None
+        if d != self.direction:
+            self._forget()
+            self.direction = d
+        magnitude = abs(joy)
+        self._asked = magnitude
+        levelling = not overriding
+        self.judged = judged = (levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
+                  and -d * u2 >= s.tilt_open)
+        lag = d * error  # > 0: the bucket has fallen behind the boom's motion
+        # a shortage: the tilt, fully open, gets clearly less than it needs (thesis), or a small
+        # deficit has already cost more than lag_on of levelling (it integrates into the lag)
+        short = judged and (self.r_difference > s.short_on or lag > s.lag_on)
+        if not short:
+            self.short_since = None
+        elif self.short_since is None:
+            self.short_since = t
+        if short and not self.reducing and t - self.short_since >= s.confirm_s - 1e-9:
+            self.reducing = True
+            self.limited = True
+            self.level = min(self.level, magnitude)
+            self._level_at_start = self.level
+        if self.reducing:
+            if judged and self.r_difference > s.short_off:
+                floor = self._magnitude(s.floor_opening, d)
+                self.level = max(floor, self.level - s.gain * self.r_difference * self.dt)
+            else:
+                self.reducing = False
+                self.finds += self.level < self._level_at_start - 0.005  # a reduction that moved the level
+                self._found(d, rpm)
+        elif self.limited:
+            self._rescale(rpm, magnitude, d)
+        target = 1.0
+        if self.limited and levelling and lag == lag:
+            target = min(1.0, max(0.0, 1.0 - (lag - s.catchup_start) / s.catchup_span))
+        # fast attack, slow release: the boom speeds up again gradually, so the catch-up loop
+        # (boom rate -> ESL error -> boom rate) cannot ring through the valve and boom lags
+        self.catchup = target if target < self.catchup else min(target, self.catchup + s.catchup_release * self.dt)
+        allowed = min(magnitude, self.level)
+        applied = self._magnitude(self._opening(allowed, d) * self.catchup, d) if allowed > self.dz[d] else allowed
+        if judged and self.limited and not self.reducing and self.level <= magnitude:
+            # the tilt still asks for all it can get at the level found: the flow is still what
+            # limits ESL, so the level's opening decays until the tilt has headroom again
+            opening = self._opening(self.level, d) * (1.0 - s.settle_rate * self.dt)
+            self.level = max(self._magnitude(s.floor_opening, d), self._magnitude(opening, d))
+            self._found(d, rpm)
+        if not self.mitigation:
+            return joy
+        return joy if magnitude <= self.dz[d] else d * applied
+
+    def _found(self, d: int, rpm: float | None) -> None:
+        """The level is the saturation level for the pump flow at this rpm."""
+        self.saturation_level = d * self.level
+        self._opening_found = self._opening(self.level, d)
+        self._rpm_found = rpm if rpm is not None and rpm > 0 else math.nan
+
+    def _rescale(self, rpm: float | None, magnitude: float, d: int) -> None:
+        """The level against the pump flow since the find: an rpm rise releases it (rising at
+        release_rate; a shortage that remains is found again at the new rpm), a fall scales its
+        opening down with the flow at once."""
+        if rpm is None or not rpm > 0 or self._rpm_found != self._rpm_found:
+            return
+        ratio = rpm / self._rpm_found
+        if ratio >= 1.0 + self.s.rpm_rise:
+            was_limiting = self.level < magnitude
+            self.level = min(1.0, self.level + self.s.release_rate * self.dt)
+            if was_limiting and self.level >= magnitude:
+                self.releases += 1
+        elif ratio < 1.0:
+            self.level = min(self.level, self._magnitude(self._opening_found * ratio, d))
+
+    def _forget(self) -> None:
+        keep = self.saturation_level, self.finds, self.releases
+        self.reset()
+        self.saturation_level, self.finds, self.releases = keep
+
+    @property
+    def limiting(self) -> bool:
+        """The level or the catch-up holds the command below the driver's now."""
+        return self.limited and (self.level < self._asked or self.catchup < 1.0)
+
+
+__all__ = ["FlowLimitSettings", "FlowRatioLimiter"]

@@ -1,0 +1,138 @@
+"""safety.flow_limit: the driver's boom lever to the lift section, reduced when the pump cannot
+feed the lift and self-levelling at once (thesis 4.2, issue 8). A thin wrapper around
+felfw.safety.flow_limit.FlowRatioLimiter; docs/safety.md has the design.
+
+It replaces `core.manual` (boom) in the standard firmware: u1 = joy_boom while the flow is
+enough or ESL is off, a stale joystick gives neutral. It reads what ESL publishes (gamma_ref is
+valid while ESL is engaged, u2 shows whether the tilt is at full opening) and, when an engine
+speed is on the bus, rpm to release the limit when the driver raises it.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field
+
+from felfw.model import LoaderModel
+from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.safety.flow_limit import DEG, FlowLimitSettings, FlowRatioLimiter
+from felfw.signals import Output
+
+_DEFAULT = FlowLimitSettings()
+
+
+class FlowLimit(Plugin):
+    class Params(PluginParams):
+        mitigation: bool = Field(True, description="false: pass the boom lever through, only measure the flow ratios")
+        gain: float = Field(_DEFAULT.gain, gt=0, le=20, description="level reduction per second per unit r_difference [1/s]")
+        short_on: float = Field(_DEFAULT.short_on, gt=0, le=1, description="r_difference that starts a reduction")
+        short_off: float = Field(_DEFAULT.short_off, gt=0, le=1, description="r_difference that ends it (level found)")
+        lag_on_deg: float = Field(math.degrees(_DEFAULT.lag_on), gt=0, le=20,
+                                  description="ESL lag with the tilt fully open that counts as a shortage [deg]")
+        confirm_s: float = Field(_DEFAULT.confirm_s, ge=0, le=5, description="a shortage must last this long [s]")
+        min_boom_rate_deg_s: float = Field(math.degrees(_DEFAULT.min_boom_rate), gt=0, le=30,
+                                           description="the ratio is judged above this boom rate [deg/s]")
+        tilt_open: float = Field(_DEFAULT.tilt_open, gt=0, le=1, description="|u2| that counts as full tilt opening")
+        floor_opening: float = Field(_DEFAULT.floor_opening, ge=0, lt=1,
+                                     description="smallest lift opening beyond the dead zone a reduction leaves")
+        catchup_start_deg: float = Field(math.degrees(_DEFAULT.catchup_start), ge=0, le=10,
+                                         description="ESL lag from which the boom is slowed to let it catch up [deg]")
+        catchup_span_deg: float = Field(math.degrees(_DEFAULT.catchup_span), gt=0, le=20,
+                                        description="lag over which the lift opening goes to zero [deg]")
+        catchup_release: float = Field(_DEFAULT.catchup_release, gt=0, le=50,
+                                       description="fastest rise of the catch-up factor (0..1) [1/s]")
+        settle_rate: float = Field(_DEFAULT.settle_rate, gt=0, le=20,
+                                   description="decay of the level's opening while the tilt stays fully open [1/s]")
+        release_rate: float = Field(_DEFAULT.release_rate, gt=0, le=50, description="fastest rise of the level [1/s]")
+        rpm_rise: float = Field(_DEFAULT.rpm_rise, gt=0, le=1, description="relative rpm rise that releases the level")
+        rest_s: float = Field(_DEFAULT.rest_s, gt=0, le=60, description="a boom lever at rest this long ends the motion [s]")
+        differentiator_k1: float = Field(_DEFAULT.k1, gt=0, le=200, description="HGO k1 of the cylinder velocities (6.2) [1/s]")
+        joystick_timeout_s: float = Field(0.1, gt=0, le=2, description="older joystick samples mean neutral [s]")
+        input_timeout_s: float = Field(0.05, gt=0, le=2, description="older angle / ESL samples are not used [s]")
+        rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples mean the rpm is unknown [s]")
+        tool_deadband: float = Field(0.05, ge=0, lt=1, description="tilt joystick beyond this overrides ESL")
+
+    phase = Phase.UPDATE
+
+    def inputs(self):
+        return ["joy_boom", "theta1", "theta2"]
+
+    def optional_inputs(self):
+        return ["gamma", "gamma_ref", "u2", "joy_tool", "rpm"]
+
+    def outputs(self):
+        return [Output("u1", "1", plane="cmd", safe=0.0, description="lift section command, normalised current"),
+                Output("r_ref", "1", description="required tilt/lift flow ratio (eq. 4.4)"),
+                Output("r_act", "1", description="actual flow ratio from the cylinder velocities (eq. 4.5)"),
+                Output("r_difference", "1", description="1 - r_act / r_ref")]
+
+    def configure(self):
+        p, cfg, sig = self.params, self.ctx.machine, self.ctx.signals
+        settings = FlowLimitSettings(
+            gain=p.gain, short_on=p.short_on, short_off=p.short_off, confirm_s=p.confirm_s, lag_on=p.lag_on_deg * DEG, min_boom_rate=p.min_boom_rate_deg_s * DEG,
+            tilt_open=p.tilt_open, floor_opening=p.floor_opening, catchup_start=p.catchup_start_deg * DEG,
+            catchup_span=p.catchup_span_deg * DEG, catchup_release=p.catchup_release, settle_rate=p.settle_rate, release_rate=p.release_rate, rpm_rise=p.rpm_rise, rest_s=p.rest_s, k1=p.differentiator_k1,
+        )
+        try:
+            self.limiter = FlowRatioLimiter(LoaderModel.from_config(cfg).geometry, 1.0 / self.ctx.rate_hz,
+                                            tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation)
+        except ValueError as exc:
+            from felfw.errors import ConfigError
+
+            raise ConfigError(f"plugins.{self.name}.params: {exc}") from None
+        self.joy, self.th1, self.th2 = sig["joy_boom"], sig["theta1"], sig["theta2"]
+        self.gamma, self.ref, self.u2 = sig.get("gamma"), sig.get("gamma_ref"), sig.get("u2")
+        self.joy_tool, self.rpm = sig.get("joy_tool"), sig.get("rpm")
+        self.u1 = sig["u1"]
+        self.out = (sig["r_ref"], sig["r_act"], sig["r_difference"])
+
+    def activate(self):
+        self.limiter.reset()
+        self.limited_ticks = 0
+        self.short_ticks = 0
+        self.max_difference = math.nan
+
+    @staticmethod
+    def _fresh(s, t, timeout):
+        return s is not None and s.valid and t - s.stamp <= timeout
+
+    def update(self, t, dt):
+        p, lim = self.params, self.limiter
+        joy = self.joy.value if self._fresh(self.joy, t, p.joystick_timeout_s) else 0.0
+        angles = self._fresh(self.th1, t, p.input_timeout_s) and self._fresh(self.th2, t, p.input_timeout_s)
+        engaged = self._fresh(self.ref, t, p.input_timeout_s)
+        error = (self.gamma.value - self.ref.value) if engaged and self._fresh(self.gamma, t, p.input_timeout_s) else math.nan
+        overriding = self._fresh(self.joy_tool, t, p.joystick_timeout_s) and abs(self.joy_tool.value) > p.tool_deadband
+        u2 = self.u2.value if self._fresh(self.u2, t, p.input_timeout_s) else 0.0
+        rpm = self.rpm.value if self._fresh(self.rpm, t, p.rpm_timeout_s) else None
+        u1 = lim.step(t, joy, self.th1.value if angles else None, self.th2.value if angles else None, engaged=engaged,
+                      overriding=overriding, u2=u2, error=error, rpm=rpm)
+        self.u1.set(u1, t)
+        for sig, v in zip(self.out, (lim.r_ref, lim.r_act, lim.r_difference), strict=True):
+            if v == v:
+                sig.set(v, t)
+            else:
+                sig.invalidate(t)
+        if lim.limiting and p.mitigation:
+            self.limited_ticks += 1
+        if lim.judged:
+            self.short_ticks += lim.r_difference > lim.s.short_on
+            if not self.max_difference >= lim.r_difference:
+                self.max_difference = lim.r_difference
+
+    def deactivate(self):
+        self.u1.value = 0.0
+
+    def report(self):
+        lim = self.limiter
+        sat = lim.saturation_level
+        return {
+            "mitigation": self.params.mitigation,
+            "saturation_level": None if sat is None or not self.params.mitigation else round(sat, 4),
+            "finds": lim.finds,
+            "releases": lim.releases,
+            "limited_s": round(self.limited_ticks / self.ctx.rate_hz, 3),
+            "flow_short_s": round(self.short_ticks / self.ctx.rate_hz, 3),
+            "max_r_difference": None if self.max_difference != self.max_difference else round(self.max_difference, 4),
+        }

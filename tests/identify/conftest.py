@@ -1,0 +1,41 @@
+"""Session fixtures: the simulator's data sets with one hidden effect each (tests/identify/sim_sets.py),
+recorded once per session, and their identification (in-process, cached)."""
+
+from __future__ import annotations
+
+import pytest
+
+from felfw.config import load_config
+from felfw.dataset import read_dataset
+from felfw.estimation.regressors import PayloadRegressors
+from felfw.identify.pipeline import identify
+
+from .sim_sets import EFFECTS, IMPLEMENT, LOADER, MoveTimes, effect_dataset
+
+
+class SimSets:
+    """Data sets recorded on first use, kept for the session."""
+
+    def __init__(self, root) -> None:
+        self.root = root
+        self.times = MoveTimes(root)
+        self.paths: dict[str, object] = {}
+        self.results: dict[str, object] = {}
+        self.terms = PayloadRegressors.from_config(load_config(LOADER, IMPLEMENT))
+
+    def path(self, name: str):
+        if name not in self.paths:
+            effect_dataset(self.root / name, name, self.times)
+            self.paths[name] = self.root / name
+        return self.paths[name]
+
+    def identified(self, name: str):
+        """The identification of a data set against its effect's declared model."""
+        if name not in self.results:
+            self.results[name] = identify(read_dataset(self.path(name)), self.terms, EFFECTS[name].model)
+        return self.results[name]
+
+
+@pytest.fixture(scope="session")
+def sim_sets(tmp_path_factory) -> SimSets:
+    return SimSets(tmp_path_factory.mktemp("identify-sets"))

@@ -79,12 +79,15 @@ def register(app: typer.Typer) -> None:
         realtime: bool = typer.Option(False, "--realtime", help="run against the wall clock (default with no --sim)"),
         seed: Optional[int] = typer.Option(None, "--seed", help="simulator random seed"),
         no_bus: bool = typer.Option(False, "--no-bus", help="don't open a Zenoh session"),
+        no_mitigation: bool = typer.Option(False, "--no-mitigation",
+                                           help="flow limitation only measures, never reduces the boom command"),
         json_out: bool = JsonOpt,
     ) -> None:
         """Run the firmware: every plugin every tick, every signal on Zenoh."""
         from felfw.runtime import run
 
-        cfg = build_config(loader, implement, config, sim, scenario, seed, rate)
+        extra = {"plugins": {"flow_limit": {"params": {"mitigation": False}}}} if no_mitigation else None
+        cfg = build_config(loader, implement, config, sim, scenario, seed, rate, extra)
         # a real machine runs on the wall clock; the in-process plant or a lockstep remote plant step it
         wall = realtime or not (sim or lockstep_remote(cfg))
         if duration is None and not wall:

@@ -25,6 +25,8 @@ from felfw.control.valve import TiltValveMap
 from felfw.errors import ConfigError
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.safety.end_stops import EndStopGuard
+from felfw.safety.flags import flag_up
 from felfw.signals import Output
 
 LawName = Literal["p", "pi", "smc", "stsmc", "adrc", "proposed"]
@@ -165,6 +167,9 @@ class EslController(Plugin):
         stsmc: STSMCParams = STSMCParams()
         adrc: ADRCParams = ADRCParams()
         proposed: ProposedParams = ProposedParams()
+        end_stop_margin_deg: float = Field(5.0, gt=0, le=30, description="ESL's tilt opening falls to zero over this "
+                                           "distance before the tool-angle / tilt-stroke end stop [deg]")
+        end_stop_clearance_deg: float = Field(1.0, ge=0, le=10, description="where it reaches zero, short of the stop [deg]")
         report_settle_s: float = Field(STEADY_SETTLE_S, gt=0, le=30,
                                        description="steady-state windows start this long after a boom command change [s]")
 
@@ -174,7 +179,8 @@ class EslController(Plugin):
         return ["gamma", "theta1", "theta2", "esl_enable", "joy_tool"]
 
     def optional_inputs(self):
-        return ["p1a", "p1b", "joy_boom", "gamma_true"]  # pressures: tuning row; the others: the report
+        # pressures: tuning row; safety_esl_ok: the watchdog's verdict; x2: end stops; the others: the report
+        return ["p1a", "p1b", "joy_boom", "gamma_true", "safety_esl_ok", "x2"]
 
     def outputs(self):
         return [Output("u2", "1", plane="cmd", safe=0.0, description="tilt section command, normalised current"),
@@ -229,6 +235,9 @@ class EslController(Plugin):
         self.u2, self.ref = sig["u2"], sig["gamma_ref"]
         self.p1a, self.p1b = sig.get("p1a"), sig.get("p1b")
         self.boom_rate = HighGainObserver(p.boom_rate_k1 or tuning.limits["boom_rate_k1"], dt)
+        self.safety_ok, self.x2 = sig.get("safety_esl_ok"), sig.get("x2")
+        self.end_stop = EndStopGuard(model.tilt, tuple(cfg.hydraulics.dead_zone_normalised_current),
+                                     math.radians(p.end_stop_margin_deg), math.radians(p.end_stop_clearance_deg))
 
     def _row_gains(self, tuning: TuningResult) -> tuple[ProposedGains, ADRCGains]:
         """The laws' gains from a tuning row, the configured values winning."""
@@ -270,6 +279,7 @@ class EslController(Plugin):
         self.switches = 0
         self._active = self.esl.active
         self._faulted = False
+        self._unsafe = False  # the watchdog dropped safety_esl_ok: ESL off until it is back and re-engaged
 
     # ------------------------------------------------------------------ run
     def _fresh(self, sig, t, timeout):
@@ -285,7 +295,13 @@ class EslController(Plugin):
             self.theta1_dot = self.boom_rate.update(self.th1.value)
         else:
             self.boom_rate.value = math.nan
-        if enabled and not inputs_ok:
+        safe = flag_up(self.safety_ok)
+        if not safe or self._unsafe:
+            if not self._unsafe and (esl.engaged or enabled):
+                esl.fault()  # off now, tilt neutral; the driver's tilt joystick still passes
+            self._unsafe = not (safe and not enabled)  # back: healthy again and the switch off
+            u2 = joy
+        elif enabled and not inputs_ok:
             if not esl.faulted:
                 esl.fault()
                 self.ctx.fault("esl.input", "gamma, theta1 or theta2 invalid or stale: tilt neutral, "
@@ -301,6 +317,9 @@ class EslController(Plugin):
             if enabled and not esl.engaged and not esl.faulted:
                 self._pick_row(t)
             u2 = esl.step(self.gamma.value, self.th1.value, self.th2.value, self.theta1_dot, enabled, joy)
+            if esl.engaged and not esl.overriding:  # ESL's own command never drives the tilt into its stop
+                x2 = self.x2.value if self.x2 is not None and self._fresh(self.x2, t, p.input_timeout_s) else None
+                u2 = self.end_stop.limit(u2, self.th2.value, x2)
         self.u2.set(u2, t)
         if esl.engaged:
             self.ref.set(esl.gamma_ref, t)

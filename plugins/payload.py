@@ -1,7 +1,8 @@
 """payload.rls: online payload estimate (felfw.estimation.online) and the weighing features
 (felfw.estimation.weighing) on the bus.
 
-Reads the angles and cylinder pressures; the boom and tool speeds come from a differentiator
+Reads the angles and cylinder pressures (and the watchdog's safety_payload_ok: while it is 0
+the estimate is invalid and not updated); the boom and tool speeds come from a differentiator
 plugin when one writes theta1_dot / theta2_dot, else from an internal high-gain observer
 (eq. 6.2-6.3). Pitch and roll are used when an IMU plugin writes them (slope correction).
 
@@ -20,6 +21,7 @@ from pydantic import Field
 from felfw.control.differentiators import HighGainObserver
 from felfw.errors import ConfigError, DataError
 from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.safety.flags import flag_up
 from felfw.signals import Output
 
 COMMANDS = ("weigh_tare", "weigh_store", "weigh_undo", "weigh_clear")
@@ -45,7 +47,7 @@ class PayloadRls(Plugin):
         return list(MEASUREMENTS)
 
     def optional_inputs(self):
-        return ["theta1_dot", "theta2_dot", "pitch", "roll", "temperature", *COMMANDS]
+        return ["theta1_dot", "theta2_dot", "pitch", "roll", "temperature", "safety_payload_ok", *COMMANDS]
 
     def outputs(self):
         return [
@@ -95,6 +97,7 @@ class PayloadRls(Plugin):
         self.speed_in = [s.get("theta1_dot"), s.get("theta2_dot")]
         self.attitude = [s.get("pitch"), s.get("roll")]
         self.temperature = s.get("temperature")
+        self.safety_ok = s.get("safety_payload_ok")  # the watchdog's verdict on the measurements
         self.commands = {n: s.get(n) for n in COMMANDS}
         self.hgo = [HighGainObserver(p.differentiator_k1, self.dt), HighGainObserver(p.differentiator_k1, self.dt)]
         self.out_est, self.out_std, self.out_valid = s["payload_est_kg"], s["payload_std_kg"], s["payload_valid"]
@@ -108,7 +111,7 @@ class PayloadRls(Plugin):
             h.value = math.nan  # restart on the next sample
 
     def update(self, t, dt):
-        if not all(m.valid for m in self.meas):
+        if not flag_up(self.safety_ok) or not all(m.valid for m in self.meas):  # no estimate from a faulty sensor
             self.out_est.invalidate(t)
             self.out_std.invalidate(t)
             self.out_valid.set(0.0, t)

@@ -1,0 +1,67 @@
+"""End-stop protection for a valve command that an automatic function computes (issue 8): ESL
+must never drive the tilt cylinder into its stop. No I/O.
+
+Near a stop the opening beyond the dead zone is scaled down linearly: full authority farther
+than clearance + margin from the stop, none at clearance, so the flow (proportional to the
+opening in a compensated section) and with it the joint speed fall to zero before the stop.
+The distance is the smaller of two measurements when both exist: the joint angle against its
+range, and the cylinder extension against its stroke (through the lever arm of h2), so an
+angle sensor reading a few degrees off does not let the cylinder reach its stop.
+"""
+
+from __future__ import annotations
+
+import math
+
+from felfw.model.geometry import CylinderGeometry
+
+
+class EndStopGuard:
+    """One joint driven by one valve section; + command moves the joint towards `angle_hi`.
+
+    dead_zone: (bl, br) normalised current; margin, clearance in rad.
+    """
+
+    def __init__(self, cylinder: CylinderGeometry, dead_zone: tuple[float, float], margin: float,
+                 clearance: float, command_raises_angle: bool = True) -> None:
+        if not margin > 0 or not clearance >= 0:
+            raise ValueError(f"end-stop guard: margin {margin!r} rad must be > 0, clearance {clearance!r} rad >= 0")
+        if 2.0 * (margin + clearance) >= cylinder.angle_max - cylinder.angle_min:
+            raise ValueError("end-stop guard: margin and clearance leave no free range of the joint")
+        self.cyl = cylinder
+        self.bl, self.br = float(dead_zone[0]), float(dead_zone[1])
+        self.margin, self.clearance = float(margin), float(clearance)
+        self.sense = 1.0 if command_raises_angle else -1.0
+        # the cylinder position at each end of the joint range
+        self._x_at = {a: float(cylinder.position(a)) for a in (cylinder.angle_min, cylinder.angle_max)}
+        self.scale = 1.0  # the last scale applied (1 = free)
+
+    def distance(self, angle: float, towards_hi: bool, position: float | None = None) -> float:
+        """Distance (rad) from the stop the joint moves towards; the cylinder position (m) too when measured."""
+        stop = self.cyl.angle_max if towards_hi else self.cyl.angle_min
+        d = (stop - angle) if towards_hi else (angle - stop)
+        if position is not None and math.isfinite(position):
+            lever = abs(self.cyl.lever(angle))
+            if lever > 0.0:
+                d = min(d, abs(self._x_at[stop] - position) / lever)
+        return d
+
+    def limit(self, command: float, angle: float, position: float | None = None) -> float:
+        """The command with its opening scaled down near the stop it drives towards."""
+        if command == 0.0:
+            self.scale = 1.0
+            return command
+        towards_hi = (command > 0.0) == (self.sense > 0.0)
+        d = self.distance(angle, towards_hi, position)
+        s = min(1.0, max(0.0, (d - self.clearance) / self.margin))
+        self.scale = s
+        if s >= 1.0:
+            return command
+        edge = self.br if command > 0.0 else -self.bl
+        magnitude = abs(command)
+        if magnitude <= edge:
+            return command
+        return math.copysign(edge + (magnitude - edge) * s, command)
+
+
+__all__ = ["EndStopGuard"]

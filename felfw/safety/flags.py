@@ -1,0 +1,10 @@
+"""The watchdog's per-function health flags (safety_esl_ok, safety_payload_ok) as the functions
+that obey them read them."""
+
+from __future__ import annotations
+
+
+def flag_up(flag) -> bool:
+    """True when the function may run: the flag is 1, or no watchdog writes it (flag None).
+    An invalid flag (its writer failed) counts as down: a dead watchdog is no clearance."""
+    return flag is None or (flag.valid and flag.value > 0.5)

@@ -25,7 +25,7 @@ v = dtheta1/dt, F_a = n p1a A1a and F_b = n p1b A1b the chamber forces):
   boom_cog_vs_extension x1 g s1                          a boom mass (hoses, oil) whose COG moves along the boom with the stroke x1
   pressure_offset       l'                               a constant pressure-transducer zero error (a force bias)
   pressure_gain         l' F_a, -l' F_b                  a pressure-transducer gain error on each chamber
-  temperature           sign(v) l' dT, l'^2 v dT, l'^2 v dT^2   friction changing with oil temperature dT (viscosity)
+  temperature           sign(v) l' dT, l'^2 v (r - 1), l'^2 v dT r   friction following the oil's viscosity r(T) (felfw.estimation.friction's law, slope fitted)
   angle_offset          d1, d2                           zero errors of the boom and tool angle sensors (correction)
   ground_inclination    alpha                            the tractor stands on an unmeasured slope (correction of pitch)
   time_delay            tau_s                            the pressure channels lag the angle channels (correction)
@@ -203,8 +203,15 @@ class PressureGain(ColumnEffect):
 
 
 class Temperature(ColumnEffect):
+    """Oil viscosity falls roughly exponentially as the oil warms (the ISO VG 46 prior of
+    felfw.estimation.friction, ratio(T) = exp(-k0 (T - T_ref))). The group is that law's
+    first-order expansion in its slope, b(T) = b + b_law (ratio - 1) + b_slope dT ratio
+    (= b exp(-k dT) with b_law = b, b_slope = -b (k - k0) to first order in k - k0), plus a
+    Coulomb force changing linearly with temperature (the seals harden in the cold)."""
+
     name, family = "friction varying with oil temperature", "temperature"
-    params, units = ("coulomb_N_per_degC", "viscous_Ns_per_m_per_degC", "viscous_Ns_per_m_per_degC2"), ("N/degC", "N s/m/degC", "N s/m/degC^2")
+    params = ("coulomb_N_per_degC", "viscous_law_Ns_per_m", "viscous_slope_Ns_per_m_per_degC")
+    units = ("N/degC", "N s/m", "N s/m/degC")
     signal = Signal("temperature", "degC")
     physics = "the oil's viscosity (and the seals' friction) falling as the oil warms"
 
@@ -219,9 +226,20 @@ class Temperature(ColumnEffect):
         return None
 
     def columns(self, model, s, part):
-        fc = _friction(model, s)
-        dT = s.temperature - (model.temperature_ref_degC or 0.0)
-        return np.stack([fc[:, 0] * dT, fc[:, 3] * dT, fc[:, 3] * dT * dT], axis=-1), None
+        lever, fa, fb = _lift(model, s)
+        fc = friction_columns(lever, fa, fb, s.theta1_dot, 1.0)
+        ref = model.temperature_ref_degC or 0.0
+        dT = s.temperature - ref
+        ratio = oil_viscosity_ratio(s.temperature, ref)
+        return np.stack([fc[:, 0] * dT, fc[:, 3] * (ratio - 1.0), fc[:, 3] * dT * ratio], axis=-1), None
+
+    @staticmethod
+    def viscous_at(temperature_degC: float, model: "DeclaredModel", viscous_Ns_per_m: float, beta) -> float:
+        """The lift viscous coefficient (N s/m) the declared model plus this group give at a temperature."""
+        ref = model.temperature_ref_degC or 0.0
+        declared = viscous_Ns_per_m * float(oil_viscosity_ratio(temperature_degC, model.qs.temperature_ref_degC))
+        ratio = float(oil_viscosity_ratio(temperature_degC, ref))
+        return declared + beta[1] * (ratio - 1.0) + beta[2] * (temperature_degC - ref) * ratio
 
 
 class Placebo(ColumnEffect):

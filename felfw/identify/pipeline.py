@@ -162,7 +162,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
                      "payload's own torque and a constant force bias with the Coulomb friction; calibrate lifting and lowering")
     sel = forward_select(model, cal, library(), forced, lags)
     for s in sel.first_ranking[:1]:
-        if s.not_distinguishable_from:
+        if s.not_distinguishable_from and s.significant:
             notes.append(f"{s.family} is not distinguishable on this data from {', '.join(s.not_distinguishable_from)}: they "
                          "explain the same residual; the one with fewer parameters ranks first")
     for step in sel.steps:

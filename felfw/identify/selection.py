@@ -153,12 +153,12 @@ def score_candidates(blk: Block, D: np.ndarray, offered: list[Candidate], lags: 
     return out
 
 
-def _rivals(blk: Block, D: np.ndarray, ranked: list[Score], lags: int) -> list[Score]:
+def _rivals(blk: Block, D: np.ndarray, ranked: list[Score], lags: int, depth: int = 0) -> list[Score]:
     """The ranking with the leader's ambiguities resolved: rivals that encompass it take its
     place; rivals that neither add to it nor are added to by it are not distinguishable from
     it (recorded on both), and the one with fewer parameters leads."""
-    if len(ranked) < 2:
-        return ranked
+    if len(ranked) < 2 or not ranked[0].significant:
+        return ranked  # among noise-level candidates there is nothing to tell apart
     y = blk.target
     lead = ranked[0]
     C = {s.family: blk.effect(s.family) for s in ranked}
@@ -172,10 +172,9 @@ def _rivals(blk: Block, D: np.ndarray, ranked: list[Score], lags: int) -> list[S
             tied.append(s)
         elif b_adds and not a_adds:
             better.append(s)
-    if better:
+    if better and depth < 3:
         top = max(better, key=lambda s: s.score)
-        rest = [s for s in ranked if s is not top]
-        return _rivals(blk, D, [top] + rest, lags) if top is not ranked[0] else [top] + rest
+        return _rivals(blk, D, [top] + [s for s in ranked if s is not top], lags, depth + 1)
     if tied:
         group = [lead] + tied
         for s in group:

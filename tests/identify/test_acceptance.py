@@ -9,6 +9,8 @@ import math
 
 import pytest
 
+from felfw.identify.library import Temperature
+
 from .sim_sets import EFFECTS, HiddenEffect
 
 DEG = math.pi / 180.0
@@ -30,7 +32,6 @@ def _truth(sim_sets, effect: HiddenEffect):
     a = _area_a(sim_sets)
     return {
         "seal-friction": ("lift_mu_a", 1.5e-4 / a, 0.15 * 1.5e-4 / a),  # seal k (pa + pb): k / A_a per unit chamber force
-        "oil-temperature": ("viscous_Ns_per_m_per_degC", -0.03 * 20000.0, 0.25 * 600.0),  # d b / dT at 40 degC
         "boom-extra-mass": ("moving_mass_along_kg", 150.0 * 1.5, 0.3 * 225.0),
         "angle-offset": ("theta1_offset_rad", 1.0 * DEG, 0.2 * DEG),
         "pressure-offset": ("lift_force_bias_N", 5e5 * a, 0.1 * 5e5 * a),
@@ -50,10 +51,16 @@ def test_the_hidden_effect_ranks_first_is_added_and_its_size_comes_out(sim_sets,
     out = ident.as_dict()
     assert out["candidates"][0]["family"] == effect.expect, [(c["family"], c["score"]) for c in out["candidates"][:3]]
     assert out["selected"] == [effect.expect]
-    pname, truth, tol = _truth(sim_sets, effect)
-    p = _param(ident, pname)
-    assert abs(p["value"] - truth) <= tol, (pname, p, truth)
-    assert p["std"] < tol  # the data determine it
+    if name == "oil-temperature":  # the viscous friction found from the coldest to the hottest oil
+        b0 = _param(ident, "lift_viscous_Ns_per_m")["value"]
+        law = lambda T: 20000.0 * math.exp(-0.03 * (T - 40.0))  # noqa: E731  sim/params.py: viscous_N_s_per_m, per_degC
+        for T in (10.0, 40.0, 70.0):  # within 10 % of the coldest oil's (the largest) viscous friction
+            assert abs(Temperature.viscous_at(T, ident.model, b0, ident.after.beta["temperature"]) - law(T)) <= 0.1 * law(10.0), T
+    else:
+        pname, truth, tol = _truth(sim_sets, effect)
+        p = _param(ident, pname)
+        assert abs(p["value"] - truth) <= tol, (pname, p, truth)
+        assert p["std"] < tol  # the data determine it
     # the test runs' payload: within the goal after, and never materially worse than before
     before, after = out["baseline"], out["after"]
     assert after["test_runs_scored"] == 4

@@ -1,0 +1,106 @@
+"""The same identification on data from a second, unlike generator (tests/identify/analytic.py):
+50 Hz, a self-levelled tool, its own friction, noise and effects written from their physics.
+The family must come out first with the right sign and size, whatever made the data."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from felfw.config import load_config
+from felfw.estimation.regressors import PayloadRegressors
+from felfw.identify.library import Temperature
+from felfw.identify.pipeline import identify
+from felfw.model import LoaderModel
+
+from .analytic import VISCOUS_NS_PER_M, analytic_dataset
+
+DEG = math.pi / 180.0
+
+
+@pytest.fixture(scope="module")
+def machine():
+    model = LoaderModel.from_config(load_config("RL-80", "bucket-200"))
+    return model, PayloadRegressors(model)
+
+
+def _value(ident, name):
+    return next(p["value"] for p in ident.as_dict()["after"]["parameters"] if p["name"] == name)
+
+
+# effect -> (declared model, family, parameter, truth, tolerance)
+CASES = {
+    "angle-offset": ("friction", "angle_offset", "theta1_offset_rad", 1.2 * DEG, 0.3 * DEG),
+    "pressure-gain": ("friction", "pressure_gain", "p1a_gain_error", 0.025, 0.005),
+    "ground-slope": ("friction", "ground_inclination", "pitch_offset_rad", -3.0 * DEG, 0.3 * DEG),  # nose down
+    "seal-friction": ("friction-pressure_friction", "pressure_friction", "lift_mu_a", 0.03, 0.005),
+    # the angles lag: a negative lag of the pressures behind the angles
+    "time-delay": ("friction-pressure_friction", "time_delay", "pressure_lag_s", -0.08, 0.03),
+}
+
+
+@pytest.mark.parametrize("effect", list(CASES))
+def test_the_family_is_found_with_its_sign_and_size(machine, effect):
+    model, terms = machine
+    declared, family, pname, truth, tol = CASES[effect]
+    ident = identify(analytic_dataset(model, effect), terms, declared)
+    out = ident.as_dict()
+    assert out["candidates"][0]["family"] == family, [(c["family"], c["score"]) for c in out["candidates"][:3]]
+    assert out["selected"][:1] == [family]
+    assert abs(_value(ident, pname) - truth) <= tol
+    assert out["after"]["max_error_fs_pct"] <= 1.0
+
+
+def test_a_rod_side_offset_is_a_force_bias_of_the_right_sign(machine):
+    model, terms = machine
+    ident = identify(analytic_dataset(model, "pressure-offset"), terms, "friction-pressure_offset")
+    out = ident.as_dict()
+    assert out["selected"][:1] == ["pressure_offset"]
+    bias = -4e5 * terms.lift.area_b  # p1b reads 4 bar high: the cylinder seems to push 4 bar x A1b less
+    assert abs(_value(ident, "lift_force_bias_N") - bias) <= 0.15 * abs(bias)
+
+
+def test_the_viscous_friction_found_at_the_oil_temperature_extremes(machine):
+    """The temperature group's viscous friction from 5 to 75 degC against the generator's law
+    (exp(-0.025 per degC); the group expands felfw's ISO VG 46 prior, 0.032 per degC)."""
+    model, terms = machine
+    ident = identify(analytic_dataset(model, "oil-temperature"), terms, "friction-temperature")
+    assert ident.selected[:1] == ["temperature"]
+    b0 = _value(ident, "lift_viscous_Ns_per_m")
+    beta = ident.after.beta["temperature"]
+    law = lambda T: VISCOUS_NS_PER_M * math.exp(-0.025 * (T - 35.0))  # noqa: E731
+    for T in (5.0, 40.0, 75.0):  # within 10 % of the coldest oil's (the largest) viscous friction
+        found = Temperature.viscous_at(T, ident.model, b0, beta)
+        assert abs(found - law(T)) <= 0.1 * law(5.0), (T, found, law(T))
+    assert ident.as_dict()["after"]["max_error_fs_pct"] <= 1.0
+
+
+def test_nothing_is_added_on_the_null_set_of_either_declared_model(machine):
+    model, terms = machine
+    ds = analytic_dataset(model, "null")
+    for declared in ("friction", "friction-pressure_friction"):
+        out = identify(ds, terms, declared).as_dict()
+        assert out["selected"] == [], (declared, out["candidates"][:2])
+        assert out["after"]["max_error_fs_pct"] <= 0.3
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_no_false_effect_over_noise_realisations(machine, seed):
+    model, terms = machine
+    out = identify(analytic_dataset(model, "null", seed=1000 * seed), terms, "friction").as_dict()
+    assert out["selected"] == []
+
+
+def test_an_absorbed_effect_is_reported_not_invented(machine):
+    """Under self-levelling an angle-channel delay in steady motion looks like pressure-dependent
+    friction; the friction model absorbs it (the test lifts stay accurate), and nothing is
+    claimed."""
+    model, terms = machine
+    out = identify(analytic_dataset(model, "time-delay"), terms, "friction").as_dict()
+    assert out["selected"] == []
+    assert out["baseline"]["max_error_fs_pct"] <= 0.3
+    delay = next(c for c in out["candidates"] if c["family"] == "time_delay")
+    assert delay["p_value"] > 1e-3
+    assert np.isfinite(delay["condition_number"])

@@ -35,13 +35,17 @@ def load_input(paths: list[Path], tests: list[Path], loader: Optional[str], impl
     from felfw.logbook.export import export_dataset
 
     with tempfile.TemporaryDirectory(prefix="felfw-identify-") as tmp:
-        try:
-            export_dataset([[str(p)] for p in logs], tmp, loader, implement, "calibration")
-            if tests:
-                export_dataset([[str(p)] for p in tests], tmp, loader, implement, "test")
-            ds = read_dataset(tmp)
-        except DataError as exc:  # name the logs, not the scratch folder
-            raise DataError(str(exc).replace(f"{tmp}/dataset.json", "the logs").replace(tmp, "the logs")) from None
+        for role, group in (("calibration", logs), ("test", tests)):
+            for log in group:  # one at a time, so that an error names its log
+                try:
+                    export_dataset([[str(log)]], tmp, loader, implement, role)
+                except DataError as exc:
+                    msg = str(exc)
+                    if "needs its known payload_kg" in msg:
+                        msg = ("a calibration log needs its known payload: it holds no constant payload_kg; export it "
+                               "with `felfw log export --role calibration --payload-kg KG` and identify the data set")
+                    raise DataError(f"{log}: {msg.replace(tmp, 'the logs')}") from None
+        ds = read_dataset(tmp)
     return replace(ds, root=logs[0].parent)
 
 

@@ -23,6 +23,7 @@ from felfw.identify.selection import COLLINEAR_CONDITION, Selection, forward_sel
 
 # Fewer calibration windows than this per parameter cannot rank anything.
 MIN_WINDOWS_PER_PARAMETER = 5
+MIN_CALIBRATION_RUNS = 3
 
 
 @dataclass
@@ -143,6 +144,9 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
         raise DataError(f"{where}: no calibration runs (role 'calibration' with a known payload_kg): nothing to fit")
     if not cal:
         raise DataError(f"{ds.root}: no calibration run has a constant-velocity lift or lowering")
+    if len(cal) < MIN_CALIBRATION_RUNS:
+        raise DataError(f"{ds.root}: {len(cal)} calibration run{'s' if len(cal) > 1 else ''} with steady motion; identification "
+                        f"needs at least {MIN_CALIBRATION_RUNS} (the cross-validation holds one run out at a time)")
     model = DeclaredModel(terms, spec, cal)
     forced = [by_family(f) for f in spec.added]
     for f in forced:
@@ -155,7 +159,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     if n_windows < MIN_WINDOWS_PER_PARAMETER * (n_params + 1):
         raise DataError(f"{ds.root}: the calibration runs hold {n_windows} one-second windows of steady motion; "
                         f"{MIN_WINDOWS_PER_PARAMETER * (n_params + 1)} are needed for the {n_params} parameters of {spec.text} and a candidate")
-    if len(cal) < 3:
+    if len(cal) < 6:
         notes.append(f"{len(cal)} calibration runs: the grouped cross-validation has {len(cal)} folds only")
     if model.directions == [1] or model.directions == [-1]:
         notes.append("the calibration runs move in one direction only: pressure-proportional friction is collinear with the "

@@ -155,6 +155,30 @@ def effect_dataset(out: Path, effect: HiddenEffect | str, move_times: MoveTimes 
     return write_dataset(out, LOADER, IMPLEMENT, runs, meta=meta)
 
 
+LOGGED = ("theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "x1", "pitch", "roll", "temperature")
+
+
+def record_log(path: Path, payload_kg: float, joy: float, gamma_deg: float, lower: bool, effect: HiddenEffect | str = "null",
+               seed: int = 0, truth: bool = True, move_times: MoveTimes | None = None) -> Path:
+    """One run as the firmware logs it: the simulated plant in the scheduler with the in-process
+    MCAP logger (log.mcap), the data-set signals and (truth) the simulator's payload."""
+    from sim.runs import MANUAL, run_scenario, sim_config
+
+    effect = EFFECTS[effect] if isinstance(effect, str) else effect
+    path = Path(path)
+    move_times = move_times or MoveTimes(path.parent)
+    sc = _scenario(path.with_suffix(".yaml"), payload_kg, joy, gamma_deg, lower, move_times(payload_kg, joy, gamma_deg, lower),
+                   effect, REFERENCE_DEGC)
+    signals = list(LOGGED) + (["payload_kg"] if truth else [])
+    log = {"type": "log.mcap", "params": {"path": str(path), "signals": signals, "fsync_interval_s": None}}
+    cfg = sim_config(LOADER, IMPLEMENT, str(sc), seed=seed, payload=payload_kg, plant=effect.plant or None,
+                     controllers={**MANUAL, "log": log})
+    result = run_scenario(cfg)
+    if result.faults:
+        raise RuntimeError(f"{sc}: {result.faults[0]['message']}")
+    return path
+
+
 if __name__ == "__main__":
     import sys
 

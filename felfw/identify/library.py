@@ -43,7 +43,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from felfw.estimation.friction import friction_columns, oil_viscosity_ratio
-from felfw.estimation.quasi_static import MotionSamples, QuasiStaticModel
+from felfw.estimation.quasi_static import MotionSamples
 
 from felfw.identify.declared import window_means
 
@@ -165,10 +165,10 @@ class Inertia(ColumnEffect):
         return "the declared model has it" if model.qs.inertia else None
 
     def columns(self, model, s, part):
-        with_inertia = QuasiStaticModel(model.terms, model.qs.method, model.qs.viscous, True, model.qs.temperature_ref_degC)
-        y0, _, r0 = model.qs.regression(s, model.directions)  # the pressures cancel in the difference
-        y1, _, r1 = with_inertia.regression(s, model.directions)
-        return (y0 - y1)[:, None], (r1 - r0)[:, None]  # tau = ... + D + m dD/dm
+        d1, d2, d1_kg, d2_kg = model.terms.dynamic_torques(s.theta2, s.theta1_dot, s.theta2_dot, s.theta1_ddot, s.theta2_ddot)
+        if model.qs.method == "moment":  # the moment method's torque is tau1 - tau2
+            d1, d1_kg = d1 - d2, d1_kg - d2_kg
+        return np.asarray(d1)[:, None], np.asarray(d1_kg)[:, None]  # tau = ... + D + m dD/dm
 
 
 class BoomCogVsExtension(ColumnEffect):

@@ -103,8 +103,11 @@ class Identification:
 
     def candidates(self) -> list[dict]:
         chosen = set(self.selected)
-        return [{"name": s.name, "family": s.family, "score": round(s.score, 2), "selected": s.family in chosen, **s.as_dict()}
-                for s in self.selection.first_ranking]
+        out = []
+        for s in self.selection.first_ranking:
+            d = s.as_dict()
+            out.append({"name": d.pop("name"), "family": d.pop("family"), "score": d.pop("score"), "selected": s.family in chosen, **d})
+        return out
 
     def as_dict(self) -> dict:
         fs = self.full_scale_kg

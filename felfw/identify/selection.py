@@ -73,14 +73,19 @@ class Score:
     def as_dict(self) -> dict:
         return {
             "family": self.family, "name": self.name, "parameters": self.k, "err": _r(self.err, 4), "score": _r(self.score, 2),
-            "p_value": float(f"{self.p:.3g}"), "cv": _r(self.cv, 4), "cv_pooled": _r(self.cv_pooled, 4),
-            "cv_runs_improved": f"{self.cv_improved}/{self.folds}", "condition_number": float(f"{self.condition:.3g}"),
+            "p_value": _g(self.p), "cv": _r(self.cv, 4), "cv_pooled": _r(self.cv_pooled, 4),
+            "cv_runs_improved": f"{self.cv_improved}/{self.folds}", "condition_number": _g(self.condition),
             "not_distinguishable_from": list(self.not_distinguishable_from),
         }
 
 
 def _r(x: float, n: int) -> float | None:
     return None if not math.isfinite(x) else round(float(x), n)
+
+
+def _g(x: float) -> float | None:
+    """Three significant digits; None for an infinite condition number (exactly collinear columns)."""
+    return None if not math.isfinite(x) else float(f"{x:.3g}")
 
 
 def _scale(A: np.ndarray) -> np.ndarray:

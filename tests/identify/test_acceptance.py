@@ -110,3 +110,23 @@ def test_a_complete_simpler_model_adds_nothing_either(sim_sets):
     assert "pressure_friction" in [c["family"] for c in out["candidates"]]
     assert out["selected"] == []
     assert out["baseline"]["max_error_fs_pct"] <= 0.2
+
+
+def test_paper_c_finds_the_plants_own_friction(sim_sets):
+    """Paper C (no friction) on the null plant, which has Coulomb and viscous friction: both are
+    found and added, and the weighing comes back from ~4 % FS (lifts and lowerings fitted
+    together without friction) to the null set's accuracy."""
+    import json
+
+    from felfw.dataset import read_dataset
+    from felfw.identify.pipeline import identify
+
+    ident = identify(read_dataset(sim_sets.path("null")), sim_sets.terms, "paper-c")
+    out = ident.as_dict()
+    json.dumps(out, allow_nan=False)  # every figure is a number (or null), never NaN or inf
+    assert out["candidates"][0]["family"] == "coulomb_friction"
+    assert {"coulomb_friction", "viscous_friction"} <= set(out["selected"])
+    assert "pressure_friction" not in out["selected"]  # the null plant has no seal friction
+    assert out["baseline"]["max_error_fs_pct"] > 2.0 and out["after"]["max_error_fs_pct"] <= 0.2
+    coulomb = _param(ident, "lift_coulomb_N")
+    assert abs(coulomb["value"] - 1000.0) <= 150.0  # sim/params.py: the lift cylinders' Coulomb force

@@ -20,6 +20,7 @@ from felfw.safety.flow_limit import DEG, FlowLimitSettings, FlowRatioLimiter
 from felfw.signals import Output
 
 _DEFAULT = FlowLimitSettings()
+PRESSURES = ("ps", "p1a", "p1b", "p2a", "p2b")  # the supply and the chambers: is the compensator's margin held?
 
 
 class FlowLimit(Plugin):
@@ -34,6 +35,9 @@ class FlowLimit(Plugin):
         min_boom_rate_deg_s: float = Field(math.degrees(_DEFAULT.min_boom_rate), gt=0, le=30,
                                            description="the ratio is judged above this boom rate [deg/s]")
         tilt_open: float = Field(_DEFAULT.tilt_open, gt=0, le=1, description="|u2| that counts as full tilt opening")
+        tilt_high: float = Field(_DEFAULT.tilt_high, gt=0, lt=1, description="|u2| a limited level settles below")
+        headroom: float = Field(_DEFAULT.headroom, ge=0, lt=1,
+                                description="fraction of the lift opening taken off the level found (tilt headroom)")
         floor_opening: float = Field(_DEFAULT.floor_opening, ge=0, lt=1,
                                      description="smallest lift opening beyond the dead zone a reduction leaves")
         catchup_start_deg: float = Field(math.degrees(_DEFAULT.catchup_start), ge=0, le=10,
@@ -51,6 +55,8 @@ class FlowLimit(Plugin):
         joystick_timeout_s: float = Field(0.1, gt=0, le=2, description="older joystick samples mean neutral [s]")
         input_timeout_s: float = Field(0.05, gt=0, le=2, description="older angle / ESL samples are not used [s]")
         rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples mean the rpm is unknown [s]")
+        starved_margin: float = Field(0.6, ge=0, le=1, description="supply margin over the highest filling "
+                                      "chamber below this fraction of the inlet compensator's margin: starved (0 = off)")
         tool_deadband: float = Field(0.05, ge=0, lt=1, description="tilt joystick beyond this overrides ESL")
 
     phase = Phase.UPDATE
@@ -59,7 +65,7 @@ class FlowLimit(Plugin):
         return ["joy_boom", "theta1", "theta2"]
 
     def optional_inputs(self):
-        return ["gamma", "gamma_ref", "u2", "joy_tool", "rpm"]
+        return ["gamma", "gamma_ref", "u2", "joy_tool", "rpm", *PRESSURES]
 
     def outputs(self):
         return [Output("u1", "1", plane="cmd", safe=0.0, description="lift section command, normalised current"),
@@ -71,12 +77,13 @@ class FlowLimit(Plugin):
         p, cfg, sig = self.params, self.ctx.machine, self.ctx.signals
         settings = FlowLimitSettings(
             gain=p.gain, short_on=p.short_on, short_off=p.short_off, confirm_s=p.confirm_s, lag_on=p.lag_on_deg * DEG, min_boom_rate=p.min_boom_rate_deg_s * DEG,
-            tilt_open=p.tilt_open, floor_opening=p.floor_opening, catchup_start=p.catchup_start_deg * DEG,
+            tilt_open=p.tilt_open, tilt_high=p.tilt_high, headroom=p.headroom, floor_opening=p.floor_opening, catchup_start=p.catchup_start_deg * DEG,
             catchup_span=p.catchup_span_deg * DEG, catchup_release=p.catchup_release, settle_rate=p.settle_rate, release_rate=p.release_rate, rpm_rise=p.rpm_rise, rest_s=p.rest_s, k1=p.differentiator_k1,
         )
         try:
             self.limiter = FlowRatioLimiter(LoaderModel.from_config(cfg).geometry, 1.0 / self.ctx.rate_hz,
-                                            tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation)
+                                            tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation,
+                                            p.starved_margin * cfg.hydraulics.inlet_compensator_margin_bar * 1e5)
         except ValueError as exc:
             from felfw.errors import ConfigError
 
@@ -84,6 +91,7 @@ class FlowLimit(Plugin):
         self.joy, self.th1, self.th2 = sig["joy_boom"], sig["theta1"], sig["theta2"]
         self.gamma, self.ref, self.u2 = sig.get("gamma"), sig.get("gamma_ref"), sig.get("u2")
         self.joy_tool, self.rpm = sig.get("joy_tool"), sig.get("rpm")
+        self.pressures = [sig.get(n) for n in PRESSURES]
         self.u1 = sig["u1"]
         self.out = (sig["r_ref"], sig["r_act"], sig["r_difference"])
 
@@ -106,8 +114,10 @@ class FlowLimit(Plugin):
         overriding = self._fresh(self.joy_tool, t, p.joystick_timeout_s) and abs(self.joy_tool.value) > p.tool_deadband
         u2 = self.u2.value if self._fresh(self.u2, t, p.input_timeout_s) else 0.0
         rpm = self.rpm.value if self._fresh(self.rpm, t, p.rpm_timeout_s) else None
+        pressures = (tuple(s.value for s in self.pressures)
+                     if all(self._fresh(s, t, p.input_timeout_s) for s in self.pressures) else None)
         u1 = lim.step(t, joy, self.th1.value if angles else None, self.th2.value if angles else None, engaged=engaged,
-                      overriding=overriding, u2=u2, error=error, rpm=rpm)
+                      overriding=overriding, u2=u2, error=error, rpm=rpm, pressures=pressures)
         self.u1.set(u1, t)
         for sig, v in zip(self.out, (lim.r_ref, lim.r_act, lim.r_difference), strict=True):
             if v == v:

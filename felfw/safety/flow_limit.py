@@ -25,12 +25,17 @@ section in the current motion (1 = no limit).
    the lag), for confirm_s starts a reduction.
 2. Reduce (thesis): level' = -gain x r_difference, from the command the boom gets now, until
    r_difference falls below short_off (or the tilt leaves full opening). The level at that
-   maximum reduction is the saturation level found (`saturation_level`, signed as u1).
-3. Settle: while the tilt still sits at full opening with the boom moving at the level, the
-   flow is still what limits ESL (the tilt is partly starved: the supply sinks below the
-   compensator margin), so the level's opening decays at settle_rate until the tilt has
-   headroom. Leaving the tilt pinned would wind up the ESL law against a valve that delivers
-   less than its map says, and it overshoots the moment flow returns.
+   maximum reduction, less `headroom` of its opening, is the saturation level found
+   (`saturation_level`, signed as u1; the settling below lowers it further).
+3. Settle: while limited, with the boom moving, the flow still limits ESL at this level when
+   the tilt command exceeds tilt_high in the levelling direction (it asks for nearly all it
+   can get), or when the supply pressure sits less than margin_low above the highest
+   filling-chamber pressure (the pump no longer holds the inlet compensator's margin: the
+   tilt is starved, its flow is the pump's leftover whatever its opening, and ESL has no
+   authority until the margin is back; it overshoots the moment it is). The level's opening
+   then decays at settle_rate x the larger excess (0 at the threshold, 1 at full opening or
+   no margin): smooth, and only as long as the excess lasts, so the only resting state leaves
+   the tilt headroom and the compensator its margin.
 4. Catch up (beyond the thesis): while limited, the bucket has fallen behind by `lag` (rad,
    gamma - gamma_ref in the direction the boom moves it). The opening beyond the dead zone is
    scaled by c = clip(1 - (lag - catchup_start) / catchup_span, 0, 1), falling at once and
@@ -44,13 +49,14 @@ section in the current motion (1 = no limit).
    A pressure signal cannot show surplus flow (an open-centre compensator bypasses it at the
    same margin), so without rpm the level holds for the rest of the motion.
 
-No limit cycle: the level only moves down on a measured shortage (r_difference above
-short_on with the tilt fully open, or the tilt pinned at full opening) and only moves up on an
-exogenous rpm rise, once per rise. Settled, the tilt has headroom, r_difference stays near 0
-and nothing re-triggers; there is no probing upward that would find the boundary again and
-again. The catch-up factor is a monotone function of the error with a rate-limited rise: a
-first-order loop slowed below the valve and boom lags. The level is forgotten
-when the boom command rests for rest_s, a reversal, or ESL disengaging.
+No limit cycle: the level only moves down on a measured shortage (1.-3.: the tilt fully open
+and falling short, asking for more than tilt_high, or starved of the compensator's margin) and
+only moves up on an exogenous rpm rise, once per rise. Settled, the tilt has headroom and the
+supply its margin, r_difference stays near 0 and nothing re-triggers; there is no probing
+upward that would find the boundary again and again. The catch-up factor is a monotone
+function of the error with a rate-limited rise: a first-order loop slowed below the valve and
+boom lags. The level is forgotten when the boom command rests for rest_s, on a reversal, or
+when ESL disengages.
 """
 
 from __future__ import annotations
@@ -74,11 +80,13 @@ class FlowLimitSettings:
     confirm_s: float = 0.1  # s: a shortage must last this long (an ESL transient at full opening is shorter)
     min_boom_rate: float = 2.0 * DEG  # rad/s: slower booms are not judged (r_act divides by x1')
     tilt_open: float = 0.95  # |u2| from which the tilt section counts as fully open
+    tilt_high: float = 0.85  # |u2| above which a limited level settles further: the tilt keeps this headroom
+    headroom: float = 0.1  # fraction of the opening taken off the level at the end of a reduction
     floor_opening: float = 0.05  # the smallest opening beyond the dead zone a reduction leaves (the boom still moves)
     catchup_start: float = 0.25 * DEG  # rad: lag from which the boom is slowed for ESL to catch up
     catchup_span: float = 2.5 * DEG  # rad: lag over which the boom's opening goes from the level to 0
     catchup_release: float = 2.0  # 1/s: fastest rise of the catch-up factor
-    settle_rate: float = 2.0  # 1/s: decay rate of the level's opening while the tilt stays fully open
+    settle_rate: float = 3.0  # 1/s: decay rate of the level's opening at full excess (tilt fully open, no margin)
     release_rate: float = 1.0  # 1/s: fastest rise of the level when flow returns
     rpm_rise: float = 0.05  # relative rpm rise over the rpm at the find that releases the level
     rest_s: float = 0.5  # s: a boom command at rest this long ends the motion
@@ -91,8 +99,8 @@ class FlowLimitSettings:
         for name in ("gain", "min_boom_rate", "catchup_span", "catchup_release", "settle_rate", "release_rate", "k1"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"flow limit: {name} = {getattr(self, name)!r}: expected > 0")
-        if not 0.0 < self.tilt_open <= 1.0 or not 0.0 <= self.floor_opening < 1.0:
-            raise ValueError("flow limit: tilt_open in (0, 1], floor_opening in [0, 1)")
+        if not 0.0 < self.tilt_high < self.tilt_open <= 1.0 or not 0.0 <= self.floor_opening < 1.0 or not 0.0 <= self.headroom < 1.0:
+            raise ValueError("flow limit: 0 < tilt_high < tilt_open <= 1, floor_opening and headroom in [0, 1)")
 
 
 class FlowRatioLimiter:
@@ -103,7 +111,8 @@ class FlowRatioLimiter:
     """
 
     def __init__(self, geometry: LoaderGeometry, dt: float, dead_zone: tuple[float, float],
-                 settings: FlowLimitSettings = FlowLimitSettings(), mitigation: bool = True) -> None:
+                 settings: FlowLimitSettings = FlowLimitSettings(), mitigation: bool = True,
+                 margin_low: float = 0.0) -> None:
         bl, br = float(dead_zone[0]), float(dead_zone[1])
         if not -1.0 < bl <= 0.0 <= br < 1.0:
             raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
@@ -113,6 +122,7 @@ class FlowRatioLimiter:
         self.dz = {-1: -bl, 1: br}  # dead-zone edge magnitude per command direction
         self.s = settings
         self.mitigation = bool(mitigation)
+        self.margin_low = float(margin_low)
         self.x1_rate = HighGainObserver(settings.k1, dt)
         self.x2_rate = HighGainObserver(settings.k1, dt)
         self.reset()
@@ -130,6 +140,7 @@ class FlowRatioLimiter:
         self.rest_since: float | None = None
         self.short_since: float | None = None
         self._level_at_start = 1.0
+        self.releasing = False  # an rpm rise is releasing the level
         self._opening_found = math.nan
         self._rpm_found = math.nan
         self.r_ref = self.r_act = self.r_difference = math.nan
@@ -164,13 +175,15 @@ class FlowRatioLimiter:
         return dz + min(1.0, max(0.0, opening)) * (1.0 - dz)
 
     def step(self, t: float, joy_boom: float, theta1: float | None, theta2: float | None, *, engaged: bool,
-             overriding: bool = False, u2: float = 0.0, error: float = math.nan, rpm: float | None = None) -> float:
+             overriding: bool = False, u2: float = 0.0, error: float = math.nan, rpm: float | None = None,
+             pressures: tuple[float, float, float, float, float] | None = None) -> float:
         """One tick at time t (s): the lift command u1 for the driver's joy_boom (-1..1).
 
         theta1, theta2: joint angles (rad) or None when not fresh (the ratios are then not judged);
         engaged: ESL holds a reference; overriding: the driver's tilt joystick drives the tilt;
         u2: the tilt command this tick; error: gamma - gamma_ref (rad), NaN when unknown;
-        rpm: engine speed, None when unknown.
+        rpm: engine speed, None when unknown; pressures: (ps, p1a, p1b, p2a, p2b) in Pa, None
+        when not all measured.
         """
         s = self.s
         joy = min(1.0, max(-1.0, joy_boom))
@@ -196,8 +209,9 @@ class FlowRatioLimiter:
         magnitude = abs(joy)
         self._asked = magnitude
         levelling = not overriding
-        self.judged = judged = (levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
-                  and -d * u2 >= s.tilt_open)
+        moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
+        pinned = -d * u2 >= s.tilt_open  # the tilt at full opening in the levelling direction
+        self.judged = judged = moving and pinned
         lag = d * error  # > 0: the bucket has fallen behind the boom's motion
         # a shortage: the tilt, fully open, gets clearly less than it needs (thesis), or a small
         # deficit has already cost more than lag_on of levelling (it integrates into the lag)
@@ -211,6 +225,7 @@ class FlowRatioLimiter:
             self.limited = True
             self.level = min(self.level, magnitude)
             self._level_at_start = self.level
+            self.releasing = False  # a shortage at the new rpm: find its level
         if self.reducing:
             if judged and self.r_difference > s.short_off:
                 floor = self._magnitude(s.floor_opening, d)
@@ -218,6 +233,10 @@ class FlowRatioLimiter:
             else:
                 self.reducing = False
                 self.finds += self.level < self._level_at_start - 0.005  # a reduction that moved the level
+                # headroom: at the bare saturation the tilt would sit at full opening, partly
+                # starved, and the ESL law winds up against it
+                opening = self._opening(self.level, d) * (1.0 - s.headroom)
+                self.level = max(self._magnitude(s.floor_opening, d), self._magnitude(opening, d))
                 self._found(d, rpm)
         elif self.limited:
             self._rescale(rpm, magnitude, d)
@@ -229,10 +248,16 @@ class FlowRatioLimiter:
         self.catchup = target if target < self.catchup else min(target, self.catchup + s.catchup_release * self.dt)
         allowed = min(magnitude, self.level)
         applied = self._magnitude(self._opening(allowed, d) * self.catchup, d) if allowed > self.dz[d] else allowed
-        if judged and self.limited and not self.reducing and self.level <= magnitude:
-            # the tilt still asks for all it can get at the level found: the flow is still what
-            # limits ESL, so the level's opening decays until the tilt has headroom again
-            opening = self._opening(self.level, d) * (1.0 - s.settle_rate * self.dt)
+        use = -d * u2  # the tilt command in the levelling direction
+        excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
+        if pressures is not None and self.margin_low > 0:
+            ps, p1a, p1b, p2a, p2b = pressures
+            fill = max(p1b, p2a) if d < 0 else max(p1a, p2b)  # lowering fills the rod sides (4.4)
+            excess = max(excess, (self.margin_low - (ps - fill)) / self.margin_low)
+        if moving and excess > 0.0 and self.limited and not self.reducing and not self.releasing \
+                and self.level <= magnitude:
+            # the flow still limits ESL at this level (3. in the module text): settle
+            opening = self._opening(self.level, d) * (1.0 - s.settle_rate * min(1.0, excess) * self.dt)
             self.level = max(self._magnitude(s.floor_opening, d), self._magnitude(opening, d))
             self._found(d, rpm)
         if not self.mitigation:
@@ -252,11 +277,13 @@ class FlowRatioLimiter:
         if rpm is None or not rpm > 0 or self._rpm_found != self._rpm_found:
             return
         ratio = rpm / self._rpm_found
-        if ratio >= 1.0 + self.s.rpm_rise:
-            was_limiting = self.level < magnitude
+        if ratio >= 1.0 + self.s.rpm_rise or self.releasing:
+            self.releasing = True
             self.level = min(1.0, self.level + self.s.release_rate * self.dt)
-            if was_limiting and self.level >= magnitude:
+            if self.level >= magnitude:  # released: the driver's command passes again
+                self.releasing = False
                 self.releases += 1
+                self._rpm_found = rpm
         elif ratio < 1.0:
             self.level = min(self.level, self._magnitude(self._opening_found * ratio, d))
 

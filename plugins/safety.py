@@ -1,7 +1,8 @@
 """safety.watchdog: sensor watchdogs and the per-function safe-state flags (issue 8).
 
 Every watched signal is checked every tick for stale, stuck, out-of-range and noisy values,
-and the angles against the cylinder extensions through h1, h2 when x1, x2 are fitted. A fault
+and the angles against the cylinder extensions through h1, h2 when x1, x2 are fitted; the
+tractor pitch (world-frame ESL) when an IMU writes it, its stuck check against the IMU's rate. A fault
 is published with code ``sensor.<kind>.<signal>`` in the tick it is detected. The flags
 ``safety_esl_ok`` and ``safety_payload_ok`` drop in that same tick (the functions that read
 them sort after this plugin), and rise again only after every fault of theirs has cleared;
@@ -16,6 +17,7 @@ from pydantic import Field
 
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.safety.attitude import StuckAgainstRate
 from felfw.safety.watchdog import Debounce, MonitorLimits, SignalMonitor, disagreement
 from felfw.signals import Output
 
@@ -24,6 +26,7 @@ DEG = math.pi / 180.0
 ANGLES = ("theta1", "theta2")
 PRESSURES = ("p1a", "p1b", "p2a", "p2b")
 EXTENSIONS = ("x1", "x2")
+ATTITUDE = ("pitch",)  # the world-frame ESL's input; its stuck check needs the IMU's rate about y
 
 
 class SafetyWatchdog(Plugin):
@@ -39,8 +42,11 @@ class SafetyWatchdog(Plugin):
         # moves): the defaults sit above those, far below a failed sensor's scatter.
         extension_noise_max_m: float = Field(0.005, gt=0, le=0.1, description="largest median |2nd difference| of x1, x2 [m]")
         disagreement_max_m: float = Field(0.012, gt=0, le=0.2, description="largest |h(theta) - x| [m]")
-        esl_sensors: list[str] = Field(["theta1", "theta2", "x1", "x2"], description="faults that switch ESL off")
-        payload_sensors: list[str] = Field(["theta1", "theta2", "p1a", "p1b", "p2a", "p2b"],
+        pitch_range_deg: float = Field(30.0, gt=0, le=90, description="largest |pitch| a working tractor reads [deg]")
+        pitch_rotation_min_deg: float = Field(1.0, gt=0, le=30, description="IMU rotation about y an unchanged pitch "
+                                              "must not miss (1 s memory) [deg]")
+        esl_sensors: list[str] = Field(["theta1", "theta2", "x1", "x2", "pitch"], description="faults that switch ESL off")
+        payload_sensors: list[str] = Field(["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "pitch"],
                                            description="faults that invalidate the payload estimate")
 
     phase = Phase.UPDATE
@@ -49,7 +55,7 @@ class SafetyWatchdog(Plugin):
         return [*ANGLES, *PRESSURES]
 
     def optional_inputs(self):
-        return list(EXTENSIONS)
+        return [*EXTENSIONS, *ATTITUDE, "imu_wy"]
 
     def outputs(self):
         return [Output("safety_esl_ok", "bool", description="1 while the ESL's sensors are healthy"),
@@ -75,7 +81,15 @@ class SafetyWatchdog(Plugin):
             # x1, x2 have no noise above their resolution: a still boom reads bit-identical values,
             # so a stuck extension sensor is found by the disagreement with its angle instead
             limits[n] = MonitorLimits(p.timeout_s, math.inf, min(ends) - 0.02, max(ends) + 0.02, p.extension_noise_max_m)
+        # pitch: a noise-free reading on flat ground is bit-identical, so stuck is judged against the gyro
+        for n in ATTITUDE:
+            if sig.get(n) is not None:
+                r = p.pitch_range_deg * DEG
+                limits[n] = MonitorLimits(p.timeout_s, math.inf, -r, r, p.angle_noise_max_deg * DEG)
+        wy = sig.get("imu_wy")
+        self.rate_stuck = {n: (StuckAgainstRate(p.pitch_rotation_min_deg * DEG), wy) for n in ATTITUDE if n in limits}
         self.watch = [(n, sig[n], SignalMonitor(lim)) for n, lim in limits.items()]
+        self._seq = {n: -1 for n in limits}
         self.pairs = [(a, x, sig[a], sig[x], stroke[x]) for a, x in (("theta1", "x1"), ("theta2", "x2")) if x in xs]
         self.debounce: dict[str, Debounce] = {}
         self.esl_ok, self.payload_ok = sig["safety_esl_ok"], sig["safety_payload_ok"]
@@ -86,6 +100,8 @@ class SafetyWatchdog(Plugin):
     def activate(self):
         for _, _, mon in self.watch:
             mon.reset()
+        for det, _ in self.rate_stuck.values():
+            det.reset()
         self.debounce.clear()
         self.active_codes.clear()
 
@@ -107,6 +123,12 @@ class SafetyWatchdog(Plugin):
     def update(self, t, dt):
         for name, s, mon in self.watch:
             kinds = mon.check(t, s.value, s.stamp, s.valid, s.seq)
+            if name in self.rate_stuck:
+                det, rate = self.rate_stuck[name]
+                fresh, self._seq[name] = s.seq != self._seq[name], s.seq
+                gyro = rate.value if rate is not None and rate.valid and t - rate.stamp <= self.params.timeout_s else None
+                if det.check(s.value, fresh and s.valid, gyro, dt) and "stale" not in kinds:
+                    kinds.append("stuck")
             for kind in ("stale", "stuck", "range", "noisy"):
                 present = kind in kinds
                 code = f"sensor.{kind}.{name}"

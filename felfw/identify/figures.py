@@ -50,12 +50,11 @@ def residual_time(ident):
     return fig
 
 
-def residual_vs_signal(ident, family: str):
-    """Window residuals before and after against the signal the effect follows."""
+def draw_residual_vs_signal(axes, ident, family: str, title: str = "") -> None:
+    """On two axes: window residuals before and after against the signal the effect follows."""
     cand = by_family(family)
     x = _window_values(ident, cand.signal)  # in the display unit
     d = window_directions(ident.calibration)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, (label, res, colour) in zip(axes, (("before", ident.before.residual, BEFORE), ("after", ident.after.residual, AFTER))):
         for sgn, marker, name in ((1, "o", "lifting"), (-1, "v", "lowering")):
             m = d == sgn
@@ -63,12 +62,19 @@ def residual_vs_signal(ident, family: str):
                 ax.plot(x[m], res[m], marker, color=colour, markersize=3, alpha=0.7, linestyle="none", label=name)
         ax.axhline(0.0, color="k", linewidth=0.6)
         ax.set_xlabel(f"{cand.signal.name} [{cand.signal.unit}]")
-        ax.set_title(f"{label}: RMS {np.sqrt(np.mean(res ** 2)):.0f} N m", fontsize=9, loc="left")
+        model = ident.spec.text if label == "before" else ident.after_model
+        ax.set_title(f"{title}{label}: {model}, RMS {np.sqrt(np.mean(res ** 2)):.0f} N m", fontsize=8, loc="left")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    axes[0].set_ylabel("torque residual [N m] (1 s means)")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("torque residual [N m]")
+
+
+def residual_vs_signal(ident, family: str):
+    """Window residuals before and after against the signal the effect follows."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    draw_residual_vs_signal(axes, ident, family)
     chosen = family in ident.selected
-    fig.suptitle(f"{family} ({cand.name}): {'added' if chosen else 'ranked first, not added'}", fontsize=10)
+    fig.suptitle(f"{family} ({by_family(family).name}): {'added' if chosen else 'ranked first, not added'}", fontsize=10)
     return fig
 
 

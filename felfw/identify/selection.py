@@ -11,9 +11,10 @@ For each candidate group C (k columns), with the current model's design D projec
   p      the partial F-test of C's coefficients with a Newey-West (HAC) covariance
          (statsmodels), because neighbouring windows' residuals are correlated;
   cv     cross-validation grouped by run: each calibration run in turn is held out, the model
-         with and without C is fitted to the others, and the held-out squared error compared.
-         The median over runs of the relative reduction (a run the declared model extrapolates
-         to badly must not decide alone) and the pooled reduction must both be positive.
+         with and without C is fitted to the others, and the held-out squared error compared:
+         the median over runs of its relative reduction must be positive and more than half of
+         the runs must improve (a run the declared model extrapolates to badly, such as the only
+         empty lowering, must not decide alone; the pooled reduction is reported too).
 
 A candidate is added when it ranks first, is a physical effect (not the placebo), its F-test is
 significant at ALPHA and the held-out error improves; then the rest are ranked again with it in
@@ -64,7 +65,7 @@ class Score:
 
     @property
     def validated(self) -> bool:
-        return self.cv > 0.0 and self.cv_pooled > 0.0
+        return self.cv > 0.0 and 2 * self.cv_improved > self.folds
 
     @property
     def significant(self) -> bool:
@@ -228,7 +229,7 @@ def decide(top: Score) -> tuple[bool, str]:
         return False, f"{top.family}: not significant (p = {top.p:.2g} >= {ALPHA:g})"
     if not top.validated:
         return False, (f"{top.family}: the held-out error does not improve (median over runs {top.cv:+.3f}, "
-                       f"pooled {top.cv_pooled:+.3f})")
+                       f"{top.cv_improved} of {top.folds} runs better)")
     return True, f"{top.family}: p = {top.p:.2g}, held-out error -{100 * top.cv:.1f} % (median over runs)"
 
 

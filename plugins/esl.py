@@ -167,6 +167,7 @@ class EslController(Plugin):
         stsmc: STSMCParams = STSMCParams()
         adrc: ADRCParams = ADRCParams()
         proposed: ProposedParams = ProposedParams()
+        end_stop_guard: bool = Field(True, description="ESL's own command never drives the tilt into its stop")
         end_stop_margin_deg: float = Field(5.0, gt=0, le=30, description="ESL's tilt opening falls to zero over this "
                                            "distance before the tool-angle / tilt-stroke end stop [deg]")
         end_stop_clearance_deg: float = Field(1.0, ge=0, le=10, description="where it reaches zero, short of the stop [deg]")
@@ -317,7 +318,7 @@ class EslController(Plugin):
             if enabled and not esl.engaged and not esl.faulted:
                 self._pick_row(t)
             u2 = esl.step(self.gamma.value, self.th1.value, self.th2.value, self.theta1_dot, enabled, joy)
-            if esl.engaged and not esl.overriding:  # ESL's own command never drives the tilt into its stop
+            if p.end_stop_guard and esl.engaged and not esl.overriding:  # ESL's own command: never into a stop
                 x2 = self.x2.value if self.x2 is not None and self._fresh(self.x2, t, p.input_timeout_s) else None
                 u2 = self.end_stop.limit(u2, self.th2.value, x2)
         self.u2.set(u2, t)

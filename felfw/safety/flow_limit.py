@@ -260,9 +260,9 @@ class FlowRatioLimiter:
             opening = self._opening(self.level, d) * (1.0 - s.settle_rate * min(1.0, excess) * self.dt)
             self.level = max(self._magnitude(s.floor_opening, d), self._magnitude(opening, d))
             self._found(d, rpm)
-        if not self.mitigation:
-            return joy
-        return joy if magnitude <= self.dz[d] else d * applied
+        if not self.mitigation or (self.level >= magnitude and self.catchup >= 1.0) or magnitude <= self.dz[d]:
+            return joy  # exactly the lever (no round trip through the opening)
+        return d * applied
 
     def _found(self, d: int, rpm: float | None) -> None:
         """The level is the saturation level for the pump flow at this rpm."""

@@ -1,0 +1,128 @@
+"""`felfw esl flow-profile`: the time-optimal lift velocity for a given pump flow while ESL holds
+the implement angle (thesis Fig. 4.3, felfw.safety.flow_profile). Added to the `esl` group."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import typer
+
+from felfw.cli.common import ImplementOpt, JsonOpt, LoaderOpt, console, emit_json, load, table
+from felfw.errors import UserError
+
+
+def register(app: typer.Typer) -> None:
+    for group in app.registered_groups:
+        if group.name == "esl":
+            group.typer_instance.command("flow-profile")(flow_profile)
+            return
+    esl = typer.Typer(help="Electronic self-levelling.", no_args_is_help=True)
+    esl.command("flow-profile")(flow_profile)
+    app.add_typer(esl, name="esl")
+
+
+def profile_report(loader: str, implement: str, flow_lpm: float, gamma_deg: float, direction: str,
+                   points: int = 200, rows: int = 25) -> tuple[dict[str, Any], Any]:
+    """(the JSON object, the FlowProfile) for a machine of the config layers."""
+    from felfw.model import LoaderModel
+    from felfw.safety.flow_profile import LPM, time_optimal_lift
+
+    if not 0.0 < flow_lpm <= 1000.0:
+        raise UserError(f"--flow-lpm {flow_lpm:g}: expected a pump flow in L/min, 0 < Q <= 1000")
+    if direction not in ("lowering", "lifting"):
+        raise UserError(f"--direction {direction!r}: expected lowering or lifting")
+    cfg = load(loader, implement)
+    h = cfg.hydraulics
+    c = h.orifice_coefficients_m3_per_s_sqrtPa
+    coefficient = c.supply_to_b if direction == "lowering" else c.supply_to_a  # lowering fills the rod side
+    q1_max = coefficient * math.sqrt(h.inlet_compensator_margin_bar * 1e5)
+    try:
+        prof = time_optimal_lift(LoaderModel.from_config(cfg), flow_lpm * LPM, lift_flow_max=q1_max,
+                                 dead_zone=tuple(h.dead_zone_normalised_current), gamma=math.radians(gamma_deg),
+                                 direction=direction, points=points)
+    except ValueError as exc:
+        raise UserError(f"felfw esl flow-profile: {exc}") from None
+    idx = sorted({int(round(i)) for i in np.linspace(0, len(prof.x1) - 1, min(rows, len(prof.x1)))})
+    speed = abs(prof.velocity)
+    out = {
+        "loader": cfg.loader.model, "implement": cfg.implement.name, "direction": direction,
+        "flow_lpm": flow_lpm, "gamma_deg": gamma_deg,
+        "pump_rpm_equivalent": round(flow_lpm * 1000.0 / h.pump_displacement_cm3_per_rev, 1),
+        "lift_section_max_lpm": round(q1_max / LPM, 2),
+        "levelable_theta1_deg": [round(math.degrees(float(prof.theta1.min())), 2), round(math.degrees(float(prof.theta1.max())), 2)],
+        "stroke_m": round(prof.stroke, 4),
+        "lift_velocity_m_s": {"min": round(float(speed.min()), 5), "max": round(float(speed.max()), 5)},
+        "travel_time_s": round(prof.travel_time, 3),
+        "constant_velocity_time_s": round(prof.constant_time, 3),
+        "time_saved_pct": round(100.0 * (1.0 - prof.travel_time / prof.constant_time), 2),
+        "valve_limited_pct": round(100.0 * float(prof.valve_limited.mean()), 1),
+        "points": [{
+            "x1_m": round(float(prof.x1[i]), 4), "theta1_deg": round(math.degrees(float(prof.theta1[i])), 3),
+            "theta2_deg": round(math.degrees(float(prof.theta2[i])), 3), "r_ref": round(float(prof.r_ref[i]), 5),
+            "lift_velocity_m_s": round(float(prof.velocity[i]), 5),
+            "theta1_dot_deg_s": round(math.degrees(float(prof.theta1_dot[i])), 4),
+            "lift_flow_lpm": round(float(prof.lift_flow[i]) / LPM, 3), "tilt_flow_lpm": round(float(prof.tilt_flow[i]) / LPM, 3),
+            "u1": round(float(prof.command[i]), 4), "valve_limited": bool(prof.valve_limited[i]),
+        } for i in idx],
+    }
+    return out, prof
+
+
+def plot_profile(prof, out: dict[str, Any], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True)
+    x = prof.x1 * 1000.0
+    ax1.plot(x, abs(prof.velocity) * 1000.0, label="time-optimal |x1'|")
+    ax1.axhline(prof.stroke / prof.constant_time * 1000.0, color="tab:gray", ls="--", label="constant, feasible everywhere")
+    ax1.set_ylabel("lift cylinder velocity [mm/s]")
+    ax1.set_title(f"{out['loader']} + {out['implement']}: {out['direction']} with ESL at {out['gamma_deg']:g} deg, "
+                  f"{out['flow_lpm']:g} L/min")
+    ax1.legend(loc="best")
+    ax1.grid(True, alpha=0.3)
+    ax2.plot(x, prof.command, color="tab:orange", label="boom command u1 (compensated lift)")
+    ax2.plot(x, prof.r_ref, color="tab:green", label="r_ref (eq. 4.4)")
+    ax2.set_xlabel("lift cylinder position x1 [mm]")
+    ax2.legend(loc="best")
+    ax2.grid(True, alpha=0.3)
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise UserError(f"--plot {path}: cannot write the figure ({exc.strerror or exc})") from None
+    finally:
+        plt.close(fig)
+    return path
+
+
+def flow_profile(
+    loader: str = LoaderOpt,
+    implement: str = ImplementOpt,
+    flow_lpm: float = typer.Option(..., "--flow-lpm", help="pump flow available to the loader [L/min]"),
+    gamma_deg: float = typer.Option(0.0, "--gamma-deg", help="implement angle ESL holds (tractor frame) [deg]"),
+    direction: str = typer.Option("lowering", "--direction", help="lowering or lifting"),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="write the profile figure (PNG) here"),
+    as_json: bool = JsonOpt,
+) -> None:
+    """Time-optimal lift cylinder velocity for a pump flow with self-levelling (thesis Fig. 4.3)."""
+    out, prof = profile_report(loader, implement, flow_lpm, gamma_deg, direction)
+    if plot is not None:
+        out["plot"] = str(plot_profile(prof, out, plot))
+    if as_json:
+        emit_json(out)
+        return
+    c = console()
+    c.print(f"{out['loader']} + {out['implement']}, {direction} at {flow_lpm:g} L/min (= {out['pump_rpm_equivalent']:g} rpm "
+            f"of the pump), gamma {gamma_deg:g} deg: stroke {out['stroke_m']:.3f} m in {out['travel_time_s']:.2f} s "
+            f"(constant velocity: {out['constant_velocity_time_s']:.2f} s, {out['time_saved_pct']:.1f} % saved)")
+    c.print(table("profile", ["x1_m", "theta1_deg", "r_ref", "lift_velocity_m_s", "theta1_dot_deg_s", "u1"],
+                  [[p["x1_m"], p["theta1_deg"], p["r_ref"], p["lift_velocity_m_s"], p["theta1_dot_deg_s"], p["u1"]]
+                   for p in out["points"]]))
+    if plot is not None:
+        c.print(f"figure: {plot}")

@@ -72,10 +72,7 @@ def profile_report(loader: str, implement: str, flow_lpm: float, gamma_deg: floa
 
 
 def plot_profile(prof, out: dict[str, Any], path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from felfw.plots import _save, plt  # the project's Agg backend and figure writer
 
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True)
     x = prof.x1 * 1000.0
@@ -91,14 +88,7 @@ def plot_profile(prof, out: dict[str, Any], path: Path) -> Path:
     ax2.set_xlabel("lift cylinder position x1 [mm]")
     ax2.legend(loc="best")
     ax2.grid(True, alpha=0.3)
-    fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=110)
-    except OSError as exc:
-        raise UserError(f"--plot {path}: cannot write the figure ({exc.strerror or exc})") from None
-    finally:
-        plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def flow_profile(

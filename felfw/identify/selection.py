@@ -17,8 +17,9 @@ For each candidate group C (k columns), with the current model's design D projec
          empty lowering, must not decide alone; the pooled reduction is reported too).
 
 A candidate is added when it ranks first, is a physical effect (not the placebo), its F-test is
-significant at ALPHA and the held-out error improves; then the rest are ranked again with it in
-the model, until nothing significant is left.
+significant at ALPHA, the held-out error improves, and improves more than the placebo's does (a
+random smooth signal: the bar that fitting noise sets on these very runs); then the rest are
+ranked again with it in the model, until nothing significant is left.
 
 Collinearity: the condition number of [D, C] (unit-RMS columns) says how well C can be told
 from the model at all; between the leading candidate A and a rival B, encompassing F-tests (does
@@ -222,7 +223,8 @@ class Selection:
         return self.steps[0].ranking if self.steps else []
 
 
-def decide(top: Score) -> tuple[bool, str]:
+def decide(top: Score, placebo: Score | None = None) -> tuple[bool, str]:
+    """Whether the leading candidate is added, and why (one line)."""
     if top.family == "none":
         return False, "the placebo ranks first: nothing left explains more than noise does"
     if not top.significant:
@@ -230,6 +232,9 @@ def decide(top: Score) -> tuple[bool, str]:
     if not top.validated:
         return False, (f"{top.family}: the held-out error does not improve (median over runs {top.cv:+.3f}, "
                        f"{top.cv_improved} of {top.folds} runs better)")
+    if placebo is not None and top.cv <= placebo.cv:
+        return False, (f"{top.family}: improves the held-out error no more than the placebo does "
+                       f"({100 * top.cv:.1f} % against {100 * placebo.cv:.1f} %)")
     return True, f"{top.family}: p = {top.p:.2g}, held-out error -{100 * top.cv:.1f} % (median over runs)"
 
 
@@ -258,7 +263,7 @@ def forward_select(model: DeclaredModel, calibration: list[RunPart], library: li
         blk = build(model, calibration, current.corrections, current.effects + remaining, current.theta)
         D = np.column_stack([blk.X] + [blk.effect(e.family) for e in current.effects])
         ranked = _rivals(blk, D, score_candidates(blk, D, remaining, lags), lags)
-        ok, reason = decide(ranked[0])
+        ok, reason = decide(ranked[0], next((s for s in ranked if s.family == "none"), None))
         chosen = ranked[0].family if ok else None
         steps.append(Step([e.family for e in current.effects], ranked, chosen, reason))
         if not ok:

@@ -42,23 +42,24 @@ EFFECTS = ("null", "angle-offset", "pressure-gain", "pressure-offset", "time-del
            "oil-temperature", "boom-extra-mass")
 
 
-def _profile(speed_deg_s: float, lower: bool, ramp_s: float = 0.8, hold_s: float = 1.5):
+def _profile(speed_deg_s: float, lower: bool, rate_hz: float, ramp_s: float = 0.8, hold_s: float = 1.5):
     a, b = (124.0, 46.0) if lower else (46.0, 124.0)
     v = speed_deg_s * DEG * (-1.0 if lower else 1.0)
     move = abs((b - a) * DEG / v) + ramp_s
-    t = np.arange(0.0, 2 * hold_s + move, 1.0 / RATE_HZ)
+    t = np.arange(0.0, 2 * hold_s + move, 1.0 / rate_hz)
     tau = np.clip(t - hold_s, 0.0, move)
     vel = v * np.clip(np.minimum(tau / ramp_s, (move - tau) / ramp_s), 0.0, 1.0)
     vel[(t < hold_s) | (t > hold_s + move)] = 0.0
-    th = a * DEG + np.concatenate([[0.0], np.cumsum(vel[:-1])]) / RATE_HZ
+    th = a * DEG + np.concatenate([[0.0], np.cumsum(vel[:-1])]) / rate_hz
     acc = np.gradient(vel, t)
     return t, th, vel, acc
 
 
 def analytic_run(model: LoaderModel, file: str, role: str, payload_kg: float, speed_deg_s: float, gamma_deg: float,
-                 lower: bool, effect: str = "null", seed: int = 0, temperature_degC: float = 35.0) -> Run:
+                 lower: bool, effect: str = "null", seed: int = 0, temperature_degC: float = 35.0,
+                 rate_hz: float = RATE_HZ) -> Run:
     rng = np.random.default_rng(seed)
-    t, th1, v1, a1 = _profile(speed_deg_s, lower)
+    t, th1, v1, a1 = _profile(speed_deg_s, lower, rate_hz)
     pitch = -3.0 * DEG if effect == "ground-slope" else 0.0
     th2 = gamma_deg * DEG + math.pi / 2 - th1 - pitch  # self-levelled (eq. 3.14)
     v2, a2 = -v1, -a1
@@ -85,7 +86,7 @@ def analytic_run(model: LoaderModel, file: str, role: str, payload_kg: float, sp
     p2b = np.full_like(t, 6e5)
 
     def noisy(p):
-        a = math.exp(-2 * math.pi * NOISE_CUTOFF_HZ / RATE_HZ)
+        a = math.exp(-2 * math.pi * NOISE_CUTOFF_HZ / rate_hz)
         n = lfilter([math.sqrt(1 - a * a)], [1.0, -a], rng.standard_normal(len(t))) * NOISE_BAR * 1e5
         return np.maximum(p + n, 0.0)  # a transducer reads no less than zero
 
@@ -109,7 +110,7 @@ def analytic_run(model: LoaderModel, file: str, role: str, payload_kg: float, sp
 
 
 def analytic_dataset(model: LoaderModel, effect: str = "null", seed: int = 0, loader: str = "RL-80",
-                     implement: str = "bucket-200") -> Dataset:
+                     implement: str = "bucket-200", rate_hz: float = RATE_HZ) -> Dataset:
     """Calibration lifts and lowerings with known loads, test lifts; one effect."""
     from pathlib import Path
 
@@ -119,5 +120,5 @@ def analytic_dataset(model: LoaderModel, effect: str = "null", seed: int = 0, lo
     for i, (frac, v, g, lo, role) in enumerate(plan):
         temp = TEMPERATURES[i % len(TEMPERATURES)] if effect == "oil-temperature" else 35.0
         name = f"{'cal' if role == 'calibration' else 'test'}-{i:02d}.csv"
-        runs.append(analytic_run(model, name, role, round(frac * fs), v, g, lo, effect, seed + i, temp))
+        runs.append(analytic_run(model, name, role, round(frac * fs), v, g, lo, effect, seed + i, temp, rate_hz))
     return Dataset(Path("."), loader, implement, runs, {"generator": "tests/identify/analytic.py", "effect": effect})

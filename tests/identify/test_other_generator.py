@@ -104,3 +104,25 @@ def test_an_absorbed_effect_is_reported_not_invented(machine):
     delay = next(c for c in out["candidates"] if c["family"] == "time_delay")
     assert delay["p_value"] > 1e-3
     assert np.isfinite(delay["condition_number"])
+
+
+def test_another_machine_another_rate_and_the_bare_columns():
+    """RL-60 + pallet-fork; 200 Hz; a log with only the required columns (no pitch, oil
+    temperature or stroke): the same effects come out."""
+    from dataclasses import replace
+
+    from felfw.dataset import REQUIRED_COLUMNS, TRUTH_COLUMN
+
+    model = LoaderModel.from_config(load_config("RL-60", "pallet-fork"))
+    ident = identify(analytic_dataset(model, "ground-slope", loader="RL-60", implement="pallet-fork"), PayloadRegressors(model))
+    assert ident.selected[:1] == ["ground_inclination"] and abs(_value(ident, "pitch_offset_rad") + 3.0 * DEG) <= 0.3 * DEG
+    model = LoaderModel.from_config(load_config("RL-80", "bucket-200"))
+    terms = PayloadRegressors(model)
+    ident = identify(analytic_dataset(model, "pressure-gain", rate_hz=200.0), terms)
+    assert ident.selected[:1] == ["pressure_gain"] and abs(_value(ident, "p1a_gain_error") - 0.025) <= 0.005
+    ds = analytic_dataset(model, "angle-offset")
+    keep = (*REQUIRED_COLUMNS, TRUTH_COLUMN)
+    bare = replace(ds, runs=[replace(r, data={k: v for k, v in r.data.items() if k in keep}) for r in ds.runs])
+    out = identify(bare, terms).as_dict()
+    assert out["selected"][:1] == ["angle_offset"]
+    assert out["not_offered"]["temperature"] == "the data have no temperature column"

@@ -44,6 +44,8 @@ class FlowLimit(Plugin):
                                          description="ESL lag from which the boom is slowed to let it catch up [deg]")
         catchup_span_deg: float = Field(math.degrees(_DEFAULT.catchup_span), gt=0, le=20,
                                         description="lag over which the lift opening goes to zero [deg]")
+        catchup_attack: float = Field(_DEFAULT.catchup_attack, gt=0, le=100,
+                                      description="fastest fall of the catch-up factor (0..1) [1/s]")
         catchup_release: float = Field(_DEFAULT.catchup_release, gt=0, le=50,
                                        description="fastest rise of the catch-up factor (0..1) [1/s]")
         settle_rate: float = Field(_DEFAULT.settle_rate, gt=0, le=20,
@@ -78,7 +80,7 @@ class FlowLimit(Plugin):
         settings = FlowLimitSettings(
             gain=p.gain, short_on=p.short_on, short_off=p.short_off, confirm_s=p.confirm_s, lag_on=p.lag_on_deg * DEG, min_boom_rate=p.min_boom_rate_deg_s * DEG,
             tilt_open=p.tilt_open, tilt_high=p.tilt_high, headroom=p.headroom, floor_opening=p.floor_opening, catchup_start=p.catchup_start_deg * DEG,
-            catchup_span=p.catchup_span_deg * DEG, catchup_release=p.catchup_release, settle_rate=p.settle_rate, release_rate=p.release_rate, rpm_rise=p.rpm_rise, rest_s=p.rest_s, k1=p.differentiator_k1,
+            catchup_span=p.catchup_span_deg * DEG, catchup_attack=p.catchup_attack, catchup_release=p.catchup_release, settle_rate=p.settle_rate, release_rate=p.release_rate, rpm_rise=p.rpm_rise, rest_s=p.rest_s, k1=p.differentiator_k1,
         )
         try:
             self.limiter = FlowRatioLimiter(LoaderModel.from_config(cfg).geometry, 1.0 / self.ctx.rate_hz,

@@ -38,8 +38,8 @@ section in the current motion (1 = no limit).
    the tilt headroom and the compensator its margin.
 4. Catch up (beyond the thesis): while limited, the bucket has fallen behind by `lag` (rad,
    gamma - gamma_ref in the direction the boom moves it). The opening beyond the dead zone is
-   scaled by c = clip(1 - (lag - catchup_start) / catchup_span, 0, 1), falling at once and
-   rising at most catchup_release per second: ESL gets the flow to recover what it lost while
+   scaled by c = clip(1 - (lag - catchup_start) / catchup_span, 0, 1), falling at most
+   catchup_attack and rising at most catchup_release per second (both smooth): ESL gets the flow to recover what it lost while
    the shortage was being detected, and the boom speeds up again gradually.
 5. Release (beyond the thesis): the pump is fixed-displacement, so the flow available scales
    with the engine rpm. An rpm rise of rpm_rise over the rpm at the find releases the level
@@ -85,6 +85,7 @@ class FlowLimitSettings:
     floor_opening: float = 0.05  # the smallest opening beyond the dead zone a reduction leaves (the boom still moves)
     catchup_start: float = 0.25 * DEG  # rad: lag from which the boom is slowed for ESL to catch up
     catchup_span: float = 2.5 * DEG  # rad: lag over which the boom's opening goes from the level to 0
+    catchup_attack: float = 5.0  # 1/s: fastest fall of the catch-up factor (the boom is slowed, not stopped dead)
     catchup_release: float = 2.0  # 1/s: fastest rise of the catch-up factor
     settle_rate: float = 3.0  # 1/s: decay rate of the level's opening at full excess (tilt fully open, no margin)
     release_rate: float = 1.0  # 1/s: fastest rise of the level when flow returns
@@ -96,7 +97,7 @@ class FlowLimitSettings:
     def __post_init__(self) -> None:
         if not 0.0 < self.short_off < self.short_on:
             raise ValueError(f"flow limit: expected 0 < short_off ({self.short_off}) < short_on ({self.short_on})")
-        for name in ("gain", "min_boom_rate", "catchup_span", "catchup_release", "settle_rate", "release_rate", "k1"):
+        for name in ("gain", "min_boom_rate", "catchup_span", "catchup_attack", "catchup_release", "settle_rate", "release_rate", "k1"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"flow limit: {name} = {getattr(self, name)!r}: expected > 0")
         if not 0.0 < self.tilt_high < self.tilt_open <= 1.0 or not 0.0 <= self.floor_opening < 1.0 or not 0.0 <= self.headroom < 1.0:
@@ -243,9 +244,13 @@ class FlowRatioLimiter:
         target = 1.0
         if self.limited and levelling and lag == lag:
             target = min(1.0, max(0.0, 1.0 - (lag - s.catchup_start) / s.catchup_span))
-        # fast attack, slow release: the boom speeds up again gradually, so the catch-up loop
-        # (boom rate -> ESL error -> boom rate) cannot ring through the valve and boom lags
-        self.catchup = target if target < self.catchup else min(target, self.catchup + s.catchup_release * self.dt)
+        # quick attack, slow release: the boom slows within ~1/catchup_attack s (no jerk on the load)
+        # and speeds up again gradually, so the catch-up loop (boom rate -> ESL error -> boom rate)
+        # cannot ring through the valve and boom lags
+        if target < self.catchup:
+            self.catchup = max(target, self.catchup - s.catchup_attack * self.dt)
+        else:
+            self.catchup = min(target, self.catchup + s.catchup_release * self.dt)
         allowed = min(magnitude, self.level)
         applied = self._magnitude(self._opening(allowed, d) * self.catchup, d) if allowed > self.dz[d] else allowed
         use = -d * u2  # the tilt command in the levelling direction

@@ -15,14 +15,13 @@ runs the direction the payload tool would weigh in. Everything here is in SI uni
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from felfw.dataset import Dataset, Run
-from felfw.errors import DataError, UserError
+from felfw.dataset import Dataset
+from felfw.errors import UserError
 from felfw.estimation.motion import RegionCriteria
 from felfw.estimation.offline import choose_direction, run_samples
 from felfw.estimation.quasi_static import METHODS, MotionSamples, QuasiStaticModel
@@ -71,7 +70,7 @@ class ModelSpec:
         return self.method + "".join(f"-{f}" for f in self.removed) + "".join(f"+{f}" for f in self.added)
 
     @classmethod
-    def parse(cls, text: str, families: tuple[str, ...]) -> "ModelSpec":
+    def parse(cls, text: str, families: tuple[str, ...]) -> ModelSpec:
         text = (text or DEFAULT_MODEL).strip()
         method = next((m for m in sorted(METHODS, key=len, reverse=True) if text == m or text.startswith(m + "-") or text.startswith(m + "+")), None)
         if method is None:

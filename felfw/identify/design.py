@@ -26,7 +26,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from felfw.estimation.quasi_static import CALIBRATION_RIDGE, MotionSamples, least_squares_hac
+from felfw.estimation.quasi_static import (
+    CALIBRATION_RIDGE,
+    MotionSamples,
+    least_squares_hac,
+)
 from felfw.identify.declared import STEP_S, WINDOW_S, DeclaredModel, RunPart
 from felfw.identify.library import Candidate, Correction, TimeDelay
 

@@ -21,8 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from statsmodels.stats.diagnostic import acorr_ljungbox
 
-from felfw.identify.declared import DeclaredModel, RunPart
-from felfw.identify.declared import STEP_S, WINDOW_S
+from felfw.identify.declared import STEP_S, WINDOW_S, DeclaredModel, RunPart
 
 DEG = math.pi / 180.0
 LAG_S = 2.0
@@ -87,7 +86,6 @@ def cross_correlation(residual: np.ndarray, run: np.ndarray, signals: dict[str, 
             r = num / math.sqrt(den_e * den_x) if den_e > 0 and den_x > 0 else 0.0
             if abs(r) > abs(best[0]):
                 best = (r, lag)
-        unit, k = SIGNALS[name]
         out[name] = {"correlation": round(best[0], 3), "lag_s": round(best[1] * STEP_S, 2)}
     return out
 

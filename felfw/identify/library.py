@@ -44,7 +44,6 @@ from scipy.signal import lfilter
 
 from felfw.estimation.friction import friction_columns, oil_viscosity_ratio
 from felfw.estimation.quasi_static import MotionSamples
-
 from felfw.identify.declared import window_means
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -67,7 +66,7 @@ class Signal:
     unit: str
     factor: float = 1.0
 
-    def values(self, s: MotionSamples, part: "RunPart", terms) -> np.ndarray:
+    def values(self, s: MotionSamples, part: RunPart, terms) -> np.ndarray:
         """At the run's windows (s: its window samples), in the display unit."""
         if self.name == "x1":
             return terms.lift.position(s.theta1) * self.factor
@@ -89,7 +88,7 @@ class Candidate:
     kind = "columns"
     physics = ""
 
-    def unavailable(self, model: "DeclaredModel", parts: list["RunPart"]) -> str | None:
+    def unavailable(self, model: DeclaredModel, parts: list[RunPart]) -> str | None:
         """Why this candidate cannot be fitted to these data (None if it can)."""
         return None
 
@@ -101,7 +100,7 @@ class Candidate:
 class ColumnEffect(Candidate):
     kind = "columns"
 
-    def columns(self, model: "DeclaredModel", s: MotionSamples, part: "RunPart") -> tuple[np.ndarray, np.ndarray | None]:
+    def columns(self, model: DeclaredModel, s: MotionSamples, part: RunPart) -> tuple[np.ndarray, np.ndarray | None]:
         """(Z, W) at the run's windows (s: window samples with instrumented pressures): N x k torque columns (N m per parameter unit) and the payload-proportional
         part (N m/kg per parameter unit, or None where the effect does not scale with payload)."""
         raise NotImplementedError
@@ -117,13 +116,13 @@ class Correction(Candidate):
         raise NotImplementedError
 
 
-def _lift(model: "DeclaredModel", s: MotionSamples):
+def _lift(model: DeclaredModel, s: MotionSamples):
     terms = model.terms
     lever = terms.lift_lever_arm(s.theta1)
     return lever, terms.lift.area_a * s.p1a, terms.lift.area_b * s.p1b
 
 
-def _friction(model: "DeclaredModel", s: MotionSamples) -> np.ndarray:
+def _friction(model: DeclaredModel, s: MotionSamples) -> np.ndarray:
     """The lift cylinder's friction columns (coulomb, mu_a, mu_b, viscous) as the declared model
     scales its viscous part (the oil viscosity prior when it has one)."""
     lever, fa, fb = _lift(model, s)
@@ -216,7 +215,11 @@ class Temperature(ColumnEffect):
     physics = "the oil's viscosity (and the seals' friction) falling as the oil warms"
 
     def unavailable(self, model, parts):
-        from felfw.identify.declared import MIN_TEMPERATURE_SPREAD_DEGC, has_column, temperature_spread
+        from felfw.identify.declared import (
+            MIN_TEMPERATURE_SPREAD_DEGC,
+            has_column,
+            temperature_spread,
+        )
 
         if not has_column(parts, "temperature"):
             return "the data have no temperature column"
@@ -234,7 +237,7 @@ class Temperature(ColumnEffect):
         return np.stack([fc[:, 0] * dT, fc[:, 3] * (ratio - 1.0), fc[:, 3] * dT * ratio], axis=-1), None
 
     @staticmethod
-    def viscous_at(temperature_degC: float, model: "DeclaredModel", viscous_Ns_per_m: float, beta) -> float:
+    def viscous_at(temperature_degC: float, model: DeclaredModel, viscous_Ns_per_m: float, beta) -> float:
         """The lift viscous coefficient (N s/m) the declared model plus this group give at a temperature."""
         ref = model.temperature_ref_degC or 0.0
         declared = viscous_Ns_per_m * float(oil_viscosity_ratio(temperature_degC, model.qs.temperature_ref_degC))

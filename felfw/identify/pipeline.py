@@ -18,7 +18,7 @@ from felfw.identify.declared import DeclaredModel, ModelSpec, RunPart, prepare_r
 from felfw.identify.design import Fit, build, hac_lags
 from felfw.identify.diagnostics import diagnose
 from felfw.identify.estimate import RunEstimate, estimate_run
-from felfw.identify.library import FAMILIES, Candidate, by_family, library
+from felfw.identify.library import FAMILIES, by_family, library
 from felfw.identify.selection import COLLINEAR_CONDITION, Selection, forward_select
 
 # Fewer calibration windows than this per parameter cannot rank anything.

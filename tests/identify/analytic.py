@@ -65,7 +65,6 @@ def analytic_run(model: LoaderModel, file: str, role: str, payload_kg: float, sp
     v2, a2 = -v1, -a1
     dyn, lift = model.dynamics, model.lift
     g1, _ = dyn.gravity(th1, th2, payload_kg, pitch, 0.0)
-    boom = model.loader.boom
     g1 = g1 + GRAVITY_M_PER_S2 * (25.0 * np.sin(th1 + pitch) - 12.0 * np.cos(th1 + pitch))  # the real boom is not the CAD one
     a11, a12, _ = dyn.mass_matrix(th2, payload_kg)
     c1, _ = dyn.coriolis_torques(th2, v1, v2, payload_kg)

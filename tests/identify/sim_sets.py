@@ -21,7 +21,6 @@ by the boom COG parameters of eq. 5.2 and changes no payload estimate (docs/iden
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any

@@ -10,6 +10,7 @@ speed is on the bus, rpm to release the limit when the driver raises it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from pydantic import Field
@@ -20,6 +21,10 @@ from felfw.safety.flow_limit import DEG, FlowLimitSettings, FlowRatioLimiter
 from felfw.signals import Output
 
 _DEFAULT = FlowLimitSettings()
+SETTINGS = [f.name for f in dataclasses.fields(FlowLimitSettings)]
+IN_DEGREES = {"min_boom_rate": "min_boom_rate_deg_s", "lag_on": "lag_on_deg", "catchup_start": "catchup_start_deg",
+              "catchup_span": "catchup_span_deg"}  # the settings in rad, the params in deg
+RENAMED = {"k1": "differentiator_k1", "deadband": "lever_deadband"}
 PRESSURES = ("ps", "p1a", "p1b", "p2a", "p2b")  # the supply and the chambers: is the compensator's margin held?
 
 
@@ -53,6 +58,7 @@ class FlowLimit(Plugin):
         release_rate: float = Field(_DEFAULT.release_rate, gt=0, le=50, description="fastest rise of the level [1/s]")
         rpm_rise: float = Field(_DEFAULT.rpm_rise, gt=0, le=1, description="relative rpm rise that releases the level")
         rest_s: float = Field(_DEFAULT.rest_s, gt=0, le=60, description="a boom lever at rest this long ends the motion [s]")
+        lever_deadband: float = Field(_DEFAULT.deadband, ge=0, lt=0.5, description="boom lever that counts as a motion")
         differentiator_k1: float = Field(_DEFAULT.k1, gt=0, le=200, description="HGO k1 of the cylinder velocities (6.2) [1/s]")
         joystick_timeout_s: float = Field(0.1, gt=0, le=2, description="older joystick samples mean neutral [s]")
         input_timeout_s: float = Field(0.05, gt=0, le=2, description="older angle / ESL samples are not used [s]")
@@ -77,11 +83,8 @@ class FlowLimit(Plugin):
 
     def configure(self):
         p, cfg, sig = self.params, self.ctx.machine, self.ctx.signals
-        settings = FlowLimitSettings(
-            gain=p.gain, short_on=p.short_on, short_off=p.short_off, confirm_s=p.confirm_s, lag_on=p.lag_on_deg * DEG, min_boom_rate=p.min_boom_rate_deg_s * DEG,
-            tilt_open=p.tilt_open, tilt_high=p.tilt_high, headroom=p.headroom, floor_opening=p.floor_opening, catchup_start=p.catchup_start_deg * DEG,
-            catchup_span=p.catchup_span_deg * DEG, catchup_attack=p.catchup_attack, catchup_release=p.catchup_release, settle_rate=p.settle_rate, release_rate=p.release_rate, rpm_rise=p.rpm_rise, rest_s=p.rest_s, k1=p.differentiator_k1,
-        )
+        settings = FlowLimitSettings(**{name: (getattr(p, IN_DEGREES[name]) * DEG if name in IN_DEGREES else
+                                               getattr(p, RENAMED.get(name, name))) for name in SETTINGS})
         try:
             self.limiter = FlowRatioLimiter(LoaderModel.from_config(cfg).geometry, 1.0 / self.ctx.rate_hz,
                                             tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation,

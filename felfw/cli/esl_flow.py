@@ -52,7 +52,7 @@ def profile_report(loader: str, implement: str, flow_lpm: float, gamma_deg: floa
         "flow_lpm": flow_lpm, "gamma_deg": gamma_deg,
         "pump_rpm_equivalent": round(flow_lpm * 1000.0 / h.pump_displacement_cm3_per_rev, 1),
         "lift_section_max_lpm": round(q1_max / LPM, 2),
-        "levelable_theta1_deg": [round(math.degrees(float(prof.theta1.min())), 2), round(math.degrees(float(prof.theta1.max())), 2)],
+        "levelable_theta1_deg": [round(math.degrees(float(a)), 2) for a in (prof.theta1.min(), prof.theta1.max())],
         "stroke_m": round(prof.stroke, 4),
         "lift_velocity_m_s": {"min": round(float(speed.min()), 5), "max": round(float(speed.max()), 5)},
         "travel_time_s": round(prof.travel_time, 3),

@@ -97,10 +97,12 @@ class FlowLimitSettings:
     def __post_init__(self) -> None:
         if not 0.0 < self.short_off < self.short_on:
             raise ValueError(f"flow limit: expected 0 < short_off ({self.short_off}) < short_on ({self.short_on})")
-        for name in ("gain", "min_boom_rate", "catchup_span", "catchup_attack", "catchup_release", "settle_rate", "release_rate", "k1"):
+        for name in ("gain", "min_boom_rate", "catchup_span", "catchup_attack", "catchup_release", "settle_rate",
+                     "release_rate", "k1"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"flow limit: {name} = {getattr(self, name)!r}: expected > 0")
-        if not 0.0 < self.tilt_high < self.tilt_open <= 1.0 or not 0.0 <= self.floor_opening < 1.0 or not 0.0 <= self.headroom < 1.0:
+        if not (0.0 < self.tilt_high < self.tilt_open <= 1.0 and 0.0 <= self.floor_opening < 1.0
+                and 0.0 <= self.headroom < 1.0):
             raise ValueError("flow limit: 0 < tilt_high < tilt_open <= 1, floor_opening and headroom in [0, 1)")
 
 

@@ -68,7 +68,7 @@ def test_noisy_angles_and_enough_flow_raise_no_shortage():
 
 def test_starved_lowering_finds_a_level_below_the_saturation_and_levels():
     plant, lim, rows = drive(lambda t: 800.0, noise_deg=0.03)
-    t, lever, u1, level, err = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4]
+    t, u1, level, err = rows[:, 0], rows[:, 2], rows[:, 3], rows[:, 4]
     sat = plant.saturation_command(800.0)  # lift + levelling tilt use exactly the pump flow (4.4)
     found = lim.saturation_level
     bl = plant.dead_zone[0]

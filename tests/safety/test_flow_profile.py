@@ -45,8 +45,8 @@ def test_the_optimal_velocity_is_not_constant_and_beats_the_constant_one(rl80):
     assert prof.travel_time < 0.95 * prof.constant_time
     # the travel time, integrated independently in time along x1(t) with the profile's velocity
     x_desc = prof.x1  # lowering: x1 falls
-    v_of_x = lambda x: np.interp(x, x_desc[::-1], prof.velocity[::-1])  # noqa: E731
-    hit = lambda t, y: y[0] - x_desc[-1]  # noqa: E731
+    v_of_x = lambda x: np.interp(x, x_desc[::-1], prof.velocity[::-1])
+    hit = lambda t, y: y[0] - x_desc[-1]
     hit.terminal = True
     sol = solve_ivp(lambda t, y: [v_of_x(y[0])], (0, 100), [x_desc[0]], events=hit, max_step=0.05, rtol=1e-8)
     assert sol.t_events[0][0] == pytest.approx(prof.travel_time, rel=0.005)
@@ -74,7 +74,7 @@ def test_the_report_uses_the_machine_config():
 
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "felfw.cli.main", "esl", "flow-profile", *args],
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60, check=False)
 
 
 def test_cli_json_plot_and_one_line_errors(tmp_path):

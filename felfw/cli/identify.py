@@ -12,6 +12,8 @@ from typing import Optional
 
 import typer
 
+from felfw.identify.declared import DEFAULT_MODEL
+
 from felfw.cli.common import ConfigOpt, JsonOpt, console, emit_json, table
 from felfw.errors import DataError, UserError
 
@@ -108,7 +110,7 @@ def markdown(r: dict) -> str:
 
 def identify_cmd(
     dataset: list[Path] = typer.Argument(..., help="data set folder (dataset.json + CSV runs), or MCAP log(s) of calibration runs"),
-    model: str = typer.Option("friction", "--model", "-M", help="declared model: METHOD[-family][+family] (METHOD: paper-c, friction, moment)"),
+    model: str = typer.Option(DEFAULT_MODEL, "--model", "-M", help="declared model: METHOD[-family][+family] (METHOD: paper-c, friction, moment)"),
     report: Optional[Path] = typer.Option(None, "--report", help="folder for identify.json, report.md and the residual figures"),
     test: list[Path] = typer.Option([], "--test", help="with MCAP input: a log of a test run (truth only scores)"),
     loader: Optional[str] = typer.Option(None, "--loader", "-l", help="with MCAP input: the loader, if the log does not name it"),
@@ -135,10 +137,12 @@ def identify_cmd(
         return
     con = console()
     b, a = out["baseline"], out["after"]
+    typer.echo(f"before: {b['model']}")  # model names are long: whole lines, not table cells
+    typer.echo(f"after:  {a['model']}")
     con.print(table(f"felfw identify {ds.loader} + {ds.implement} (FS {out['full_scale_kg']:g} kg)",
                     ["name", "residual RMS N m", "max error % FS", "rms error % FS"],
-                    [[f"before: {b['model']}", b["residual_rms_Nm"], b.get("max_error_fs_pct"), b.get("rms_error_fs_pct")],
-                     [f"after: {a['model']}", a["residual_rms_Nm"], a.get("max_error_fs_pct"), a.get("rms_error_fs_pct")]]))
+                    [["before", b["residual_rms_Nm"], b.get("max_error_fs_pct"), b.get("rms_error_fs_pct")],
+                     ["after", a["residual_rms_Nm"], a.get("max_error_fs_pct"), a.get("rms_error_fs_pct")]]))
     con.print(table("candidates (ranked against the declared model)", ["name", "score", "err", "p", "cv", "selected"],
                     [[c["family"], c["score"], c["err"], c["p_value"], c["cv"], "yes" if c["selected"] else ""] for c in out["candidates"]]))
     for s in out["steps"]:

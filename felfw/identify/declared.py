@@ -27,7 +27,12 @@ from felfw.estimation.offline import choose_direction, run_samples
 from felfw.estimation.quasi_static import METHODS, MotionSamples, QuasiStaticModel
 from felfw.estimation.regressors import PayloadRegressors
 
-DEFAULT_MODEL = "friction"
+# What the firmware declares by default: the payload model's quasi-static core (gravity with the
+# calibrated boom COG, eq. 5.1-5.2; Coulomb and viscous friction; inertia). Pressure-dependent
+# seal friction, the oil temperature and a pressure-sensor bias are the effects the machine may
+# or may not show, so they are candidates to be found, not assumed (`--model friction` declares
+# the payload tool's full model).
+DEFAULT_MODEL = "friction-pressure_friction-temperature-pressure_offset"
 # payload-model column name (suffix after lift_/tilt_) -> family
 COLUMN_FAMILIES = {
     "coulomb_N": "coulomb_friction",

@@ -30,6 +30,7 @@ import yaml
 
 from felfw.config import load_config
 from felfw.dataset import Dataset, Run, write_dataset
+from felfw.identify.declared import DEFAULT_MODEL
 from sim.recorder import RunSpec, record_run
 
 LOADER, IMPLEMENT = "RL-80", "bucket-200"
@@ -57,7 +58,7 @@ REFERENCE_DEGC = 40.0
 class HiddenEffect:
     name: str
     expect: str | None  # the family that must rank first (None: the null set, nothing must be added)
-    model: str = "friction"  # the declared model it is identified against
+    model: str = DEFAULT_MODEL  # the declared model it is identified against (felfw identify's default)
     plant: dict[str, Any] = field(default_factory=dict)
     sensors: dict[str, Any] = field(default_factory=dict)
     pitch_deg: float = 0.0
@@ -67,13 +68,13 @@ class HiddenEffect:
 
 EFFECTS = {e.name: e for e in [
     HiddenEffect("null", None),
-    HiddenEffect("seal-friction", "pressure_friction", model="friction-pressure_friction", plant={"friction": {"seal": True}}),
-    HiddenEffect("oil-temperature", "temperature", model="friction-temperature",
+    HiddenEffect("seal-friction", "pressure_friction", plant={"friction": {"seal": True}}),
+    HiddenEffect("oil-temperature", "temperature",
                  plant={"oil_temperature": {"enabled": True}}, temperatures=True),
     HiddenEffect("boom-extra-mass", "boom_cog_vs_extension",
                  plant={"boom_extra_mass": {"enabled": True, "mass_kg": 150.0, "along_per_m_x1": 1.5}}),
     HiddenEffect("angle-offset", "angle_offset", sensors={"theta1": {"offset": 1.0}}),
-    HiddenEffect("pressure-offset", "pressure_offset", model="friction-pressure_offset", sensors={"p1a": {"offset": 5.0}}),
+    HiddenEffect("pressure-offset", "pressure_offset", sensors={"p1a": {"offset": 5.0}}),
     HiddenEffect("pressure-gain", "pressure_gain", sensors={"p1a": {"gain": 0.03}}),
     HiddenEffect("time-delay", "time_delay", sensors={"p1a": {"delay_s": 0.1}, "p1b": {"delay_s": 0.1}}),
     HiddenEffect("ground-slope", "ground_inclination", pitch_deg=4.0, drop=("pitch", "roll")),

@@ -9,6 +9,8 @@ import math
 
 import pytest
 
+from felfw.identify.declared import DEFAULT_MODEL
+
 from felfw.identify.library import Temperature
 
 from .sim_sets import EFFECTS, HiddenEffect
@@ -89,7 +91,7 @@ def test_the_null_set_adds_nothing(sim_sets):
     ident = sim_sets.identified("null")
     out = ident.as_dict()
     assert out["selected"] == []
-    assert out["after"]["model"] == out["baseline"]["model"] == "friction"
+    assert out["after"]["model"] == out["baseline"]["model"] == DEFAULT_MODEL
     assert out["after"]["residual_rms_Nm"] == out["baseline"]["residual_rms_Nm"]
     assert out["after"]["max_error_fs_pct"] <= 0.2
     top = out["candidates"][0]

@@ -9,6 +9,8 @@ import shutil
 
 import pytest
 
+from felfw.identify.declared import DEFAULT_MODEL
+
 from felfw.cli.main import main
 from felfw.config import load_config
 from felfw.dataset import write_dataset
@@ -42,7 +44,7 @@ def test_json_has_the_issue_keys_and_a_ranked_library(dataset_dir, capsys):
     assert code == 0, err
     doc = json.loads(out)
     assert doc["full_scale_kg"] == 1200.0
-    assert doc["baseline"]["model"] == "friction" and doc["after"]["model"] == "friction+pressure_gain"
+    assert doc["baseline"]["model"] == DEFAULT_MODEL and doc["after"]["model"] == DEFAULT_MODEL + "+pressure_gain"
     assert doc["selected"] == ["pressure_gain"]
     assert doc["after"]["residual_rms_Nm"] < 0.7 * doc["baseline"]["residual_rms_Nm"]
     cands = doc["candidates"]
@@ -51,8 +53,10 @@ def test_json_has_the_issue_keys_and_a_ranked_library(dataset_dir, capsys):
     assert scores == sorted(scores, reverse=True)  # best first
     assert cands[0]["family"] == "pressure_gain" and cands[0]["selected"]
     assert [c["family"] for c in cands if c["selected"]] == doc["selected"]
-    # the families the declared friction model has are not offered, and say why
-    assert set(doc["not_offered"]) >= {"coulomb_friction", "viscous_friction", "pressure_friction", "inertia"}
+    # the families the declared model has are not offered, and say why; those it leaves out are
+    assert set(doc["not_offered"]) >= {"coulomb_friction", "viscous_friction", "inertia"}
+    offered = {c["family"] for c in doc["candidates"]}
+    assert {"pressure_friction", "temperature", "pressure_offset"} & offered >= {"pressure_friction", "pressure_offset"}
     assert {c["family"] for c in cands}.isdisjoint(doc["not_offered"])
     tests = [r for r in doc["runs"] if r["role"] == "test"]
     assert [r["file"] for r in tests] == [f"test-{i:02d}.csv" for i in range(8, 12)]
@@ -82,7 +86,7 @@ def test_report_folder_holds_before_and_after(dataset_dir, tmp_path, capsys):
 def test_text_output_names_both_models(dataset_dir, capsys):
     code, out, err = _felfw(capsys, "identify", str(dataset_dir))
     assert code == 0, err
-    assert "before: friction" in out and "friction+pressure_gain" in out and "pressure_gain" in out
+    assert f"before: {DEFAULT_MODEL}\n" in out and f"after:  {DEFAULT_MODEL}+pressure_gain\n" in out
 
 
 def _rewrite_column(path, column, fn):

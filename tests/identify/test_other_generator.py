@@ -126,3 +126,24 @@ def test_another_machine_another_rate_and_the_bare_columns():
     out = identify(bare, terms).as_dict()
     assert out["selected"][:1] == ["angle_offset"]
     assert out["not_offered"]["temperature"] == "the data have no temperature column"
+
+
+DEFAULT_FAMILY = {"angle-offset": "angle_offset", "pressure-gain": "pressure_gain", "pressure-offset": "pressure_offset",
+                  "time-delay": "time_delay", "ground-slope": "ground_inclination", "seal-friction": "pressure_friction",
+                  "oil-temperature": "temperature", "boom-extra-mass": "boom_cog_vs_extension", "null": None}
+
+
+@pytest.mark.parametrize("effect", list(DEFAULT_FAMILY))
+def test_the_default_declared_model_finds_every_effect_of_the_other_generator(machine, effect):
+    """felfw identify as a user runs it (no --model) on data it was not developed on."""
+    from felfw.identify.declared import DEFAULT_MODEL
+
+    model, terms = machine
+    out = identify(analytic_dataset(model, effect), terms, DEFAULT_MODEL).as_dict()
+    family = DEFAULT_FAMILY[effect]
+    if family is None:
+        assert out["selected"] == []
+    else:
+        assert out["candidates"][0]["family"] == family, [(c["family"], c["score"]) for c in out["candidates"][:3]]
+        assert out["selected"][:1] == [family]
+    assert out["after"]["max_error_fs_pct"] <= 1.0

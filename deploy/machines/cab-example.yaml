@@ -1,4 +1,4 @@
-# A real machine on the cab computer: the standard firmware (machines/firmware.yaml: manual
+# A real machine on the cab computer: the standard firmware (machines/firmware.yaml: flow-limited
 # boom, world-frame gamma, self-levelling on the tilt section, sensor watchdog) fed by the
 # sensors on SocketCAN can0 (250 kbit/s, deploy/can/felfw.dbc) and the tractor IMU on
 # /dev/felfw-imu (deploy/udev), commands out on can0, and the systemd watchdog fed from the loop.

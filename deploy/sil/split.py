@@ -38,10 +38,10 @@ def _felfw(rig, *args) -> list[str]:
 
 def firmware_layer(rig, path: Path, mode: str, remote_timeout_s: float, joystick_timeout_s: float = 0.1,
                    sensor_timeout_s: float = 0.05) -> Path:
-    """The firmware of a split run: the standard firmware (machines/firmware.yaml: manual boom,
+    """The firmware of a split run: the standard firmware (machines/firmware.yaml: flow-limited boom,
     gamma, ESL, sensor watchdog) fed by the remote plant instead of the in-process one."""
     plugins = {"remote": {"type": "sim.remote", "params": {"mode": mode, "truth": True, "timeout_s": remote_timeout_s}},
-               "manual": {"params": {"joystick_timeout_s": joystick_timeout_s}},
+               "flow_limit": {"params": {"joystick_timeout_s": joystick_timeout_s}},
                "watchdog": {"params": {"timeout_s": sensor_timeout_s}}}
     if mode == "lockstep":
         plugins["remote_cmd"] = {"type": "sim.remote_cmd", "params": {"mode": mode, "timeout_s": remote_timeout_s}}
@@ -59,7 +59,7 @@ def reference_run(loader: str, implement: str, scenario: str, seed: int, payload
     params = {"scenario": scenario, "seed": seed, **({"payload": payload} if payload else {})}
     cfg = load_config(loader, implement, files=["sim"], overrides={
         "machine": {"name": MACHINE}, "bus": {"enabled": False},
-        "plugins": {"plant": {"params": params}, "manual": {"params": {"joystick_timeout_s": joystick_timeout_s}},
+        "plugins": {"plant": {"params": params}, "flow_limit": {"params": {"joystick_timeout_s": joystick_timeout_s}},
                     "watchdog": {"params": {"timeout_s": sensor_timeout_s}}}})
     result = run_stepped(cfg, duration_s, record=["*"])
     return {"t": result.t, **result.trace}

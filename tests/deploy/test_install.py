@@ -86,7 +86,8 @@ print(json.dumps({{"felfw": felfw.__file__, "machine": cfg.machine.name, "FM_m":
     assert got["felfw"].startswith(str(staged / "opt/felfw/venv"))
     assert got["machine"] == "cab-17" and got["bus"] == "/etc/felfw/zenoh/firmware.json5" and got["rt"] == 80
     # the standard firmware (machines/firmware.yaml, via extends) fed by the cab's drivers
-    assert got["plugins"] == {"manual": "core.manual", "gamma": "esl.gamma", "esl": "esl.controller",
+    assert got["plugins"] == {"flow_limit": "safety.flow_limit", "manual": "core.manual", "gamma": "esl.gamma",
+                              "esl": "esl.controller",
                               "watchdog": "safety.watchdog", "sensors": "can.sensors", "imu": "imu.xsens",
                               "valves": "can.valves", "sd_notify": "core.sd_notify"}
     assert got["dbc"] == str(staged / "opt/felfw/deploy/can/felfw.dbc") and got["frames"] >= 5

@@ -125,6 +125,9 @@ def compare(
     scenarios: Optional[list[str]] = typer.Option(None, "--scenarios", help="scenario names (repeat or comma-separate)"),
     payloads: Optional[list[str]] = typer.Option(None, "--payloads", help="empty, half, full or kg (repeat or comma-separate)"),
     feedforward: bool = typer.Option(True, "--feedforward/--no-feedforward", help="boom-rate feed-forward (eq. 4.4)"),
+    flow_limit: bool = typer.Option(False, "--flow-limit/--no-flow-limit",
+                                    help="the boom lever through the standard firmware's flow limiter (issue 8) "
+                                         "instead of straight to the lift section"),
     seed: int = typer.Option(0, "--seed", help="sensor noise seed"),
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, max=64, help="parallel simulator processes"),
     plot: Optional[Path] = typer.Option(None, "--plot", help="write a figure per scenario and payload into this folder"),
@@ -137,7 +140,8 @@ def compare(
     pays = _names(payloads, PAYLOADS, "payload", free=True)
     cfg = load(loader, implement)  # a bad loader/implement fails here, before any run
     del cfg
-    out = run_comparison(loader, implement, ctl, scen, pays, feedforward=feedforward, seed=seed, jobs=jobs, plot_dir=plot)
+    out = run_comparison(loader, implement, ctl, scen, pays, feedforward=feedforward, seed=seed, jobs=jobs, plot_dir=plot,
+                         flow_limit=flow_limit)
     if as_json:
         emit_json(out)
         return
@@ -161,11 +165,15 @@ def _names(given: Optional[list[str]], known: tuple[str, ...], what: str, free: 
     return names
 
 
-def controller_plugins(controller: str, feedforward: bool = True, params: dict | None = None) -> dict[str, Any]:
+def controller_plugins(controller: str, feedforward: bool = True, params: dict | None = None,
+                       flow_limit: bool = False) -> dict[str, Any]:
     """The firmware side of a simulated ESL run: the driver's boom joystick to the lift
-    section, gamma in the world frame, and the ESL controller on the tilt section."""
+    section (straight, or through the flow limiter of the standard firmware), gamma in the
+    world frame, and the ESL controller on the tilt section."""
+    boom = ({"flow_limit": {"type": "safety.flow_limit"}} if flow_limit
+            else {"manual": {"type": "core.manual", "params": {"sections": ["boom"]}}})
     return {
-        "manual": {"type": "core.manual", "params": {"sections": ["boom"]}},
+        **boom,
         "gamma": {"type": "esl.gamma", "params": {"frame": "world"}},
         "esl": {"type": "esl.controller", "params": {"controller": controller, "feedforward": feedforward, **(params or {})}},
     }
@@ -173,7 +181,7 @@ def controller_plugins(controller: str, feedforward: bool = True, params: dict |
 
 def run_comparison(loader: str, implement: str, controllers: list[str], scenarios: list[str], payloads: list[str], *,
                    feedforward: bool = True, seed: int = 0, jobs: int = 1, plot_dir: Path | None = None,
-                   params: dict | None = None) -> dict[str, Any]:
+                   params: dict | None = None, flow_limit: bool = False) -> dict[str, Any]:
     import numpy as np
 
     from felfw.control.esl_metrics import STEADY_SETTLE_S, cell_metrics
@@ -182,7 +190,7 @@ def run_comparison(loader: str, implement: str, controllers: list[str], scenario
 
     for s in scenarios:
         load_scenario(s)  # an unknown scenario is a one-line error before any run
-    batch = [BatchJob(loader, implement, s, seed=seed, payload=p, controllers=controller_plugins(c, feedforward, params),
+    batch = [BatchJob(loader, implement, s, seed=seed, payload=p, controllers=controller_plugins(c, feedforward, params, flow_limit),
                       record=RECORD)
              for s in scenarios for p in payloads for c in controllers]
     result = run_batch(batch, processes=jobs)
@@ -203,7 +211,7 @@ def run_comparison(loader: str, implement: str, controllers: list[str], scenario
             saturated.append({"controller": name, "scenario": j.scenario, "payload_kg": round(payload_kg, 1),
                               "tilt_saturated_pct": m["tilt_saturated_pct"]})
         traces.setdefault((j.scenario, j.payload), {})[name] = (r.t, tr)
-    out = {"loader": loader, "implement": implement, "feedforward": feedforward, "settle_s": STEADY_SETTLE_S, "cells": cells,
+    out = {"loader": loader, "implement": implement, "feedforward": feedforward, "flow_limit": flow_limit, "settle_s": STEADY_SETTLE_S, "cells": cells,
            "saturated": saturated, "lowering_sensitivity": lowering_sensitivity(cells),
            "batch": {"wall_s": round(result.wall_s, 2), "aggregate_realtime_factor": round(result.aggregate_factor, 1)}}
     if plot_dir is not None:

@@ -4,10 +4,11 @@ error line (exit 2, no traceback) for bad data and a bad --model."""
 from __future__ import annotations
 
 import json
-import math
 import shutil
 
 import pytest
+
+from tests.bad_data import BAD
 
 from felfw.identify.declared import DEFAULT_MODEL
 
@@ -89,29 +90,6 @@ def test_text_output_names_both_models(dataset_dir, capsys):
     assert f"before: {DEFAULT_MODEL}\n" in out and f"after:  {DEFAULT_MODEL}+pressure_gain\n" in out
 
 
-def _rewrite_column(path, column, fn):
-    lines = path.read_text().splitlines()
-    j = lines[0].split(",").index(column)
-    for i in range(1, len(lines)):
-        f = lines[i].split(",")
-        f[j] = fn(i, f[j])
-        lines[i] = ",".join(f)
-    path.write_text("\n".join(lines) + "\n")
-
-
-def _drop_column(path, column):
-    lines = path.read_text().splitlines()
-    j = lines[0].split(",").index(column)
-    path.write_text("\n".join(",".join(x for k, x in enumerate(ln.split(",")) if k != j) for ln in lines) + "\n")
-
-
-BAD = {
-    "missing column": (lambda p: _drop_column(p, "p2b"), "missing required column p2b"),
-    "nan": (lambda p: _rewrite_column(p, "p1a", lambda i, v: "nan" if i == 120 else v), "line 121: p1a is nan"),
-    "time backwards": (lambda p: _rewrite_column(p, "t", lambda i, v: "0.5" if i == 300 else v), "line 301: t = 0.5 s is not after"),
-    "bar": (lambda p: _rewrite_column(p, "p1a", lambda i, v: repr(float(v) / 1e5)), "looks like bar"),
-    "degrees": (lambda p: _rewrite_column(p, "theta1", lambda i, v: repr(math.degrees(float(v)))), "degrees instead of radians"),
-}
 
 
 @pytest.mark.parametrize("case", [*BAD, "missing file"])

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
+
+from tests.bad_data import BAD
 
 from felfw.cli.main import main
 from felfw.dataset import write_dataset
@@ -56,30 +57,6 @@ def test_calibrate_then_estimate_with_the_file(dataset_dir, tmp_path, capsys):
     assert methods["interpolation"]["n"] == 6
 
 
-def _rewrite_column(path, column, fn):
-    lines = path.read_text().splitlines()
-    header = lines[0].split(",")
-    j = header.index(column)
-    for i in range(1, len(lines)):
-        f = lines[i].split(",")
-        f[j] = fn(i, f[j])
-        lines[i] = ",".join(f)
-    path.write_text("\n".join(lines) + "\n")
-
-
-def _drop_column(path, column):
-    lines = path.read_text().splitlines()
-    j = lines[0].split(",").index(column)
-    path.write_text("\n".join(",".join(x for k, x in enumerate(ln.split(",")) if k != j) for ln in lines) + "\n")
-
-
-BAD = {
-    "missing column": (lambda p: _drop_column(p, "p2b"), "missing required column p2b"),
-    "nan": (lambda p: _rewrite_column(p, "p1a", lambda i, v: "nan" if i == 120 else v), "line 121: p1a is nan"),
-    "time backwards": (lambda p: _rewrite_column(p, "t", lambda i, v: "0.5" if i == 300 else v), "line 301: t = 0.5 s is not after"),
-    "bar": (lambda p: _rewrite_column(p, "p1a", lambda i, v: repr(float(v) / 1e5)), "p1a: max"),
-    "degrees": (lambda p: _rewrite_column(p, "theta1", lambda i, v: repr(math.degrees(float(v)))), "degrees instead of radians"),
-}
 
 
 @pytest.mark.parametrize("case", [*BAD, "missing file"])

@@ -18,7 +18,6 @@ Euler scheme, h = 1 ms by default.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -7,7 +7,6 @@ import multiprocessing as mp
 import socket
 
 import can
-import pytest
 
 from felfw.drivers.can_codec import CanDatabase, CanReceiver, CanTransmitter
 from felfw.drivers.zenoh_can import ZenohCanBus, decode_frame, encode_frame

@@ -4,7 +4,7 @@ per-chamber pressure dynamics (eq. 3.5-3.6), fed by the valve stack of sim/valve
 State (SI): theta1, theta2 (rad), w1, w2 (rad/s), p1a, p1b, p2a, p2b (Pa, gauge), spool positions.
 
 Integrator (docs/simulator.md, proved by tests/sim/test_numerics.py): a fixed-step semi-implicit
-Euler scheme, h = 1 ms by default.
+Euler scheme, h = 2 ms by default (PlantParams.substep_s).
   1. spools: exact solution of the first-order lag over h;
   2. velocities: (A + h D) dw = h (tau - C w - G + F(w)), D = -dF/dw the friction slope, i.e.
      friction implicit (its tanh zero crossing is stiff), the rest explicit;

@@ -79,7 +79,7 @@ class SimPlant(Plugin):
 
     def outputs(self):
         s = self._session()
-        return plant_outputs(s.specs, s.measured)
+        return plant_outputs(s.specs, s.measured, joystick_hz=float(self.ctx.machine.sensors.joystick.rate_hz))
 
     def configure(self):
         s = self._session()

@@ -55,7 +55,8 @@ class SimRemote(Plugin):
 
     def outputs(self):
         measured = self._measured()
-        return plant_outputs(self.specs, measured, truth=self.params.truth)
+        return plant_outputs(self.specs, measured, truth=self.params.truth,
+                             joystick_hz=float(self.ctx.machine.sensors.joystick.rate_hz))
 
     def configure(self):
         session = _session(self)

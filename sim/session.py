@@ -34,12 +34,15 @@ def measured_signals(specs: dict[str, SensorSpec], cylinder_extensions: bool = T
     return [n for n in specs if (cylinder_extensions or n not in ("x1", "x2")) and (rpm_sensor or n != "rpm")]
 
 
-def plant_outputs(specs: dict[str, SensorSpec], measured: list[str], truth: bool = True) -> list[Output]:
-    """The signals a plant writes into the firmware: sensors, the driver's joystick, the truth."""
-    out = [Output(n, specs[n].unit, description=f"simulated {specs[n].group} sensor") for n in measured]
-    out += [Output("joy_boom", "1", description="driver's boom joystick (+ = lift)"),
-            Output("joy_tool", "1", description="driver's tool joystick (+ = tilt in)"),
-            Output("esl_enable", "bool", description="driver's ESL switch")]
+def plant_outputs(specs: dict[str, SensorSpec], measured: list[str], truth: bool = True,
+                  joystick_hz: float | None = None) -> list[Output]:
+    """The signals a plant writes into the firmware: sensors (at their own rates), the driver's
+    joystick, the truth."""
+    out = [Output(n, specs[n].unit, description=f"simulated {specs[n].group} sensor", rate_hz=specs[n].rate_hz)
+           for n in measured]
+    out += [Output("joy_boom", "1", description="driver's boom joystick (+ = lift)", rate_hz=joystick_hz),
+            Output("joy_tool", "1", description="driver's tool joystick (+ = tilt in)", rate_hz=joystick_hz),
+            Output("esl_enable", "bool", description="driver's ESL switch", rate_hz=joystick_hz)]
     if truth:
         for n in TRUTH:
             unit = _TRUTH_UNITS.get(n) or specs[n].unit

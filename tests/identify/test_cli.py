@@ -9,10 +9,10 @@ import shutil
 import pytest
 
 from tests.bad_data import BAD
+from tests.cli_inproc import run_felfw as _felfw
 
 from felfw.identify.declared import DEFAULT_MODEL
 
-from felfw.cli.main import main
 from felfw.config import load_config
 from felfw.dataset import write_dataset
 from felfw.model import LoaderModel
@@ -31,13 +31,6 @@ def dataset_dir(tmp_path_factory):
     root = tmp_path_factory.mktemp("identify-cli") / "ds"
     write_dataset(root, ds.loader, ds.implement, ds.runs)
     return root
-
-
-def _felfw(capsys, *args):
-    with pytest.raises(SystemExit) as exc:
-        main(list(args))
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def test_json_has_the_issue_keys_and_a_ranked_library(dataset_dir, capsys):

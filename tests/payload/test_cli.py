@@ -7,8 +7,8 @@ import json
 import pytest
 
 from tests.bad_data import BAD
+from tests.cli_inproc import run_felfw as _felfw
 
-from felfw.cli.main import main
 from felfw.dataset import write_dataset
 
 from .conftest import synthetic_dataset
@@ -20,13 +20,6 @@ def dataset_dir(tmp_path_factory):
     root = tmp_path_factory.mktemp("payload") / "ds"
     write_dataset(root, ds.loader, ds.implement, ds.runs)
     return root
-
-
-def _felfw(capsys, *args):
-    with pytest.raises(SystemExit) as exc:
-        main(list(args))
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
 
 
 def test_estimate_json_contract(dataset_dir, capsys):

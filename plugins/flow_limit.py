@@ -17,7 +17,7 @@ from pydantic import Field
 
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
-from felfw.safety.flow_limit import DEG, FlowLimitSettings, FlowRatioLimiter
+from felfw.safety.flow_limit import DEG, FlowLimitSettings, FlowRatioLimiter, PumpSupply
 from felfw.signals import Output
 
 _DEFAULT = FlowLimitSettings()
@@ -31,6 +31,8 @@ PRESSURES = ("ps", "p1a", "p1b", "p2a", "p2b")  # the supply and the chambers: i
 class FlowLimit(Plugin):
     class Params(PluginParams):
         mitigation: bool = Field(True, description="false: pass the boom lever through, only measure the flow ratios")
+        predict: bool = Field(True, description="with rpm on the bus: cap the boom where the pump (config) feeds lift "
+                                                 "and levelling tilt together, before a shortage shows")
         gain: float = Field(_DEFAULT.gain, gt=0, le=20, description="level reduction per second per unit r_difference [1/s]")
         short_on: float = Field(_DEFAULT.short_on, gt=0, le=1, description="r_difference that starts a reduction")
         short_off: float = Field(_DEFAULT.short_off, gt=0, le=1, description="r_difference that ends it (level found)")
@@ -81,6 +83,13 @@ class FlowLimit(Plugin):
                 Output("r_act", "1", description="actual flow ratio from the cylinder velocities (eq. 4.5)"),
                 Output("r_difference", "1", description="1 - r_act / r_ref")]
 
+    @staticmethod
+    def _supply(cfg) -> PumpSupply:
+        h = cfg.hydraulics
+        c = h.orifice_coefficients_m3_per_s_sqrtPa
+        return PumpSupply(h.pump_displacement_cm3_per_rev * 1e-6, {1: c.supply_to_a, -1: c.supply_to_b},
+                          h.inlet_compensator_margin_bar * 1e5)
+
     def configure(self):
         p, cfg, sig = self.params, self.ctx.machine, self.ctx.signals
         settings = FlowLimitSettings(**{name: (getattr(p, IN_DEGREES[name]) * DEG if name in IN_DEGREES else
@@ -88,7 +97,8 @@ class FlowLimit(Plugin):
         try:
             self.limiter = FlowRatioLimiter(LoaderModel.from_config(cfg).geometry, 1.0 / self.ctx.rate_hz,
                                             tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation,
-                                            p.starved_margin * cfg.hydraulics.inlet_compensator_margin_bar * 1e5)
+                                            p.starved_margin * cfg.hydraulics.inlet_compensator_margin_bar * 1e5,
+                                            supply=self._supply(cfg) if p.predict else None)
         except ValueError as exc:
             from felfw.errors import ConfigError
 
@@ -146,6 +156,7 @@ class FlowLimit(Plugin):
             "mitigation": self.params.mitigation,
             "saturation_level": None if sat is None or not self.params.mitigation else round(sat, 4),
             "finds": lim.finds,
+            "predictions": lim.predictions,
             "releases": lim.releases,
             "limited_s": round(self.limited_ticks / self.ctx.rate_hz, 3),
             "flow_short_s": round(self.short_ticks / self.ctx.rate_hz, 3),

@@ -106,6 +106,23 @@ class FlowLimitSettings:
             raise ValueError("flow limit: 0 < tilt_high < tilt_open <= 1, floor_opening and headroom in [0, 1)")
 
 
+@dataclass(frozen=True)
+class PumpSupply:
+    """What the config says of the supply: with the engine speed on the bus the level can be set
+    before the tilt starves, instead of found after it did. SI units."""
+
+    displacement_m3_per_rev: float
+    fill_coefficient: dict  # direction (+1 lift, -1 lower) -> orifice coefficient of the filled lift chamber, m^3/(s sqrt(Pa))
+    margin_Pa: float  # inlet compensator margin: the pressure drop over the metering orifice
+
+    def full_opening_flow(self, d: int) -> float:
+        """m^3/s the lift section takes at full opening (3.1 with the compensated drop)."""
+        return self.fill_coefficient[d] * math.sqrt(self.margin_Pa)
+
+    def pump_flow(self, rpm: float) -> float:
+        return self.displacement_m3_per_rev * rpm / 60.0
+
+
 class FlowRatioLimiter:
     """The driver's boom command -> the lift command u1 under flow limitation.
 
@@ -115,7 +132,7 @@ class FlowRatioLimiter:
 
     def __init__(self, geometry: LoaderGeometry, dt: float, dead_zone: tuple[float, float],
                  settings: FlowLimitSettings = FlowLimitSettings(), mitigation: bool = True,
-                 margin_low: float = 0.0) -> None:
+                 margin_low: float = 0.0, supply: PumpSupply | None = None) -> None:
         bl, br = float(dead_zone[0]), float(dead_zone[1])
         if not -1.0 < bl <= 0.0 <= br < 1.0:
             raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
@@ -126,11 +143,13 @@ class FlowRatioLimiter:
         self.s = settings
         self.mitigation = bool(mitigation)
         self.margin_low = float(margin_low)
+        self.supply = supply
         self.x1_rate = HighGainObserver(settings.k1, dt)
         self.x2_rate = HighGainObserver(settings.k1, dt)
         self.reset()
         self.saturation_level: float | None = None  # the last level found, signed as u1 (kept across motions)
         self.finds = 0
+        self.predictions = 0  # motions whose level the supply estimate set before a shortage showed
         self.releases = 0
 
     def reset(self) -> None:
@@ -212,6 +231,9 @@ class FlowRatioLimiter:
         magnitude = abs(joy)
         self._asked = magnitude
         levelling = not overriding
+        if self.mitigation and levelling and self.supply is not None and rpm is not None and rpm > 0 \
+                and theta1 is not None and theta2 is not None and not self.releasing:
+            self._supply_cap(theta1, theta2, d, magnitude, rpm)
         moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
         pinned = -d * u2 >= s.tilt_open  # the tilt at full opening in the levelling direction
         self.judged = judged = moving and pinned
@@ -271,6 +293,24 @@ class FlowRatioLimiter:
             return joy  # exactly the lever (no round trip through the opening)
         return d * applied
 
+    def _supply_cap(self, theta1: float, theta2: float, d: int, magnitude: float, rpm: float) -> None:
+        """Lift and levelling tilt together take (1 + r_ref) times the lift flow (4.4): keep the
+        lift opening where the pump can feed both. No headroom here: a lever that the pump can
+        follow passes untouched, and a shortage the estimate misses is still found (and given
+        its headroom) by the ratio test."""
+        ratio = self.ff.flows(theta1, theta2, d * self.s.min_boom_rate).ratio
+        if not ratio == ratio or ratio <= 0.0:
+            return
+        sup = self.supply
+        opening = sup.pump_flow(rpm) / ((1.0 + ratio) * sup.full_opening_flow(d))
+        cap = self._magnitude(max(opening, self.s.floor_opening), d)
+        if cap < min(magnitude, self.level):
+            if not self.limited:
+                self.predictions += 1
+            self.level = cap
+            self.limited = True
+            self._found(d, rpm)
+
     def _found(self, d: int, rpm: float | None) -> None:
         """The level is the saturation level for the pump flow at this rpm."""
         self.saturation_level = d * self.level
@@ -295,9 +335,9 @@ class FlowRatioLimiter:
             self.level = min(self.level, self._magnitude(self._opening_found * ratio, d))
 
     def _forget(self) -> None:
-        keep = self.saturation_level, self.finds, self.releases
+        keep = self.saturation_level, self.finds, self.predictions, self.releases
         self.reset()
-        self.saturation_level, self.finds, self.releases = keep
+        self.saturation_level, self.finds, self.predictions, self.releases = keep
 
     @property
     def limiting(self) -> bool:
@@ -305,4 +345,4 @@ class FlowRatioLimiter:
         return self.limited and (self.level < self._asked or self.catchup < 1.0)
 
 
-__all__ = ["FlowLimitSettings", "FlowRatioLimiter"]
+__all__ = ["FlowLimitSettings", "FlowRatioLimiter", "PumpSupply"]

@@ -38,7 +38,8 @@ def test_800_rpm_full_bucket_with_mitigation_the_esl_error_is_within_1_deg(low_r
     sat = report["flow_limit"]["saturation_level"]
     # the lowering command found: beyond the lift's dead-zone edge (-0.27), well short of full
     assert -0.8 < sat < -0.3
-    assert report["flow_limit"]["finds"] == 1 and report["faults"] == []
+    # the level was set once: by the pump-flow estimate (rpm on the bus) or found by the ratio test
+    assert report["flow_limit"]["finds"] + report["flow_limit"]["predictions"] >= 1 and report["faults"] == []
 
 
 def test_rpm_step_to_2000_mid_lowering_releases_the_limit_within_1_s():

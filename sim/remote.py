@@ -24,6 +24,7 @@ from typing import Any
 
 from felfw.bus import keys
 from felfw.bus.encoding import decode_json, decode_signal, encode_json, encode_signal, zenoh_encoding
+from felfw.bus.session import wait_for
 from felfw.errors import UserError
 from sim.session import JOYSTICK, TRUTH, SimSession
 
@@ -46,15 +47,6 @@ def truth_message(sim: SimSession) -> dict[str, float]:
 
 def truth_signal_name(name: str) -> str:
     return name if name == "payload_kg" else f"{name}_true"
-
-
-def wait_for(predicate, timeout_s: float, step_s: float = 0.005) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(step_s)
-    return True
 
 
 class RemotePlant:
@@ -96,7 +88,7 @@ class RemotePlant:
         n_max = math.inf if duration_s is None else int(round(duration_s * sim.tick_hz))
         wall0 = time.perf_counter()
         try:
-            if not wait_for(lambda: pub.matching_status.matching, self.timeout_s):
+            if not wait_for(lambda: pub.matching_status.matching, self.timeout_s, 0.005):
                 raise UserError(f"sim --lockstep: no firmware subscribed to {keys.tick_key(self.machine, 'plant')} "
                                 f"within {self.timeout_s:g} s (is `felfw run` with sim.remote running and connected?)")
             wall0 = time.perf_counter()  # the factor counts the ticks, not the wait for the firmware

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import logging
+import socket
 import threading
+import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
@@ -24,6 +26,24 @@ log = logging.getLogger("felfw.bus")
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 TX_QUEUE_BATCHES = 16
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nothing listens on now (tests, benchmarks, a second firmware)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(pred, timeout: float = 10.0, step: float = 0.02) -> bool:
+    """Poll pred() until it is true or timeout (s) passes: for discovery and matching, where the
+    deadline only bounds a hang."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(step)
+    return bool(pred())
 
 
 def make_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,

@@ -4,19 +4,13 @@ from __future__ import annotations
 
 import importlib.util
 import platform
-import socket
 import time
 from typing import Optional
 
 import typer
 
+from felfw.bus.session import free_port
 from felfw.cli.common import JsonOpt, console, emit_json, progress, table
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def trivial_config(n_plugins: int, rate_hz: float, port: int):

@@ -1,17 +1,12 @@
-import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from felfw.bus.session import free_port  # noqa: F401  (tests import it from here)
+
 REPO = Path(__file__).resolve().parents[2]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def felfw(*args, cwd=None, timeout=120, check=False):

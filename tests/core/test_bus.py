@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from felfw.bus.encoding import decode_signal
-from felfw.bus.session import make_config, open_session
+from felfw.bus.session import make_config, open_session, wait_for
 from felfw.cli.bus_tools import fetch_catalogue, query_json
 
 from . import helpers  # noqa: F401
@@ -31,15 +31,6 @@ def tool(port):
     return open_session(make_config("peer", [], [f"tcp/127.0.0.1:{port}"]))
 
 
-def wait_for(pred, timeout=15.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return False
-
-
 def test_cross_process_signals_params_and_clean_exit(tmp_path, port):
     layer = firmware_layer(tmp_path, port)
     fw = subprocess.Popen([sys.executable, "-m", "felfw.cli.main", "run", "--config", str(layer), "--duration", "6",
@@ -57,7 +48,7 @@ def test_cross_process_signals_params_and_clean_exit(tmp_path, port):
         session = tool(port)
         try:
             sub = session.declare_subscriber("fel/rig/cmd/u1", on_u1)
-            assert wait_for(lambda: len(seen) >= 20), "no u1 samples arrived from the firmware process"
+            assert wait_for(lambda: len(seen) >= 20, 15), "no u1 samples arrived from the firmware process"
             with lock:
                 first = list(seen)
             assert all(s.value == 0.3 and s.valid for s in first)

@@ -3,34 +3,17 @@
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from felfw.bus.session import free_port, wait_for  # noqa: F401 (the deploy tests import them from here)
 from felfw.cli.sil import deploy_module  # noqa: F401 (the deploy scripts as modules, for the tests)
 
 REPO = Path(__file__).resolve().parents[2]
 DEPLOY = REPO / "deploy"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(pred, timeout: float = 10.0, step: float = 0.02) -> bool:
-    """Poll pred() until true; the deadline only bounds a hang, nothing asserts on the time."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(step)
-    return bool(pred())
 
 
 class RouterProcess:

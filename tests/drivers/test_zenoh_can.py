@@ -4,20 +4,14 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
-import socket
 
 import can
 
+from felfw.bus.session import free_port
 from felfw.drivers.can_codec import CanDatabase, CanReceiver, CanTransmitter
 from felfw.drivers.zenoh_can import ZenohCanBus, decode_frame, encode_frame
 
 DEG = math.pi / 180
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_can_bus_factory_finds_the_zenoh_interface_and_buses_share_a_channel():

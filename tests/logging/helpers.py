@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import time
 
 from felfw.bus.encoding import encode_signal
 from felfw.bus.keys import signal_key
+from felfw.bus.session import wait_for as _wait_for
 from felfw.logbook.schemas import signal_message
 from felfw.logbook.writer import RotatingLog
 
@@ -26,9 +26,5 @@ class FakeClock:
 
 
 def wait_for(pred, timeout: float = 30.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return False
+    """The recorder's thread on a loaded machine: a longer bound, a finer poll."""
+    return _wait_for(pred, timeout, 0.01)

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
-import socket
 
 import numpy as np
 import pytest
 
+from felfw.bus.session import free_port
 from felfw.config import load_config
 from felfw.runtime import run
 
@@ -71,12 +71,6 @@ def test_esl_never_drives_the_tilt_cylinder_into_its_stop(tmp_path, lowering):
     assert guarded.valid["gamma_ref"][-1]  # ESL stayed engaged: it just cannot follow past the stop
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def plant_process(port: int, machine: str, scenario: str, duration_s: float, out) -> None:
     """The plant in its own process: lockstep for duration_s, then it stops answering."""
     from felfw.bus.session import make_config, open_session
@@ -92,14 +86,14 @@ def plant_process(port: int, machine: str, scenario: str, duration_s: float, out
 
 
 def test_a_lost_plant_link_in_lockstep_is_stale_sensors_and_the_safe_state_in_the_same_tick():
-    machine, port = "lostlink", _free_port()
+    machine, port = "lostlink", free_port()
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     proc = ctx.Process(target=plant_process, args=(port, machine, "lift-medium", 3.0, out))
     proc.start()
     cfg = load_config("RL-80", "bucket-200", files=["firmware"], overrides={
         "machine": {"name": machine},
-        "bus": {"enabled": True, "listen": [f"tcp/127.0.0.1:{_free_port()}"], "connect": [f"tcp/127.0.0.1:{port}"]},
+        "bus": {"enabled": True, "listen": [f"tcp/127.0.0.1:{free_port()}"], "connect": [f"tcp/127.0.0.1:{port}"]},
         "plugins": {"remote": {"type": "sim.remote", "params": {"mode": "lockstep", "timeout_s": 2.0}},
                     "remote_cmd": {"type": "sim.remote_cmd", "params": {"mode": "lockstep"}}}})
     names = SAFE + ["theta1"]

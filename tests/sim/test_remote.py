@@ -5,21 +5,15 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
-import socket
 
 import numpy as np
 
+from felfw.bus.session import free_port
 from felfw.config import load_config
 from felfw.runtime import run, run_stepped
 
 REC = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "ps", "x1", "pitch", "rpm", "u1", "u2", "joy_boom", "esl_enable",
        "theta1_true", "p1a_true", "payload_kg"]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def plant_process(port: int, machine: str, scenario: str, lockstep: bool, duration_s, out) -> None:

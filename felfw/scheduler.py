@@ -46,6 +46,7 @@ class Slot:
     failed: bool = False
     stats: TimingStats = field(default_factory=TimingStats)
     is_fallback_for: str | None = None
+    first_tick: int = 0  # a fallback started in tick k updates from k + 1: the failing tick stays neutral
 
 
 class Scheduler:
@@ -131,10 +132,16 @@ class Scheduler:
             deps: dict[str, set[str]] = {}
             for s in members:
                 reads = list(s.plugin.inputs()) + [n for n in s.plugin.optional_inputs() if n in writers]
-                deps[s.name] = {
+                deps.setdefault(s.name, set()).update(
                     w for n in reads for w in writers.get(n, ())
                     if w != s.name and self.slots[w].phase == phase
-                }
+                )
+                # a previous-tick read: the writer runs after the reader, so the reader sees
+                # the value the writer left last tick (a writer in a later phase does anyway)
+                for n in s.plugin.previous_tick_inputs():
+                    for w in writers.get(n, ()):
+                        if w != s.name and self.slots[w].phase == phase:
+                            deps.setdefault(w, set()).add(s.name)
             done: list[str] = []
             pending = [s.name for s in members]
             while pending:
@@ -224,6 +231,7 @@ class Scheduler:
         fb = slot.fallback
         if fb and fb in self.slots and not self.slots[fb].failed and not self.slots[fb].active:
             log.warning("plugins.%s failed; activating fallback plugins.%s", slot.name, fb)
+            self.slots[fb].first_tick = self.tick + 1  # wherever it sits in the order
             self._activate(self.slots[fb])
 
     # ---------------------------------------------------------------- params at run time
@@ -254,7 +262,7 @@ class Scheduler:
         clock_ns = time.perf_counter_ns
         t0 = clock_ns()
         for slot in self.order:
-            if not slot.active or k % slot.divider:
+            if not slot.active or k % slot.divider or k < slot.first_tick:
                 continue
             s0 = clock_ns()
             try:

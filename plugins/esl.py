@@ -12,7 +12,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from felfw.control.differentiators import HighGainObserver
+from felfw.control.boom_rate import ValveFlowBoomRate
+from felfw.control.lift_metering import LiftMetering
 from felfw.control.esl_metrics import STEADY_SETTLE_S, SteadyErrorTracker
 from felfw.control.feedforward import FlowRatioFeedForward
 from felfw.control.self_levelling import ModeSchedule, SelfLevelling
@@ -155,6 +156,9 @@ class EslController(Plugin):
         input_timeout_s: float = Field(0.05, gt=0, le=2, description="older gamma/theta samples are a fault [s]")
         boom_rate_k1: float | None = Field(None, gt=0, le=1000, description="HGO gain of the boom-rate estimate "
                                            "(mode, feed-forward), 1/s; None = the tuning's (below the boom mode)")
+        boom_rate_from_valve: bool = Field(True, description="the boom rate from the lift command and the lift "
+                                           "valve's flow (3.1-3.4), corrected by the angle; false: the angle alone")
+        rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples: the pump flow is unknown [s]")
         tuning_bound_deg: float = Field(0.25, gt=0, le=10, description="ultimate bound the automatic tuning aims at [deg]; "
                                         "it takes the smallest bound the machine can guarantee")
         schedule_by_payload: bool = Field(True, description="pick the tuning row by the load the lift holds at engage "
@@ -181,7 +185,10 @@ class EslController(Plugin):
 
     def optional_inputs(self):
         # pressures: tuning row; safety_esl_ok: the watchdog's verdict; x2: end stops; the others: the report
-        return ["p1a", "p1b", "joy_boom", "gamma_true", "safety_esl_ok", "x2"]
+        return ["p1a", "p1b", "joy_boom", "gamma_true", "safety_esl_ok", "x2", "rpm"]
+
+    def previous_tick_inputs(self):
+        return ["u1"]  # the lift command the spool followed since the last tick: the boom rate's model
 
     def outputs(self):
         return [Output("u2", "1", plane="cmd", safe=0.0, description="tilt section command, normalised current"),
@@ -235,10 +242,17 @@ class EslController(Plugin):
         self.gamma_true = sig.get("gamma_true")
         self.u2, self.ref = sig["u2"], sig["gamma_ref"]
         self.p1a, self.p1b = sig.get("p1a"), sig.get("p1b")
-        self.boom_rate = HighGainObserver(p.boom_rate_k1 or tuning.limits["boom_rate_k1"], dt)
+        self.metering = LiftMetering.from_config(cfg, model.lift)
+        self.boom_rate = self._boom_rate(p.boom_rate_k1 or tuning.limits["boom_rate_k1"], dt)
+        self.u1, self.rpm = sig.get("u1"), sig.get("rpm")
+        self.pump_m3_per_rev = cfg.hydraulics.pump_displacement_cm3_per_rev * 1e-6
         self.safety_ok, self.x2 = sig.get("safety_esl_ok"), sig.get("x2")
         self.end_stop = EndStopGuard(model.tilt, tuple(cfg.hydraulics.dead_zone_normalised_current),
                                      math.radians(p.end_stop_margin_deg), math.radians(p.end_stop_clearance_deg))
+
+    def _boom_rate(self, k1: float, dt: float) -> ValveFlowBoomRate:
+        lo, hi = self.ctx.machine.loader.boom_angle_range_deg
+        return ValveFlowBoomRate(self.metering, self.model.lift.lever, k1, dt, (math.radians(lo), math.radians(hi)))
 
     def _row_gains(self, tuning: TuningResult) -> tuple[ProposedGains, ADRCGains]:
         """The laws' gains from a tuning row, the configured values winning."""
@@ -270,7 +284,7 @@ class EslController(Plugin):
             if law.name in self.gains:
                 law.retune(self.gains[law.name])
         if p.boom_rate_k1 is None:
-            self.boom_rate = HighGainObserver(tuning.limits["boom_rate_k1"], self.boom_rate.dt)
+            self.boom_rate = self._boom_rate(tuning.limits["boom_rate_k1"], self.boom_rate.dt)
         self.theta1_dot = 0.0  # rad/s, the estimate ESL uses (flow limitation reads it too)
 
     def activate(self):
@@ -286,6 +300,15 @@ class EslController(Plugin):
     def _fresh(self, sig, t, timeout):
         return sig.valid and t - sig.stamp <= timeout
 
+    def _valve_inputs(self, t: float) -> tuple[float | None, float | None, float]:
+        """(u1, p1a, pump flow) for the boom rate's valve model; None where not known."""
+        p = self.params
+        if not p.boom_rate_from_valve or self.u1 is None or not self._fresh(self.u1, t, p.input_timeout_s):
+            return None, None, math.inf
+        p1a = self.p1a.value if self.p1a is not None and self._fresh(self.p1a, t, p.input_timeout_s) else None
+        rpm = self.rpm.value if self.rpm is not None and self._fresh(self.rpm, t, p.rpm_timeout_s) else None
+        return self.u1.value, p1a, (self.pump_m3_per_rev * rpm / 60.0 if rpm and rpm > 0 else math.inf)
+
     def update(self, t, dt):
         p = self.params
         esl = self.esl
@@ -293,9 +316,9 @@ class EslController(Plugin):
         joy = self.joy.value if self._fresh(self.joy, t, p.joystick_timeout_s) else 0.0
         inputs_ok = all(self._fresh(s, t, p.input_timeout_s) for s in (self.gamma, self.th1, self.th2))
         if inputs_ok:
-            self.theta1_dot = self.boom_rate.update(self.th1.value)
+            self.theta1_dot = self.boom_rate.update(self.th1.value, *self._valve_inputs(t))
         else:
-            self.boom_rate.value = math.nan
+            self.boom_rate.reset()
         safe = flag_up(self.safety_ok)
         if not safe or self._unsafe:
             if not self._unsafe and (esl.engaged or enabled):

@@ -15,6 +15,7 @@ import math
 
 from pydantic import Field
 
+from felfw.control.lift_metering import LiftMetering
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.flow_limit import DEG, FlowLimitSettings, FlowRatioLimiter, PumpSupply
@@ -62,6 +63,8 @@ class FlowLimit(Plugin):
         rest_s: float = Field(_DEFAULT.rest_s, gt=0, le=60, description="a boom lever at rest this long ends the motion [s]")
         lever_deadband: float = Field(_DEFAULT.deadband, ge=0, lt=0.5, description="boom lever that counts as a motion")
         differentiator_k1: float = Field(_DEFAULT.k1, gt=0, le=200, description="HGO k1 of the cylinder velocities (6.2) [1/s]")
+        drain_tau_s: float = Field(_DEFAULT.drain_tau_s, gt=0, le=10,
+                                   description="low-pass of the lift pressures the supply estimate reads [s]")
         joystick_timeout_s: float = Field(0.1, gt=0, le=2, description="older joystick samples mean neutral [s]")
         input_timeout_s: float = Field(0.05, gt=0, le=2, description="older angle / ESL samples are not used [s]")
         rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples mean the rpm is unknown [s]")
@@ -84,21 +87,23 @@ class FlowLimit(Plugin):
                 Output("r_difference", "1", description="1 - r_act / r_ref")]
 
     @staticmethod
-    def _supply(cfg) -> PumpSupply:
+    def _supply(cfg, lift) -> PumpSupply:
         h = cfg.hydraulics
         c = h.orifice_coefficients_m3_per_s_sqrtPa
-        return PumpSupply(h.pump_displacement_cm3_per_rev * 1e-6, {1: c.supply_to_a, -1: c.supply_to_b},
-                          h.inlet_compensator_margin_bar * 1e5)
+        # levelling tilts out while lifting (supply to tilt b), in while lowering (supply to tilt a)
+        return PumpSupply(h.pump_displacement_cm3_per_rev * 1e-6, LiftMetering.from_config(cfg, lift),
+                          tilt_coefficient={1: c.supply_to_b, -1: c.supply_to_a})
 
     def configure(self):
         p, cfg, sig = self.params, self.ctx.machine, self.ctx.signals
         settings = FlowLimitSettings(**{name: (getattr(p, IN_DEGREES[name]) * DEG if name in IN_DEGREES else
                                                getattr(p, RENAMED.get(name, name))) for name in SETTINGS})
         try:
-            self.limiter = FlowRatioLimiter(LoaderModel.from_config(cfg).geometry, 1.0 / self.ctx.rate_hz,
+            geometry = LoaderModel.from_config(cfg).geometry
+            self.limiter = FlowRatioLimiter(geometry, 1.0 / self.ctx.rate_hz,
                                             tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation,
                                             p.starved_margin * cfg.hydraulics.inlet_compensator_margin_bar * 1e5,
-                                            supply=self._supply(cfg) if p.predict else None)
+                                            supply=self._supply(cfg, geometry.lift) if p.predict else None)
         except ValueError as exc:
             from felfw.errors import ConfigError
 

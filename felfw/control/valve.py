@@ -21,6 +21,16 @@ from __future__ import annotations
 from typing import Callable
 
 
+def spool_opening(u: float, bl: float, br: float) -> float:
+    """Psi of Fig. 3.1: the spool opening (-1..1) at normalised current (or spool position) u,
+    no opening inside the dead zone [bl, br], then linear to full opening at +-1."""
+    if u > br:
+        return min(1.0, (u - br) / (1.0 - br))
+    if u < bl:
+        return max(-1.0, (u - bl) / (1.0 + bl))
+    return 0.0
+
+
 class TiltValveMap:
     def __init__(
         self,
@@ -56,11 +66,7 @@ class TiltValveMap:
     # -- Psi (Fig. 3.1) and its inverse -----------------------------------------------
     def opening(self, u: float) -> float:
         """Spool opening (-1..1) the plant gives for the normalised current u."""
-        if u > self.br:
-            return min(1.0, (u - self.br) / (1.0 - self.br))
-        if u < self.bl:
-            return max(-1.0, (u - self.bl) / (1.0 + self.bl))
-        return 0.0
+        return spool_opening(u, self.bl, self.br)
 
     def current(self, v: float) -> float:
         """Normalised current for a demanded opening v (-1..1)."""

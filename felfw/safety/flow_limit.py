@@ -66,6 +66,7 @@ from dataclasses import dataclass
 
 from felfw.control.differentiators import HighGainObserver
 from felfw.control.feedforward import FlowRatioFeedForward
+from felfw.control.lift_metering import LiftMetering
 from felfw.model.geometry import LoaderGeometry
 
 DEG = math.pi / 180.0
@@ -93,12 +94,15 @@ class FlowLimitSettings:
     rest_s: float = 0.5  # s: a boom command at rest this long ends the motion
     deadband: float = 0.05  # boom command magnitude that counts as a motion
     k1: float = 9.0  # 1/s: HGO gain of the cylinder velocity estimates (6.2)
+    # s: low-pass of the lift chamber pressures the supply estimate reads (the holding pressure
+    # sets how fast a pulling load drains; a braking spike should not)
+    drain_tau_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not 0.0 < self.short_off < self.short_on:
             raise ValueError(f"flow limit: expected 0 < short_off ({self.short_off}) < short_on ({self.short_on})")
         for name in ("gain", "min_boom_rate", "catchup_span", "catchup_attack", "catchup_release", "settle_rate",
-                     "release_rate", "k1"):
+                     "release_rate", "k1", "drain_tau_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"flow limit: {name} = {getattr(self, name)!r}: expected > 0")
         if not (0.0 < self.tilt_high < self.tilt_open <= 1.0 and 0.0 <= self.floor_opening < 1.0
@@ -108,16 +112,30 @@ class FlowLimitSettings:
 
 @dataclass(frozen=True)
 class PumpSupply:
-    """What the config says of the supply: with the engine speed on the bus the level can be set
-    before the tilt starves, instead of found after it did. SI units."""
+    """What the config says of the supply and the valve stack: with the engine speed on the bus
+    the level can be set before the tilt starves, instead of found after it did. SI units; d is
+    the boom direction (+1 lift, -1 lower)."""
 
     displacement_m3_per_rev: float
-    fill_coefficient: dict  # direction (+1 lift, -1 lower) -> orifice coefficient of the filled lift chamber, m^3/(s sqrt(Pa))
-    margin_Pa: float  # inlet compensator margin: the pressure drop over the metering orifice
+    lift: LiftMetering
+    tilt_coefficient: dict | None = None  # d -> supply -> the tilt chamber levelling fills, m^3/(s sqrt(Pa))
 
     def full_opening_flow(self, d: int) -> float:
-        """m^3/s the lift section takes at full opening (3.1 with the compensated drop)."""
-        return self.fill_coefficient[d] * math.sqrt(self.margin_Pa)
+        """m^3/s the lift section takes from the supply at full opening (3.1 with the compensated drop)."""
+        return self.lift.inflow(float(d))
+
+    def tilt_full_opening_flow(self, d: int) -> float:
+        """m^3/s the tilt section passes at full opening in the levelling direction, with the
+        compensator's margin across it (it sets the supply pressure when lowering): 3.1."""
+        return math.inf if self.tilt_coefficient is None else self.tilt_coefficient[d] * math.sqrt(self.lift.margin)
+
+    def full_opening_speed(self, d: int, p_drain: float | None) -> float:
+        """|x1'| at full lift opening (m/s): the supply-fed speed, or, when the load pulls harder
+        than the meter-out orifice holds (a full bucket lowering), the faster speed the drain
+        orifice lets through at the draining chamber's pressure p_drain (Pa; the filling side
+        cavitates and the pump's flow no longer sets the speed: 3.1-3.4)."""
+        fed = abs(self.lift.supply_fed_speed(float(d)))
+        return fed if p_drain is None else max(fed, abs(self.lift.drained_speed(float(d), p_drain)))
 
     def pump_flow(self, rpm: float) -> float:
         return self.displacement_m3_per_rev * rpm / 60.0
@@ -146,6 +164,7 @@ class FlowRatioLimiter:
         self.supply = supply
         self.x1_rate = HighGainObserver(settings.k1, dt)
         self.x2_rate = HighGainObserver(settings.k1, dt)
+        self.lift_pressures: tuple[float, float] | None = None  # (p1a, p1b) low-passed, Pa; kept across motions
         self.reset()
         self.saturation_level: float | None = None  # the last level found, signed as u1 (kept across motions)
         self.finds = 0
@@ -215,6 +234,8 @@ class FlowRatioLimiter:
         else:
             self.r_ref = self.r_act = self.r_difference = math.nan
         self.judged = False
+        if pressures is not None:
+            self._filter_lift_pressures(pressures[1], pressures[2])
         if not engaged:
             self._forget()
             return joy
@@ -233,7 +254,7 @@ class FlowRatioLimiter:
         levelling = not overriding
         if self.mitigation and levelling and self.supply is not None and rpm is not None and rpm > 0 \
                 and theta1 is not None and theta2 is not None and not self.releasing:
-            self._supply_cap(theta1, theta2, d, magnitude, rpm)
+            self._supply_cap(theta1, theta2, d, magnitude, rpm, pressures is not None)
         moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
         pinned = -d * u2 >= s.tilt_open  # the tilt at full opening in the levelling direction
         self.judged = judged = moving and pinned
@@ -293,16 +314,37 @@ class FlowRatioLimiter:
             return joy  # exactly the lever (no round trip through the opening)
         return d * applied
 
-    def _supply_cap(self, theta1: float, theta2: float, d: int, magnitude: float, rpm: float) -> None:
-        """Lift and levelling tilt together take (1 + r_ref) times the lift flow (4.4): keep the
-        lift opening where the pump can feed both. No headroom here: a lever that the pump can
-        follow passes untouched, and a shortage the estimate misses is still found (and given
-        its headroom) by the ratio test."""
+    def _filter_lift_pressures(self, p1a: float, p1b: float) -> None:
+        if self.lift_pressures is None:
+            self.lift_pressures = (p1a, p1b)
+            return
+        a = min(1.0, self.dt / self.s.drain_tau_s)
+        fa, fb = self.lift_pressures
+        self.lift_pressures = (fa + a * (p1a - fa), fb + a * (p1b - fb))
+
+    def _supply_cap(self, theta1: float, theta2: float, d: int, magnitude: float, rpm: float,
+                    pressures_fresh: bool) -> None:
+        """Keep the lift opening S where the pump feeds the lift and the levelling tilt together,
+        and where the tilt section, fully open, passes what levelling needs (4.4):
+
+            S q1_full + r_ref A_fill S v_full <= q_pump      and      r_ref A_fill S v_full <= q2_full
+
+        q1_full is the lift's compensated supply flow at full opening; v_full its cylinder speed
+        at full opening, which a pulling load raises above q1_full / A_fill (see
+        PumpSupply.full_opening_speed): the tilt must follow the boom's speed, not the lift's
+        inflow. No headroom here: a lever that the pump can follow passes untouched, and a
+        shortage the estimate misses is still found (and given its headroom) by the ratio test."""
         ratio = self.ff.flows(theta1, theta2, d * self.s.min_boom_rate).ratio
         if not ratio == ratio or ratio <= 0.0:
             return
         sup = self.supply
-        opening = sup.pump_flow(rpm) / ((1.0 + ratio) * sup.full_opening_flow(d))
+        area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a  # lowering fills the rod side (4.4)
+        p = None
+        if pressures_fresh and self.lift_pressures is not None:
+            p = self.lift_pressures[0 if d < 0 else 1]  # the draining chamber: lowering drains the piston side
+        tilt_need = ratio * area_fill * sup.full_opening_speed(d, p)  # m^3/s at S = 1
+        opening = min(sup.pump_flow(rpm) / (sup.full_opening_flow(d) + tilt_need),
+                      sup.tilt_full_opening_flow(d) / tilt_need)
         cap = self._magnitude(max(opening, self.s.floor_opening), d)
         if cap < min(magnitude, self.level):
             if not self.limited:

@@ -49,13 +49,20 @@ def test_pi_integral_winds_up_at_standstill_and_anti_windup_cannot_help():
         big = e[np.abs(e) > 0.03]
         return m, settle, int(np.sum(np.diff(np.sign(big)) != 0)), e
 
-    m_pi, settle_pi, flips_pi, e_pi = after_stop("pi", {"pi": {"kp": 8.0, "ki": 100.0}})
-    _, _, _, e_no_aw = after_stop("pi", {"pi": {"kp": 8.0, "ki": 100.0, "tracking_time_s": 10.0}})
-    m_prop, settle_prop, flips_prop, _ = after_stop("proposed")
+    # the thesis's PI had no feed-forward: the integral alone compensates the lowering
+    thesis = {"feedforward": False}
+    m_pi, settle_pi, flips_pi, e_pi = after_stop("pi", {**thesis, "pi": {"kp": 8.0, "ki": 100.0}})
+    _, _, _, e_no_aw = after_stop("pi", {**thesis, "pi": {"kp": 8.0, "ki": 100.0, "tracking_time_s": 10.0}})
+    m_prop, settle_prop, flips_prop, _ = after_stop("proposed", thesis)
     assert m_pi["steady_error_deg"] < 0.1  # what the high integral gain was for
-    assert settle_pi > 2.5 and flips_pi >= 5  # hunting after the stop
+    assert settle_pi > 2.5 and flips_pi >= 5  # hunting after the stop (measured 3.5 s, 6 sign changes)
     assert np.abs(e_pi - e_no_aw).max() < 0.01  # anti-windup has nothing to act on
-    assert settle_prop < 1.2 and flips_prop <= 3
+    assert settle_prop < 1.2 and flips_prop <= 3  # measured 0.29 s, 1
+    # with the feed-forward (and its valve-flow boom rate) the integral carries less, but PI still
+    # has not settled 2.5 s after the stop (measured 3.15 s) while the proposed law never leaves 0.05 deg
+    _, settle_pi_ff, _, _ = after_stop("pi", {"pi": {"kp": 8.0, "ki": 100.0}})
+    _, settle_prop_ff, _, _ = after_stop("proposed")
+    assert settle_pi_ff > 2.5 and settle_prop_ff < 0.5
 
 
 def test_flow_limited_cell_is_flagged_not_hidden():

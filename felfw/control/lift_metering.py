@@ -1,0 +1,83 @@
+"""The lift section's metering: the cylinder speed a spool opening gives, from the orifice
+equations (thesis eq. 3.1-3.4, Table 4.1 coefficients) and the config. No I/O.
+
+Two paths pass the same opening S (Fig. 3.1):
+
+- meter-in: the supply fills one chamber. The inlet compensator holds the margin across the
+  lift's orifice (it is the priority section), so the inflow is c_in |S| sqrt(margin),
+  capped by the pump flow when the engine is slow;
+- meter-out: the other chamber drains to tank, q = c_out |S| sqrt(p_out - p_tank).
+
+At any instant the draining chamber's outflow is its area times the cylinder speed (the oil
+spring of the draining side aside). Lowering drains the piston side at a high, well-measured
+pressure, so the meter-out equation gives the speed whether the load pulls or not; a pulling
+load (a full bucket) drains faster than the supply fills the rod side, which cavitates, and
+then only this path knows the speed. Lifting drains the rod side at a few bar, where the
+sensor's accuracy (4 bar, loaders.json) swamps sqrt(p_out), so the compensated inflow gives
+the speed there. SI units: m^2, m^3/(s sqrt(Pa)), Pa, m/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from felfw.control.valve import spool_opening
+
+
+@dataclass(frozen=True)
+class LiftMetering:
+    area_a: float  # m^2, chamber a (piston side) of all lift cylinders: fills when lifting
+    area_b: float  # m^2, chamber b (rod side): fills when lowering
+    supply_to_a: float  # m^3/(s sqrt(Pa)) at full opening
+    b_to_tank: float
+    supply_to_b: float
+    a_to_tank: float
+    margin: float  # Pa: the inlet compensator's margin
+    tank: float  # Pa
+    dead_zone: tuple[float, float]  # normalised current (bl, br) of Fig. 3.1
+    spool_time_constant: float  # s
+
+    @classmethod
+    def from_config(cls, cfg, lift) -> "LiftMetering":
+        """cfg: the merged machine config; lift: its lift CylinderGeometry (felfw.model)."""
+        h = cfg.hydraulics
+        c = h.orifice_coefficients_m3_per_s_sqrtPa
+        return cls(lift.area_a, lift.area_b, c.supply_to_a, c.b_to_tank, c.supply_to_b, c.a_to_tank,
+                   h.inlet_compensator_margin_bar * 1e5, h.tank_pressure_bar * 1e5,
+                   tuple(h.dead_zone_normalised_current), h.spool_time_constant_s)
+
+    def opening(self, spool: float) -> float:
+        """Signed opening S (-1..1) at the normalised spool position (Fig. 3.1)."""
+        return spool_opening(spool, *self.dead_zone)
+
+    def inflow(self, S: float, q_pump: float = math.inf) -> float:
+        """m^3/s the supply gives the filling chamber at opening S (>= 0): eq. 3.1 / 3.3 with the
+        compensated drop, at most the pump's flow."""
+        c = self.supply_to_a if S > 0.0 else self.supply_to_b
+        return min(c * abs(S) * math.sqrt(self.margin), q_pump)
+
+    def supply_fed_speed(self, S: float, q_pump: float = math.inf) -> float:
+        """Signed x1' (m/s, + = extending, lifting) when the inflow sets the speed."""
+        if S == 0.0:
+            return 0.0
+        return self.inflow(S, q_pump) / self.area_a if S > 0.0 else -self.inflow(S, q_pump) / self.area_b
+
+    def drained_speed(self, S: float, p_out: float) -> float:
+        """Signed x1' (m/s) that the meter-out orifice lets through at the draining chamber's
+        pressure p_out (Pa): eq. 3.2 / 3.4."""
+        if S == 0.0 or not p_out > self.tank:
+            return 0.0
+        if S > 0.0:
+            return self.b_to_tank * S * math.sqrt(p_out - self.tank) / self.area_b
+        return self.a_to_tank * S * math.sqrt(p_out - self.tank) / self.area_a
+
+    def speed(self, S: float, p1a: float | None, q_pump: float = math.inf) -> float:
+        """The best estimate of x1' (m/s) at opening S: lowering from the piston side's drain at
+        p1a (Pa) when it is measured, else (and when lifting) from the inflow."""
+        if S < 0.0 and p1a is not None:
+            return self.drained_speed(S, p1a)
+        return self.supply_fed_speed(S, q_pump)
+
+
+__all__ = ["LiftMetering"]

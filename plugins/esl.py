@@ -360,7 +360,9 @@ class EslController(Plugin):
         esl = self.esl
         source = self.gamma_true if self.gamma_true is not None and self.gamma_true.valid else self.gamma
         err = source.value - esl.gamma_ref if esl.engaged else math.nan
-        self.tracker.update(t, self.joy_boom.value, err, esl.engaged and not esl.overriding, self.theta1_dot)
+        # the end-stop guard holding the tool short of its stop: no law can level there
+        tool_free = not (self.params.end_stop_guard and self.end_stop.scale < 1.0)
+        self.tracker.update(t, self.joy_boom.value, err, esl.engaged and not esl.overriding, self.theta1_dot, tool_free)
 
     def deactivate(self):
         self.u2.value = 0.0

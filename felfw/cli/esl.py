@@ -15,7 +15,8 @@ from felfw.errors import UserError
 CONTROLLERS = ("p", "pi", "smc", "stsmc", "adrc", "proposed", "scheduled")
 SCENARIOS = ("lower-slow", "lower-medium", "lower-fast", "lift-slow", "lift-medium", "lift-fast", "lower-pulsed")
 PAYLOADS = ("empty", "full")
-RECORD = ("gamma", "gamma_ref", "gamma_true", "theta1_dot_true", "u1", "u2", "joy_boom", "esl_enable", "payload_kg")
+RECORD = ("gamma", "gamma_ref", "gamma_true", "theta1_dot_true", "theta2_true", "u1", "u2", "joy_boom", "esl_enable",
+          "payload_kg")
 
 
 def register(app: typer.Typer) -> None:
@@ -125,9 +126,9 @@ def compare(
     scenarios: Optional[list[str]] = typer.Option(None, "--scenarios", help="scenario names (repeat or comma-separate)"),
     payloads: Optional[list[str]] = typer.Option(None, "--payloads", help="empty, half, full or kg (repeat or comma-separate)"),
     feedforward: bool = typer.Option(True, "--feedforward/--no-feedforward", help="boom-rate feed-forward (eq. 4.4)"),
-    flow_limit: bool = typer.Option(False, "--flow-limit/--no-flow-limit",
-                                    help="the boom lever through the standard firmware's flow limiter (issue 8) "
-                                         "instead of straight to the lift section"),
+    flow_limit: bool = typer.Option(True, "--flow-limit/--no-flow-limit",
+                                    help="the boom lever through the standard firmware's flow limiter (issue 8); "
+                                         "--no-flow-limit: straight to the lift section"),
     seed: int = typer.Option(0, "--seed", help="sensor noise seed"),
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, max=64, help="parallel simulator processes"),
     plot: Optional[Path] = typer.Option(None, "--plot", help="write a figure per scenario and payload into this folder"),
@@ -152,6 +153,9 @@ def compare(
     for s in out["saturated"]:
         c.print(f"flow-limited: {s['controller']} {s['scenario']} {s['payload_kg']} kg: tilt at full opening "
                 f"{s['tilt_saturated_pct']:.0f} % of the steady window")
+    for s in out["tool_at_stop"]:
+        c.print(f"tool stroke: {s['controller']} {s['scenario']} {s['payload_kg']} kg: the tool within the end-stop "
+                f"guard {s['tool_at_stop_pct']:.0f} % of the boom motion (no law can level there)")
 
 
 def _names(given: Optional[list[str]], known: tuple[str, ...], what: str, free: bool = False) -> list[str]:
@@ -181,7 +185,7 @@ def controller_plugins(controller: str, feedforward: bool = True, params: dict |
 
 def run_comparison(loader: str, implement: str, controllers: list[str], scenarios: list[str], payloads: list[str], *,
                    feedforward: bool = True, seed: int = 0, jobs: int = 1, plot_dir: Path | None = None,
-                   params: dict | None = None, flow_limit: bool = False) -> dict[str, Any]:
+                   params: dict | None = None, flow_limit: bool = True) -> dict[str, Any]:
     import numpy as np
 
     from felfw.control.esl_metrics import STEADY_SETTLE_S, cell_metrics
@@ -194,7 +198,8 @@ def run_comparison(loader: str, implement: str, controllers: list[str], scenario
                       record=RECORD)
              for s in scenarios for p in payloads for c in controllers]
     result = run_batch(batch, processes=jobs)
-    cells, saturated, traces = [], [], {}
+    tool_free = _tool_free(load(loader, implement), params)
+    cells, saturated, stroke, traces = [], [], [], {}
     for r in result.results:
         j = r.job
         name = j.controllers["esl"]["params"]["controller"]
@@ -203,20 +208,40 @@ def run_comparison(loader: str, implement: str, controllers: list[str], scenario
         tr = r.trace
         engaged = np.isfinite(tr["gamma_ref"]) & (tr["esl_enable"] > 0.5)
         m = cell_metrics(r.t, tr["gamma_true"] - tr["gamma_ref"], tr["u2"], tr["joy_boom"], engaged,
-                         settle_s=STEADY_SETTLE_S, boom_rate=tr["theta1_dot_true"])
+                         settle_s=STEADY_SETTLE_S, boom_rate=tr["theta1_dot_true"], tool_free=tool_free(tr["theta2_true"]))
         payload_kg = float(tr["payload_kg"][0])
         cells.append({"controller": name, "scenario": j.scenario, "payload_kg": round(payload_kg, 1),
                       **{k: m[k] for k in ("steady_error_deg", "peak_error_deg", "rms_error_deg", "oscillation_hz", "valve_activity")}})
+        if m["tool_at_stop_pct"]:
+            stroke.append({"controller": name, "scenario": j.scenario, "payload_kg": round(payload_kg, 1),
+                           "tool_at_stop_pct": m["tool_at_stop_pct"]})
         if m["tilt_saturated_pct"] is not None and m["tilt_saturated_pct"] > 20.0:
             saturated.append({"controller": name, "scenario": j.scenario, "payload_kg": round(payload_kg, 1),
                               "tilt_saturated_pct": m["tilt_saturated_pct"]})
         traces.setdefault((j.scenario, j.payload), {})[name] = (r.t, tr)
     out = {"loader": loader, "implement": implement, "feedforward": feedforward, "flow_limit": flow_limit, "settle_s": STEADY_SETTLE_S, "cells": cells,
-           "saturated": saturated, "lowering_sensitivity": lowering_sensitivity(cells),
+           "saturated": saturated, "tool_at_stop": stroke, "lowering_sensitivity": lowering_sensitivity(cells),
            "batch": {"wall_s": round(result.wall_s, 2), "aggregate_realtime_factor": round(result.aggregate_factor, 1)}}
     if plot_dir is not None:
         out["plots"] = [str(p) for p in plot_cells(traces, Path(plot_dir), loader, implement)]
     return out
+
+
+def _tool_free(cfg, params: dict | None):
+    """theta2 (rad) -> where the tool has stroke left to level: farther from the ends of the tool
+    angle range than ESL's end-stop guard acts (margin + clearance, plugins/esl.py). There the
+    guard holds the tool short of its stop and gamma cannot be kept by any law: the steady
+    window ends, as at a boom end stop, and the cell is listed under `tool_at_stop`."""
+    import numpy as np
+
+    from plugins.esl import EslController
+
+    fields = EslController.Params.model_fields
+    p = params or {}
+    band = math.radians(p.get("end_stop_margin_deg", fields["end_stop_margin_deg"].default)
+                        + p.get("end_stop_clearance_deg", fields["end_stop_clearance_deg"].default))
+    lo, hi = (math.radians(v) for v in cfg.loader.tool_angle_range_deg)
+    return lambda theta2: (np.asarray(theta2) - lo > band) & (hi - np.asarray(theta2) > band)
 
 
 def lowering_sensitivity(cells: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:

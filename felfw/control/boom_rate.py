@@ -33,7 +33,7 @@ from felfw.control.lift_metering import LiftMetering
 
 class ValveFlowBoomRate:
     def __init__(self, metering: LiftMetering, lever: Callable[[float], float], k1: float, dt: float,
-                 angle_range: tuple[float, float] = (-math.inf, math.inf), end_stop_band: float = math.radians(0.5)) -> None:
+                 angle_range: tuple[float, float] = (-math.inf, math.inf), end_stop_band: float = math.radians(0.1)) -> None:
         """lever(theta1): dx1/dtheta1 of the lift cylinder, m/rad; k1: the observer gain (1/s);
         dt: the tick (s); angle_range: the boom's end stops (rad)."""
         if not metering.spool_time_constant > 0:

@@ -2,7 +2,8 @@
 
 - steady-state error: max |gamma - gamma_ref| over the constant-velocity part: the driver's
   boom command has been constant, the boom moving in its direction at >= min_rate (so an end
-  stop reached with the joystick still held ends the window) and ESL engaged, all for
+  stop reached with the joystick still held ends the window), the tool clear of its own end
+  stop (where ESL's end-stop guard holds it and no law can keep gamma) and ESL engaged, all for
   settle_s (STEADY_SETTLE_S); per direction of the command
   (lowering < 0, lifting > 0). A run with no such motion window (the pulsed profile) reports
   its standstill after the motion instead, so every cell has a figure; `steady_window` says which.
@@ -46,9 +47,12 @@ class SteadyErrorTracker:
     _joy: float = math.nan
     _moved: bool = False
 
-    def update(self, t: float, joy_boom: float, error: float, engaged: bool, boom_rate: float = math.nan) -> None:
-        """boom_rate (rad/s, the true or estimated theta1_dot); NaN = trust the command alone."""
-        if not engaged or not math.isfinite(error) or not math.isfinite(joy_boom):
+    def update(self, t: float, joy_boom: float, error: float, engaged: bool, boom_rate: float = math.nan,
+               tool_free: bool = True) -> None:
+        """boom_rate (rad/s, the true or estimated theta1_dot); NaN = trust the command alone.
+        tool_free: the tool has stroke left to level (False near its end stop, where the end-stop
+        guard holds it and no law can keep gamma: the window ends, as at a boom end stop)."""
+        if not engaged or not tool_free or not math.isfinite(error) or not math.isfinite(joy_boom):
             self._since = math.nan
             return
         direction = _direction(joy_boom, self.deadband)
@@ -94,18 +98,20 @@ def zero_crossings(error: np.ndarray, hysteresis: float) -> int:
 
 def cell_metrics(t: np.ndarray, error: np.ndarray, u2: np.ndarray, joy_boom: np.ndarray, engaged: np.ndarray,
                  settle_s: float = STEADY_SETTLE_S, hysteresis: float = math.radians(0.02),
-                 boom_rate: np.ndarray | None = None) -> dict[str, float | str | None]:
+                 boom_rate: np.ndarray | None = None, tool_free: np.ndarray | None = None) -> dict[str, float | str | None]:
     """The figures of one controller x scenario cell. error = gamma - gamma_ref (rad);
-    boom_rate: theta1_dot (rad/s) for the window rule, None = the command alone."""
+    boom_rate: theta1_dot (rad/s) for the window rule, None = the command alone; tool_free:
+    where the tool has stroke left to level (None = everywhere)."""
     tracker = SteadyErrorTracker(settle_s=settle_s)
     rates = np.full(t.size, np.nan) if boom_rate is None else boom_rate
-    for ti, j, e, g, w in zip(t, joy_boom, error, engaged, rates, strict=True):
-        tracker.update(float(ti), float(j), float(e), bool(g), float(w))
+    free = np.ones(t.size, dtype=bool) if tool_free is None else tool_free.astype(bool)
+    for ti, j, e, g, w, f in zip(t, joy_boom, error, engaged, rates, free, strict=True):
+        tracker.update(float(ti), float(j), float(e), bool(g), float(w), bool(f))
     on = engaged.astype(bool) & np.isfinite(error)
     if on.sum() < 2:
         return {"steady_error_deg": None, "peak_error_deg": None, "rms_error_deg": None, "oscillation_hz": None,
                 "valve_activity": None, "steady_window": None, "steady_lowering_deg": None, "steady_lifting_deg": None,
-                "tilt_saturated_pct": None}
+                "tilt_saturated_pct": None, "tool_at_stop_pct": None}
     e = error[on]
     commanded = on & (np.abs(joy_boom) > tracker.deadband)
     duration = float(t[on][-1] - t[on][0])
@@ -126,4 +132,5 @@ def cell_metrics(t: np.ndarray, error: np.ndarray, u2: np.ndarray, joy_boom: np.
         "steady_lifting_deg": per_dir["lifting"],
         "tilt_saturated_pct": (round(100.0 * float(np.mean(np.abs(u2[commanded]) >= 0.999)), 1)
                                if commanded.any() else None),
+        "tool_at_stop_pct": (round(100.0 * float(np.mean(~free[commanded])), 1) if commanded.any() else None),
     }

@@ -48,6 +48,11 @@ section in the current motion (1 = no limit).
    (the lift section is pressure-compensated: its flow is proportional to its opening).
    A pressure signal cannot show surplus flow (an open-centre compensator bypasses it at the
    same margin), so without rpm the level holds for the rest of the motion.
+6. Predict (beyond the thesis, with rpm and a PumpSupply): before any shortage shows, the level
+   is capped where the pump feeds the lift plus the levelling tilt and the tilt section, fully
+   open, passes what levelling needs at the boom's speed (4.4; a pulling load drains faster
+   than the supply fills it, so that speed comes from the meter-out orifice at the low-passed
+   piston pressure: _supply_cap). The cap only lowers the level, like 1.-3.
 
 No limit cycle: the level only moves down on a measured shortage (1.-3.: the tilt fully open
 and falling short, asking for more than tilt_high, or starved of the compensator's margin) and

@@ -13,9 +13,11 @@ class Counter(Plugin):
     class Params(PluginParams):
         out: str
         reads: list[str] = []
+        previous: list[str] = []  # previous_tick_inputs(): what they held is logged in `seen`
         phase_name: str = "update"
 
     log: list = []
+    seen: list = []
 
     def __init__(self, params, ctx):
         super().__init__(params, ctx)
@@ -23,6 +25,9 @@ class Counter(Plugin):
 
     def inputs(self):
         return self.params.reads
+
+    def previous_tick_inputs(self):
+        return self.params.previous
 
     def outputs(self):
         return [Output(self.params.out, "1")]
@@ -34,6 +39,8 @@ class Counter(Plugin):
     def update(self, t, dt):
         self.n += 1
         Counter.log.append((t, self.name))
+        for name in self.params.previous:
+            Counter.seen.append((self.name, name, self.ctx.signals[name].value))
         self.o.set(float(self.n), t)
 
 

@@ -42,6 +42,28 @@ def test_read_of_later_phase_is_previous_tick():
     assert np.isnan(res.trace["echo"][0]) and list(res.trace["echo"][1:]) == list(res.trace["sw"][:-1])
 
 
+def test_a_previous_tick_read_closes_a_feedback_loop_with_one_tick_of_delay():
+    # esl reads the lift command of the limiter, which reads esl's tilt command: as two plain
+    # reads that is a cycle; as a previous-tick read the writer runs after the reader
+    c = cfg({
+        "limiter": {"type": "test.counter", "params": {"out": "u1x", "reads": ["u2x"]}},
+        "esl": {"type": "test.counter", "params": {"out": "u2x", "previous": ["u1x"]}},
+        "manual": {"type": "test.counter", "params": {"out": "other", "previous": []}},
+        "reader2": {"type": "test.counter", "params": {"out": "r2", "previous": ["other"]}},
+    })
+    s = Scheduler(c)
+    order = [x.name for x in s.order]
+    assert order.index("esl") < order.index("limiter") and order.index("reader2") < order.index("manual")
+    Counter.seen.clear()
+    s.start()
+    s.run(3)
+    s.stop()
+    # the limiter wrote n in tick n-1 (n = 1, 2, 3): esl sees nothing, then 1, then 2
+    seen = [v for who, name, v in Counter.seen if who == "esl"]
+    assert seen[1:] == [1.0, 2.0]
+    assert [v for who, name, v in Counter.seen if who == "reader2"][1:] == [1.0, 2.0]
+
+
 @pytest.mark.parametrize("plugins, message", [
     ({"a": {"type": "test.counter", "params": {"out": "x", "reads": ["y"]}},
       "b": {"type": "test.counter", "params": {"out": "y", "reads": ["x"]}}}, "cycle in the update phase: a -> b"),

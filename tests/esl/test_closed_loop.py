@@ -97,3 +97,17 @@ def test_tuned_bound_holds_in_steady_lowering(scenario, payload):
     window = (r.t > 3.5) & (np.abs(r.trace["joy_boom"]) > 0.05)
     assert np.abs(r.trace["theta1_dot_true"][window]).max() <= res.bounds["lowering"].boom_rate
     assert m["steady_error_deg"] <= bound
+
+
+def test_a_tool_at_the_end_of_its_stroke_ends_the_steady_window_and_is_listed():
+    # RL-60 lifts a full pallet fork to 128 deg: levelling would need the tool below its -38 deg
+    # stop, the end-stop guard holds it 1 deg short and gamma drifts (no law can help). The steady
+    # figure is the motion before that (measured 0.08 deg); the peak stays in the cell (2.4 deg)
+    from felfw.cli.esl import run_comparison
+
+    out = run_comparison("RL-60", "pallet-fork", ["proposed"], ["lift-fast"], ["full"])
+    [cell] = out["cells"]
+    [listed] = out["tool_at_stop"]
+    assert listed["scenario"] == "lift-fast" and 10.0 < listed["tool_at_stop_pct"] < 50.0
+    assert cell["steady_error_deg"] <= 0.5
+    assert cell["peak_error_deg"] > 1.0

@@ -1,0 +1,101 @@
+"""The boom rate from the lift valve's flow (felfw.control.boom_rate, lift_metering) against the
+simulator's true boom rate, and against the angle's high-gain observer alone."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from felfw.cli.esl import controller_plugins
+from felfw.control.boom_rate import ValveFlowBoomRate
+from felfw.control.differentiators import HighGainObserver
+from felfw.control.lift_metering import LiftMetering
+from felfw.model import LoaderModel
+from felfw.runtime import run_stepped
+from sim.runs import sim_config
+
+DT = 0.01
+K1 = 10.16  # 1/s: the tuning's boom-rate gain on RL-80 (below the boom mode)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Measured theta1 and p1a, the lift command and the true boom rate of two firmware runs."""
+    out = {}
+    for scenario, seconds in (("lower-pulsed", 6.0), ("lower-medium", 10.0)):
+        cfg = sim_config("RL-80", "bucket-200", scenario, payload="full", controllers=controller_plugins("proposed", flow_limit=True))
+        r = run_stepped(cfg, seconds, record=["theta1", "u1", "p1a", "theta1_dot_true"])
+        model = LoaderModel.from_config(cfg)
+        out[scenario] = (r, model, LiftMetering.from_config(cfg, model.lift))
+    return out
+
+
+def estimate(r, model, metering, commands=True):
+    e = ValveFlowBoomRate(metering, model.lift.lever, K1, DT)
+    tr, out, u1 = r.trace, [], None
+    for i in range(len(r.t)):
+        out.append(e.update(tr["theta1"][i], u1, tr["p1a"][i]))
+        u1 = tr["u1"][i] if commands else None  # the command the spool follows until the next sample
+    return np.array(out)
+
+
+def rms_deg(x, truth, m):
+    return math.degrees(float(np.sqrt(np.mean((x[m] - truth[m]) ** 2))))
+
+
+def test_the_meter_out_orifice_gives_the_simulated_boom_speed_in_steady_lowering(runs):
+    # full bucket: the load pulls, the rod side cavitates, only the drain knows the speed (3.2)
+    r, model, met = runs["lower-medium"]
+    tr = r.trace
+    steady = (r.t > 4.0) & (r.t < 8.0)
+    u1 = tr["u1"][steady]
+    assert np.ptp(u1) < 1e-9 and u1[0] < -0.3  # a constant lowering command
+    model_rate = np.array([met.speed(met.opening(u), p) / model.lift.lever(th)
+                           for u, p, th in zip(u1, tr["p1a"][steady], tr["theta1"][steady])])
+    truth = tr["theta1_dot_true"][steady]
+    assert abs(model_rate.mean() / truth.mean() - 1.0) < 0.05
+    # the supply-fed speed (what the pump feeds the rod side) is far slower than the boom moves
+    fed = met.supply_fed_speed(met.opening(u1[0])) / model.lift.lever(float(tr["theta1"][steady].mean()))
+    assert fed / truth.mean() < 0.75
+
+
+def test_the_valve_model_cuts_the_observer_lag_on_full_bucket_pulses(runs):
+    r, model, met = runs["lower-pulsed"]
+    truth = r.trace["theta1_dot_true"]
+    m = (r.t > 1.0) & (r.t < 5.0)
+    hgo = HighGainObserver(K1, DT)
+    plain = np.array([hgo.update(v) for v in r.trace["theta1"]])
+    valve = estimate(r, model, met)
+    off = estimate(r, model, dataclasses.replace(met, a_to_tank=1.3 * met.a_to_tank))  # 30 % wrong orifice
+    # measured 5.6 deg/s RMS for the observer alone, 2.4 with the valve model, 2.7 with it 30 % off
+    assert rms_deg(valve, truth, m) < 0.5 * rms_deg(plain, truth, m)
+    assert rms_deg(off, truth, m) < 0.6 * rms_deg(plain, truth, m)
+
+
+def test_the_angle_corrects_a_wrong_valve_model_in_steady_motion(runs):
+    r, model, met = runs["lower-medium"]
+    truth = r.trace["theta1_dot_true"]
+    steady = (r.t > 4.0) & (r.t < 8.0)
+    for scale in (0.7, 1.3):
+        off = estimate(r, model, dataclasses.replace(met, a_to_tank=scale * met.a_to_tank))
+        # the model alone is 30 % off (~3 deg/s here); the residual observer removes it
+        assert abs(math.degrees(float(np.mean(off[steady] - truth[steady])))) < 0.1
+
+
+def test_without_a_command_it_is_the_plain_observer(runs):
+    r, model, met = runs["lower-pulsed"]
+    hgo = HighGainObserver(K1, DT)
+    plain = np.array([hgo.update(v) for v in r.trace["theta1"]])
+    assert np.allclose(estimate(r, model, met, commands=False), plain, rtol=0, atol=1e-12)
+
+
+def test_no_model_rate_into_an_end_stop(runs):
+    _, model, met = runs["lower-pulsed"]
+    lo = math.radians(40.0)
+    e = ValveFlowBoomRate(met, model.lift.lever, K1, DT, angle_range=(lo, math.radians(130.0)))
+    for _ in range(50):  # the boom rests on its lower stop with the lever held fully down
+        rate = e.update(lo, -1.0, 120e5)
+    assert e.model_rate == 0.0 and abs(rate) < 1e-9
+    e.update(lo + math.radians(5.0), -1.0, 120e5)  # off the stop the model lowers it
+    assert e.model_rate < -math.radians(5.0)

@@ -83,9 +83,11 @@ class Plugin:
     def previous_tick_inputs(self) -> Sequence[str]:
         """Signals read as their writer left them at the end of the previous tick: a feedback
         path, where the writer reads this plugin's outputs (ESL reads the lift command u1 that
-        the flow limiter computed from ESL's own u2). They do not order the phase, so they
-        cannot form a cycle; the one-tick delay is what the reader wants (the command the
-        plant has been following). Optional like optional_inputs."""
+        the flow limiter computed from ESL's own u2). A writer in the same phase is ordered
+        after this plugin, so there is no cycle; the one-tick delay is what the reader wants
+        (the command the plant has been following). A writer in a later phase gives last
+        tick's value anyway; one in an earlier phase has already run (this tick's value).
+        Optional like optional_inputs."""
         return ()
 
     def outputs(self) -> Sequence[Output]:

@@ -13,9 +13,9 @@ from typing import Literal
 from pydantic import Field
 
 from felfw.control.boom_rate import ValveFlowBoomRate
-from felfw.control.lift_metering import LiftMetering
 from felfw.control.esl_metrics import STEADY_SETTLE_S, SteadyErrorTracker
 from felfw.control.feedforward import FlowRatioFeedForward
+from felfw.control.lift_metering import LiftMetering
 from felfw.control.self_levelling import ModeSchedule, SelfLevelling
 from felfw.control.tilt_controllers import (
     CONTROLLER_NAMES, ADRCController, ADRCGains, PController, PGains, PIController, PIGains, ProposedController,

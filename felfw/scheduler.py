@@ -162,10 +162,14 @@ class Scheduler:
             except UserError:
                 raise
             except Exception as exc:
-                self._fail(slot, "plugin.configure", exc)
+                # its fallback may come later in the order: start it once every plugin is configured
+                self._fail(slot, "plugin.configure", exc, start_fallback=False)
         for slot in self.order:
             if slot.enabled and not slot.failed:
                 self._activate(slot)
+        for slot in self.order:
+            if slot.failed:
+                self._start_fallback(slot)
         self._realtime_setup()
         gc.collect()
         gc.freeze()  # start-up garbage is never scanned again: no 100 ms collection pauses
@@ -210,7 +214,8 @@ class Scheduler:
         gc.unfreeze()
 
     # ---------------------------------------------------------------- faults
-    def _fail(self, slot: Slot, code: str, exc: BaseException | None, message: str | None = None) -> None:
+    def _fail(self, slot: Slot, code: str, exc: BaseException | None, message: str | None = None,
+              start_fallback: bool = True) -> None:
         if message is None:
             where = traceback.extract_tb(exc.__traceback__)[-1] if exc is not None and exc.__traceback__ else None
             at = f" ({os.path.basename(where.filename)}:{where.lineno})" if where else ""
@@ -228,10 +233,14 @@ class Scheduler:
         self.faults.raise_fault(slot.name, code, message)
         if self.bus is not None:
             self.bus.plugin_down(slot.name)
+        if start_fallback:
+            self._start_fallback(slot, self.tick + 1)  # from the next tick, wherever it sits in the order
+
+    def _start_fallback(self, slot: Slot, first_tick: int = 0) -> None:
         fb = slot.fallback
         if fb and fb in self.slots and not self.slots[fb].failed and not self.slots[fb].active:
             log.warning("plugins.%s failed; activating fallback plugins.%s", slot.name, fb)
-            self.slots[fb].first_tick = self.tick + 1  # wherever it sits in the order
+            self.slots[fb].first_tick = first_tick
             self._activate(self.slots[fb])
 
     # ---------------------------------------------------------------- params at run time

@@ -51,12 +51,21 @@ class ValveWriter(Plugin):
         command: float = 0.5
         fail_at_s: float | None = None
         mode: str = Field("raise", pattern="^(raise|error)$")
+        fail_configure: bool = False
+
+    lifecycle: list = []  # (instance, "configure" | "activate"), in call order
 
     def outputs(self):
         return [Output("u2", "1", plane="cmd", safe=0.0)]
 
     def configure(self):
+        ValveWriter.lifecycle.append((self.name, "configure"))
+        if self.params.fail_configure:
+            raise RuntimeError("simulated configure failure")
         self.u2 = self.ctx.signals["u2"]
+
+    def activate(self):
+        ValveWriter.lifecycle.append((self.name, "activate"))
 
     def update(self, t, dt):
         if self.params.fail_at_s is not None and t >= self.params.fail_at_s - 1e-12:

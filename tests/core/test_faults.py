@@ -32,9 +32,23 @@ def test_fallback_takes_over_the_same_signals():
     res = run_stepped(c, 1.0, record=["u2"])
     u2 = res.trace["u2"]
     assert np.all(u2[:30] == 0.6)
-    assert u2[30] in (0.0, 0.1)  # neutral, or the fallback if it ran in the same tick
+    assert u2[30] == 0.0  # neutral in the failing tick: the fallback runs from the next
     assert np.all(u2[31:] == 0.1)
     assert res.faults[0]["code"] == "plugin.exception" and "ZeroDivisionError" in res.faults[0]["message"]
+
+
+def test_a_primary_failing_to_configure_starts_its_fallback_only_once_that_is_configured():
+    from .helpers import ValveWriter
+
+    # "a" sorts before "z": the fallback comes later in the order than the failing primary
+    c = cfg({"a_valve": {"type": "test.valve", "fallback": "z_gentle", "params": {"fail_configure": True}},
+             "z_gentle": {"type": "test.valve", "enabled": False, "params": {"command": 0.1}}})
+    ValveWriter.lifecycle.clear()
+    res = run_stepped(c, 0.2, record=["u2"])
+    calls = [x for x in ValveWriter.lifecycle if x[0] == "z_gentle"]
+    assert calls == [("z_gentle", "configure"), ("z_gentle", "activate")]
+    assert np.all(res.trace["u2"] == 0.1)
+    assert res.faults[0]["code"] == "plugin.configure" and res.faults[0]["plugin"] == "a_valve"
 
 
 def test_fallback_must_not_write_other_signals():

@@ -32,6 +32,7 @@ from typing import Any
 import can
 
 from felfw.bus.keys import can_key
+from felfw.bus.session import wait_for
 from felfw.errors import ConfigError
 
 FRAME_HEADER = struct.Struct("<dIBB")
@@ -234,12 +235,7 @@ class ZenohCanBus(can.BusABC):
 
     def wait_for_remote(self, timeout_s: float) -> bool:
         """True once a bus in another process listens on this channel (frames sent before can be lost)."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self._shared.remote_matching(self.key):
-                return True
-            time.sleep(0.01)
-        return self._shared.remote_matching(self.key)
+        return wait_for(lambda: self._shared.remote_matching(self.key), timeout_s, step=0.01)
 
     def shutdown(self) -> None:
         if self._is_shutdown:

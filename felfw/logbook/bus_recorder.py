@@ -10,20 +10,17 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 import threading
 import time
 from typing import Any, Callable
 
-from felfw.bus.encoding import SIGNAL_SIZE
+from felfw.bus.encoding import SIGNAL_SIZE, SIGNAL_STRUCT
 from felfw.bus.keys import PREFIX, chunk
 from felfw.bus.session import open_session
 from felfw.logbook.recorder import DEFAULT_CAPACITY, BackgroundRecorder
 from felfw.logbook.schemas import Route, route_for_key, signal_message
 from felfw.logbook.writer import LogOptions, RotatingLog, check_log_path
 
-_SEQ = struct.Struct("<Q")
-_STAMP = struct.Struct("<d")
 CATALOGUE_RETRY_S = 2.0
 CATALOGUE_TIMEOUT_S = 1.0
 
@@ -80,8 +77,8 @@ class BusSampleHandler:
             if len(payload) != SIGNAL_SIZE:
                 self.malformed += 1
                 return 0
-            seq = _SEQ.unpack_from(payload, 16)[0]
-            pub = stamp_ns(_STAMP.unpack_from(payload, 0)[0])
+            stamp, _, seq, _ = SIGNAL_STRUCT.unpack(payload)
+            pub = stamp_ns(stamp)
             log.add(key, "signal", meta, recv_ns, pub, seq & 0xFFFFFFFF, signal_message(payload))
             self.signals += 1
             return 1

@@ -144,7 +144,4 @@ def export_dataset(
 
 
 def _from_catalogue(log: LogData, key: str) -> str | None:
-    for topic, items in log.events.items():
-        if topic.endswith("/meta") and items and isinstance(items[-1][1].get(key), str):
-            return items[-1][1][key]
-    return None
+    return next((d[key] for d in log.meta_docs() if isinstance(d.get(key), str)), None)

@@ -30,20 +30,19 @@ GAP_LIST_MAX = 20
 
 def expected_steps(log: LogData) -> dict[str, int]:
     """name -> seq step of each signal the log's catalogue describes (1 without decimation)."""
-    for topic, items in log.events.items():
-        if topic.endswith("/meta") and items:
-            doc = items[-1][1]
-            plugins = doc.get("plugins") or {}
-            out = {}
-            for e in doc.get("signals", []):
-                try:
-                    writer_rate = float(plugins[e["writer"]]["rate_hz"])
-                    step = int(round(writer_rate / float(e["rate_hz"])))
-                except (KeyError, TypeError, ValueError, ZeroDivisionError):
-                    continue
-                out[e["name"]] = max(1, step)
-            return out
-    return {}
+    doc = next(log.meta_docs(), None)
+    if doc is None:
+        return {}
+    plugins = doc.get("plugins") or {}
+    out = {}
+    for e in doc.get("signals", []):
+        try:
+            writer_rate = float(plugins[e["writer"]]["rate_hz"])
+            step = int(round(writer_rate / float(e["rate_hz"])))
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            continue
+        out[e["name"]] = max(1, step)
+    return out
 
 
 def infer_step(seq: np.ndarray) -> int:

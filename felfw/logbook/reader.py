@@ -26,7 +26,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from felfw.errors import DataError
-from felfw.logbook.schemas import CDR_LE_HEADER, RUN_METADATA_NAME, SIGNAL_MESSAGE_SIZE, SIGNAL_SCHEMA_NAME
+from felfw.logbook.schemas import CDR_LE_HEADER, LOGGER_STATUS_TOPIC, RUN_METADATA_NAME, SIGNAL_MESSAGE_SIZE, SIGNAL_SCHEMA_NAME
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
 _RECORD_HEAD = struct.Struct("<BQ")
@@ -84,13 +84,18 @@ class LogData:
             have = ", ".join(sorted(self.signals)) or "none"
             raise DataError(f"{', '.join(self.paths)}: no signal {name!r} in the log (has: {have})") from None
 
-    def catalogue(self) -> dict[str, dict[str, Any]]:
-        """The last signal catalogue the log holds (name -> entry), or {}."""
+    def meta_docs(self) -> Iterator[dict[str, Any]]:
+        """The last catalogue document of each meta topic, in topic order."""
         for topic, items in self.events.items():
             if topic.endswith("/meta") and items:
-                doc = items[-1][1]
-                return {e["name"]: e for e in doc.get("signals", []) if isinstance(e, dict) and "name" in e}
-        return {}
+                yield items[-1][1]
+
+    def catalogue(self) -> dict[str, dict[str, Any]]:
+        """The last signal catalogue the log holds (name -> entry), or {}."""
+        doc = next(self.meta_docs(), None)
+        if doc is None:
+            return {}
+        return {e["name"]: e for e in doc.get("signals", []) if isinstance(e, dict) and "name" in e}
 
     def faults(self) -> list[dict[str, Any]]:
         """Every fault message, with its log time (s) as ``t_log``, in time order."""
@@ -103,7 +108,7 @@ class LogData:
         return sorted(out, key=lambda d: d["t_log"])
 
     def logger_status(self) -> dict[str, Any] | None:
-        items = self.events.get("felfw/logger/status")
+        items = self.events.get(LOGGER_STATUS_TOPIC)
         return items[-1][1] if items else None
 
 

@@ -38,6 +38,10 @@ class Trace:
     unit: str = ""
     valid: np.ndarray | None = None
 
+    @property
+    def display_unit(self) -> str:
+        return DISPLAY.get(self.unit, (self.unit, 1.0))[0]
+
     def shown(self) -> tuple[np.ndarray, np.ndarray, str]:
         """(t, y in the display unit with invalid samples as NaN, display unit)."""
         unit, k = DISPLAY.get(self.unit, (self.unit, 1.0))
@@ -166,7 +170,7 @@ def plot_signals(traces: Traces, out: str | Path, title: str = "") -> Path:
         raise UserError("nothing to plot: name at least one signal")
     groups: dict[str, list[str]] = {}
     for name, tr in traces.items():
-        groups.setdefault(tr.shown()[2], []).append(name)
+        groups.setdefault(tr.display_unit, []).append(name)  # without scaling every array twice
     fig, axes = plt.subplots(len(groups), 1, sharex=True, squeeze=False, figsize=(10, 2.6 * len(groups) + 0.6))
     for ax, (unit, names) in zip(axes[:, 0], groups.items()):
         for n in names:

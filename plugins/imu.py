@@ -76,7 +76,7 @@ class XsensImu(Plugin):
             for sig in self.all:
                 if sig.valid:
                     sig.invalidate(t)
-            if now - (got.received_s if got is not None else self.activated_s) > p.timeout_s:
+            if got is not None or now - self.activated_s > p.timeout_s:  # stale, or none since activation
                 self.ctx.fault("imu.timeout", f"no IMU message on {p.port} for more than {p.timeout_s:g} s")
             return
         self.ctx.clear_fault("imu.timeout")

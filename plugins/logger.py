@@ -95,8 +95,8 @@ class McapLogger(Plugin):
         r = self.rec.recorder
         if not r.healthy:
             self.ctx.fault("log.write_error", r.status()["last_error"] or "log write failing", severity="warning")
-        elif self.ctx.faults.is_active(self.name, "log.write_error"):
-            self.ctx.clear_fault("log.write_error")
+        else:
+            self.ctx.clear_fault("log.write_error")  # a no-op unless it is active
         if r.dropped_queue > self._reported_drops:
             self._reported_drops = r.dropped_queue
             self.ctx.fault("log.dropped", f"{r.dropped_queue} samples dropped: the log queue was full",

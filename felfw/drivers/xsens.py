@@ -88,11 +88,6 @@ class XsensFrameParser:
         self._unsynced = 0  # bytes skipped since the last valid frame
         self.stats = FramingStats()
 
-    @property
-    def pending_bytes(self) -> int:
-        """Bytes of an unfinished candidate held for the next feed()."""
-        return len(self._buf) - self._start if self._state != _State.PREAMBLE else 0
-
     def feed(self, chunk: bytes | bytearray | memoryview) -> list[XsensFrame]:
         buf = self._buf
         buf += chunk

@@ -73,7 +73,6 @@ class BackgroundRecorder:
         self.open_errors = 0
         self.last_error: str | None = None
         self.max_depth = 0
-        self._finished = False
 
     # -- producer side (any thread, never blocks) -------------------------------------------
     def offer(self, item: Any, samples: int = 1) -> bool:
@@ -163,7 +162,6 @@ class BackgroundRecorder:
                     time.sleep(0)  # hand the GIL to the tick if it is waiting
             self._write_status(log)
             log.finish()
-            self._finished = True
         except SinkAborted as exc:
             self.last_error = str(exc)
             self.dropped_at_close += len(q)

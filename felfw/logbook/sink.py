@@ -95,15 +95,6 @@ class RetryingFile:
             os.close(self._fd)
             self._fd = -1
 
-    # -- control ----------------------------------------------------------------------------
-    def abort(self) -> None:
-        """Stop retrying (shutdown with the disk still failing)."""
-        self._abort.set()
-
-    @property
-    def closed(self) -> bool:
-        return self._fd < 0
-
     def _failed(self, exc: OSError) -> None:
         self.errors += 1
         self.failing = True

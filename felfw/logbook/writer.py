@@ -175,10 +175,6 @@ class McapFile:
         finally:
             self.sink.close()
 
-    def abort(self) -> None:
-        """Give up (disk still failing at shutdown): the file stays a readable prefix."""
-        self.sink.abort()
-
 
 @dataclass
 class WriteHealth:
@@ -213,7 +209,6 @@ class RotatingLog:
         path: str | os.PathLike,
         options: LogOptions | None = None,
         metadata: dict[str, str] | None = None,
-        on_error: Callable[[str], None] | None = None,
         write: Callable[[int, memoryview], int] = os.write,
         clock: Callable[[], float] = time.monotonic,
         health: WriteHealth | None = None,
@@ -228,7 +223,6 @@ class RotatingLog:
             **(metadata or {}),
         }
         self.health = health if health is not None else WriteHealth()
-        self._on_error_cb = on_error
         self._write = write
         self._clock = clock
         self._rotating = self.options.rotate_bytes is not None or self.options.rotate_s is not None
@@ -254,8 +248,6 @@ class RotatingLog:
         self.health.write_errors += 1
         self.health.failing = True
         self.health.last_error = message
-        if self._on_error_cb is not None:
-            self._on_error_cb(message)
 
     def _on_recovered(self) -> None:
         self.health.failing = False
@@ -290,6 +282,3 @@ class RotatingLog:
 
     def finish(self) -> None:
         self.current.finish()
-
-    def abort(self) -> None:
-        self.health.abort.set()

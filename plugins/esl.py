@@ -16,6 +16,7 @@ from felfw.control.boom_rate import ValveFlowBoomRate
 from felfw.control.esl_metrics import STEADY_SETTLE_S, SteadyErrorTracker
 from felfw.control.feedforward import FlowRatioFeedForward
 from felfw.control.lift_metering import LiftMetering
+from felfw.control.operating_point import ValveStack
 from felfw.control.self_levelling import ModeSchedule, SelfLevelling
 from felfw.control.tilt_controllers import (
     CONTROLLER_NAMES, ADRCController, ADRCGains, PController, PGains, PIController, PIGains, ProposedController,
@@ -242,17 +243,16 @@ class EslController(Plugin):
         self.gamma_true = sig.get("gamma_true")
         self.u2, self.ref = sig["u2"], sig["gamma_ref"]
         self.p1a, self.p1b = sig.get("p1a"), sig.get("p1b")
-        self.metering = LiftMetering.from_config(cfg, model.lift)
+        self.stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
+        self.metering = LiftMetering.from_stack(self.stack, model.lift)
         self.boom_rate = self._boom_rate(p.boom_rate_k1 or tuning.limits["boom_rate_k1"], dt)
         self.u1, self.rpm = sig.get("u1"), sig.get("rpm")
-        self.pump_m3_per_rev = cfg.hydraulics.pump_displacement_cm3_per_rev * 1e-6
         self.safety_ok, self.x2 = sig.get("safety_esl_ok"), sig.get("x2")
         self.end_stop = EndStopGuard(model.tilt, tuple(cfg.hydraulics.dead_zone_normalised_current),
                                      math.radians(p.end_stop_margin_deg), math.radians(p.end_stop_clearance_deg))
 
     def _boom_rate(self, k1: float, dt: float) -> ValveFlowBoomRate:
-        lo, hi = self.ctx.machine.loader.boom_angle_range_deg
-        return ValveFlowBoomRate(self.metering, self.model.lift.lever, k1, dt, (math.radians(lo), math.radians(hi)))
+        return ValveFlowBoomRate(self.metering, self.model.lift.lever, k1, dt, self.model.boom_range)
 
     def _row_gains(self, tuning: TuningResult) -> tuple[ProposedGains, ADRCGains]:
         """The laws' gains from a tuning row, the configured values winning."""
@@ -307,7 +307,7 @@ class EslController(Plugin):
             return None, None, math.inf
         p1a = self.p1a.value if self.p1a is not None and self._fresh(self.p1a, t, p.input_timeout_s) else None
         rpm = self.rpm.value if self.rpm is not None and self._fresh(self.rpm, t, p.rpm_timeout_s) else None
-        return self.u1.value, p1a, (self.pump_m3_per_rev * rpm / 60.0 if rpm and rpm > 0 else math.inf)
+        return self.u1.value, p1a, (self.stack.pump_flow(rpm) if rpm and rpm > 0 else math.inf)
 
     def update(self, t, dt):
         p = self.params

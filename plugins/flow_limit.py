@@ -16,6 +16,7 @@ import math
 from pydantic import Field
 
 from felfw.control.lift_metering import LiftMetering
+from felfw.control.operating_point import ValveStack
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.flow_limit import DEG, FlowLimitSettings, FlowRatioLimiter, PumpSupply
@@ -88,11 +89,8 @@ class FlowLimit(Plugin):
 
     @staticmethod
     def _supply(cfg, lift) -> PumpSupply:
-        h = cfg.hydraulics
-        c = h.orifice_coefficients_m3_per_s_sqrtPa
-        # levelling tilts out while lifting (supply to tilt b), in while lowering (supply to tilt a)
-        return PumpSupply(h.pump_displacement_cm3_per_rev * 1e-6, LiftMetering.from_config(cfg, lift),
-                          tilt_coefficient={1: c.supply_to_b, -1: c.supply_to_a})
+        stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
+        return PumpSupply(stack, LiftMetering.from_stack(stack, lift))
 
     def configure(self):
         p, cfg, sig = self.params, self.ctx.machine, self.ctx.signals

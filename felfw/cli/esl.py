@@ -240,7 +240,9 @@ def _tool_free(cfg, params: dict | None):
     p = params or {}
     band = math.radians(p.get("end_stop_margin_deg", fields["end_stop_margin_deg"].default)
                         + p.get("end_stop_clearance_deg", fields["end_stop_clearance_deg"].default))
-    lo, hi = (math.radians(v) for v in cfg.loader.tool_angle_range_deg)
+    from felfw.model import LoaderModel
+
+    lo, hi = LoaderModel.from_config(cfg).tool_range
     return lambda theta2: (np.asarray(theta2) - lo > band) & (hi - np.asarray(theta2) > band)
 
 

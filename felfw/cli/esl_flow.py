@@ -27,6 +27,7 @@ def register(app: typer.Typer) -> None:
 def profile_report(loader: str, implement: str, flow_lpm: float, gamma_deg: float, direction: str,
                    points: int = 200, rows: int = 25) -> tuple[dict[str, Any], Any]:
     """(the JSON object, the FlowProfile) for a machine of the config layers."""
+    from felfw.control.lift_metering import LiftMetering
     from felfw.model import LoaderModel
     from felfw.safety.flow_profile import LPM, time_optimal_lift
 
@@ -36,11 +37,10 @@ def profile_report(loader: str, implement: str, flow_lpm: float, gamma_deg: floa
         raise UserError(f"--direction {direction!r}: expected lowering or lifting")
     cfg = load(loader, implement)
     h = cfg.hydraulics
-    c = h.orifice_coefficients_m3_per_s_sqrtPa
-    coefficient = c.supply_to_b if direction == "lowering" else c.supply_to_a  # lowering fills the rod side
-    q1_max = coefficient * math.sqrt(h.inlet_compensator_margin_bar * 1e5)
+    model = LoaderModel.from_config(cfg)
+    q1_max = LiftMetering.from_config(cfg, model.lift).inflow(-1.0 if direction == "lowering" else 1.0)
     try:
-        prof = time_optimal_lift(LoaderModel.from_config(cfg), flow_lpm * LPM, lift_flow_max=q1_max,
+        prof = time_optimal_lift(model, flow_lpm * LPM, lift_flow_max=q1_max,
                                  dead_zone=tuple(h.dead_zone_normalised_current), gamma=math.radians(gamma_deg),
                                  direction=direction, points=points)
     except ValueError as exc:

@@ -46,10 +46,6 @@ class ValveFlowBoomRate:
         self.lo, self.hi = angle_range[0] + end_stop_band, angle_range[1] - end_stop_band
         self.reset()
 
-    @property
-    def k1(self) -> float:
-        return self.observer.k1
-
     def reset(self) -> None:
         """Forget the motion: the spool at neutral, the observer restarts on the next angle."""
         self.spool = 0.0

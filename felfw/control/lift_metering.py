@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from felfw.control.operating_point import ValveStack
 from felfw.control.valve import spool_opening
 
 
@@ -39,13 +40,15 @@ class LiftMetering:
     spool_time_constant: float  # s
 
     @classmethod
+    def from_stack(cls, stack: ValveStack, lift) -> "LiftMetering":
+        """stack: the config's hydraulics in SI; lift: the lift CylinderGeometry (felfw.model)."""
+        return cls(lift.area_a, lift.area_b, stack.supply_to_a, stack.b_to_tank, stack.supply_to_b, stack.a_to_tank,
+                   stack.margin, stack.tank_pressure, stack.dead_zone, stack.spool_time_constant)
+
+    @classmethod
     def from_config(cls, cfg, lift) -> "LiftMetering":
         """cfg: the merged machine config; lift: its lift CylinderGeometry (felfw.model)."""
-        h = cfg.hydraulics
-        c = h.orifice_coefficients_m3_per_s_sqrtPa
-        return cls(lift.area_a, lift.area_b, c.supply_to_a, c.b_to_tank, c.supply_to_b, c.a_to_tank,
-                   h.inlet_compensator_margin_bar * 1e5, h.tank_pressure_bar * 1e5,
-                   tuple(h.dead_zone_normalised_current), h.spool_time_constant_s)
+        return cls.from_stack(ValveStack.from_section(cfg.section_dict("hydraulics")), lift)
 
     def opening(self, spool: float) -> float:
         """Signed opening S (-1..1) at the normalised spool position (Fig. 3.1)."""

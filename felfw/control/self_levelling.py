@@ -107,7 +107,6 @@ class SelfLevelling:
         self._blend = 1.0  # 0 -> 1 while switching from _previous to active
         self.rate = 0.0  # applied tilt rate demand, rad/s
         self.r_ff = 0.0  # feed-forward part, rad/s
-        self.flow_ratio = math.nan  # r_ref of eq. 4.4 at the current pose
         self.u2 = 0.0
 
     @property
@@ -137,7 +136,6 @@ class SelfLevelling:
             return 0.0
         if self.feedforward is not None:
             self.r_ff = self.feedforward.rate(theta1, theta2, theta1_dot)
-            self.flow_ratio = self.feedforward.required_flow_ratio(theta1, theta2)
         else:
             self.r_ff = 0.0
         if not self.engaged:
@@ -158,11 +156,11 @@ class SelfLevelling:
         g_in, g_out = self.valve.rate_gains(theta2)
         if self.overriding:
             u2 = joy
-            applied = self.valve.rate_of_current(u2, theta2)
+            applied = delivered = self.valve.rate_of_current(u2, theta2)
         else:
             applied = min(g_in, max(-g_out, demand))  # full opening is all the valve can do
             u2 = self.valve.command(applied, theta2)
-        delivered = self.valve.rate_of_current(u2, theta2)
+            delivered = self.valve.rate_of_current(u2, theta2)
         for law in self.laws.values():
             law.track(applied, delivered)
         self.rate = applied

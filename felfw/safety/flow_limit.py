@@ -72,6 +72,7 @@ from dataclasses import dataclass
 from felfw.control.differentiators import HighGainObserver
 from felfw.control.feedforward import FlowRatioFeedForward
 from felfw.control.lift_metering import LiftMetering
+from felfw.control.operating_point import ValveStack
 from felfw.model.geometry import LoaderGeometry
 
 DEG = math.pi / 180.0
@@ -121,9 +122,8 @@ class PumpSupply:
     the level can be set before the tilt starves, instead of found after it did. SI units; d is
     the boom direction (+1 lift, -1 lower)."""
 
-    displacement_m3_per_rev: float
+    stack: ValveStack
     lift: LiftMetering
-    tilt_coefficient: dict | None = None  # d -> supply -> the tilt chamber levelling fills, m^3/(s sqrt(Pa))
 
     def full_opening_flow(self, d: int) -> float:
         """m^3/s the lift section takes from the supply at full opening (3.1 with the compensated drop)."""
@@ -131,8 +131,10 @@ class PumpSupply:
 
     def tilt_full_opening_flow(self, d: int) -> float:
         """m^3/s the tilt section passes at full opening in the levelling direction, with the
-        compensator's margin across it (it sets the supply pressure when lowering): 3.1."""
-        return math.inf if self.tilt_coefficient is None else self.tilt_coefficient[d] * math.sqrt(self.lift.margin)
+        compensator's margin across it (it sets the supply pressure when lowering): 3.1. Table
+        4.1's coefficients serve both sections; levelling tilts in (supply to a) while lowering."""
+        c = self.stack.supply_to_a if d < 0 else self.stack.supply_to_b
+        return c * math.sqrt(self.stack.margin)
 
     def full_opening_speed(self, d: int, p_drain: float | None) -> float:
         """|x1'| at full lift opening (m/s): the supply-fed speed, or, when the load pulls harder
@@ -143,7 +145,7 @@ class PumpSupply:
         return fed if p_drain is None else max(fed, abs(self.lift.drained_speed(float(d), p_drain)))
 
     def pump_flow(self, rpm: float) -> float:
-        return self.displacement_m3_per_rev * rpm / 60.0
+        return self.stack.pump_flow(rpm)
 
 
 class FlowRatioLimiter:

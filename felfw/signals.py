@@ -76,6 +76,11 @@ class Signal:
         return f"Signal({self.name}={self.value!r} {self.unit}, t={self.stamp}, valid={self.valid})"
 
 
+def fresh(sig: Signal | None, t: float, timeout: float) -> bool:
+    """The signal exists, is valid and was set no more than timeout (s) before t."""
+    return sig is not None and sig.valid and t - sig.stamp <= timeout
+
+
 class SignalTable:
     """All signals of one firmware instance, by name."""
 

@@ -7,7 +7,7 @@ import math
 from pydantic import Field, field_validator
 
 from felfw.plugin import Phase, Plugin, PluginParams
-from felfw.signals import Output
+from felfw.signals import Output, fresh
 
 
 class ConstantSource(Plugin):
@@ -94,7 +94,7 @@ class ManualControl(Plugin):
     def update(self, t, dt):
         timeout = self.params.joystick_timeout_s
         for joy, out in self.pairs:
-            if joy.valid and t - joy.stamp <= timeout:
+            if fresh(joy, t, timeout):
                 out.set(min(1.0, max(-1.0, joy.value)), t)
             else:
                 out.set(0.0, t)

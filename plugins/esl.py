@@ -29,7 +29,7 @@ from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.end_stops import EndStopGuard
 from felfw.safety.flags import flag_up
-from felfw.signals import Output
+from felfw.signals import Output, fresh
 
 LawName = Literal["p", "pi", "smc", "stsmc", "adrc", "proposed"]
 
@@ -59,7 +59,7 @@ class EslGamma(Plugin):
 
     def update(self, t, dt):
         srcs = (self.th1, self.th2) if self.pitch is None else (self.th1, self.th2, self.pitch)
-        if not all(s.valid and t - s.stamp <= self.timeout for s in srcs):
+        if not all(fresh(s, t, self.timeout) for s in srcs):
             self.gamma.invalidate(t)
             return
         pitch = self.pitch.value if self.pitch is not None else 0.0
@@ -271,7 +271,7 @@ class EslController(Plugin):
         """At engage: the lightest row whose payload range covers what the lift holds now."""
         p, fs = self.params, self.model.full_scale_kg
         kg = fs
-        if p.schedule_by_payload and all(s is not None and self._fresh(s, t, p.input_timeout_s) for s in (self.p1a, self.p1b)):
+        if p.schedule_by_payload and all(fresh(s, t, p.input_timeout_s) for s in (self.p1a, self.p1b)):
             self.hold_kg = hold_payload(self.model, self.th1.value, self.th2.value, self.p1a.value, self.p1b.value)
             kg = self.hold_kg + p.payload_margin * fs
         row_kg, tuning = next((r for r in self.rows if r[0] >= kg - 1e-9), self.rows[-1])
@@ -297,24 +297,21 @@ class EslController(Plugin):
         self._unsafe = False  # the watchdog dropped safety_esl_ok: ESL off until it is back and re-engaged
 
     # ------------------------------------------------------------------ run
-    def _fresh(self, sig, t, timeout):
-        return sig.valid and t - sig.stamp <= timeout
-
     def _valve_inputs(self, t: float) -> tuple[float | None, float | None, float]:
         """(u1, p1a, pump flow) for the boom rate's valve model; None where not known."""
         p = self.params
-        if not p.boom_rate_from_valve or self.u1 is None or not self._fresh(self.u1, t, p.input_timeout_s):
+        if not p.boom_rate_from_valve or not fresh(self.u1, t, p.input_timeout_s):
             return None, None, math.inf
-        p1a = self.p1a.value if self.p1a is not None and self._fresh(self.p1a, t, p.input_timeout_s) else None
-        rpm = self.rpm.value if self.rpm is not None and self._fresh(self.rpm, t, p.rpm_timeout_s) else None
+        p1a = self.p1a.value if fresh(self.p1a, t, p.input_timeout_s) else None
+        rpm = self.rpm.value if fresh(self.rpm, t, p.rpm_timeout_s) else None
         return self.u1.value, p1a, (self.stack.pump_flow(rpm) if rpm and rpm > 0 else math.inf)
 
     def update(self, t, dt):
         p = self.params
         esl = self.esl
-        enabled = self._fresh(self.enable, t, p.joystick_timeout_s) and self.enable.value > 0.5
-        joy = self.joy.value if self._fresh(self.joy, t, p.joystick_timeout_s) else 0.0
-        inputs_ok = all(self._fresh(s, t, p.input_timeout_s) for s in (self.gamma, self.th1, self.th2))
+        enabled = fresh(self.enable, t, p.joystick_timeout_s) and self.enable.value > 0.5
+        joy = self.joy.value if fresh(self.joy, t, p.joystick_timeout_s) else 0.0
+        inputs_ok = all(fresh(s, t, p.input_timeout_s) for s in (self.gamma, self.th1, self.th2))
         if inputs_ok:
             self.theta1_dot = self.boom_rate.update(self.th1.value, *self._valve_inputs(t))
         else:
@@ -342,7 +339,7 @@ class EslController(Plugin):
                 self._pick_row(t)
             u2 = esl.step(self.gamma.value, self.th1.value, self.th2.value, self.theta1_dot, enabled, joy)
             if p.end_stop_guard and esl.engaged and not esl.overriding:  # ESL's own command: never into a stop
-                x2 = self.x2.value if self.x2 is not None and self._fresh(self.x2, t, p.input_timeout_s) else None
+                x2 = self.x2.value if fresh(self.x2, t, p.input_timeout_s) else None
                 u2 = self.end_stop.limit(u2, self.th2.value, x2)
         self.u2.set(u2, t)
         if esl.engaged:

@@ -20,7 +20,7 @@ from felfw.control.operating_point import ValveStack
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.flow_limit import DEG, FlowLimitSettings, FlowRatioLimiter, PumpSupply
-from felfw.signals import Output
+from felfw.signals import Output, fresh
 
 _DEFAULT = FlowLimitSettings()
 SETTINGS = [f.name for f in dataclasses.fields(FlowLimitSettings)]
@@ -119,21 +119,17 @@ class FlowLimit(Plugin):
         self.short_ticks = 0
         self.max_difference = math.nan
 
-    @staticmethod
-    def _fresh(s, t, timeout):
-        return s is not None and s.valid and t - s.stamp <= timeout
-
     def update(self, t, dt):
         p, lim = self.params, self.limiter
-        joy = self.joy.value if self._fresh(self.joy, t, p.joystick_timeout_s) else 0.0
-        angles = self._fresh(self.th1, t, p.input_timeout_s) and self._fresh(self.th2, t, p.input_timeout_s)
-        engaged = self._fresh(self.ref, t, p.input_timeout_s)
-        error = (self.gamma.value - self.ref.value) if engaged and self._fresh(self.gamma, t, p.input_timeout_s) else math.nan
-        overriding = self._fresh(self.joy_tool, t, p.joystick_timeout_s) and abs(self.joy_tool.value) > p.tool_deadband
-        u2 = self.u2.value if self._fresh(self.u2, t, p.input_timeout_s) else 0.0
-        rpm = self.rpm.value if self._fresh(self.rpm, t, p.rpm_timeout_s) else None
+        joy = self.joy.value if fresh(self.joy, t, p.joystick_timeout_s) else 0.0
+        angles = fresh(self.th1, t, p.input_timeout_s) and fresh(self.th2, t, p.input_timeout_s)
+        engaged = fresh(self.ref, t, p.input_timeout_s)
+        error = (self.gamma.value - self.ref.value) if engaged and fresh(self.gamma, t, p.input_timeout_s) else math.nan
+        overriding = fresh(self.joy_tool, t, p.joystick_timeout_s) and abs(self.joy_tool.value) > p.tool_deadband
+        u2 = self.u2.value if fresh(self.u2, t, p.input_timeout_s) else 0.0
+        rpm = self.rpm.value if fresh(self.rpm, t, p.rpm_timeout_s) else None
         pressures = (tuple(s.value for s in self.pressures)
-                     if all(self._fresh(s, t, p.input_timeout_s) for s in self.pressures) else None)
+                     if all(fresh(s, t, p.input_timeout_s) for s in self.pressures) else None)
         u1 = lim.step(t, joy, self.th1.value if angles else None, self.th2.value if angles else None, engaged=engaged,
                       overriding=overriding, u2=u2, error=error, rpm=rpm, pressures=pressures)
         self.u1.set(u1, t)

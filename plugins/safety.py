@@ -19,7 +19,7 @@ from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.attitude import StuckAgainstRate
 from felfw.safety.watchdog import Debounce, MonitorLimits, SignalMonitor, disagreement
-from felfw.signals import Output
+from felfw.signals import Output, fresh
 
 BAR = 1e5
 DEG = math.pi / 180.0
@@ -125,9 +125,9 @@ class SafetyWatchdog(Plugin):
             kinds = mon.check(t, s.value, s.stamp, s.valid, s.seq)
             if name in self.rate_stuck:
                 det, rate = self.rate_stuck[name]
-                fresh, self._seq[name] = s.seq != self._seq[name], s.seq
-                gyro = rate.value if rate is not None and rate.valid and t - rate.stamp <= self.params.timeout_s else None
-                if det.check(s.value, fresh and s.valid, gyro, dt) and "stale" not in kinds:
+                new_sample, self._seq[name] = s.seq != self._seq[name], s.seq
+                gyro = rate.value if fresh(rate, t, self.params.timeout_s) else None
+                if det.check(s.value, new_sample and s.valid, gyro, dt) and "stale" not in kinds:
                     kinds.append("stuck")
             for kind in ("stale", "stuck", "range", "noisy"):
                 present = kind in kinds

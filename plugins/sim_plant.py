@@ -62,14 +62,14 @@ class SimPlant(Plugin):
     def _session(self) -> SimSession:
         if getattr(self, "session", None) is None:
             p = self.params
-            plant = None
+            plant, scenario = None, p.scenario
             if p.plant is not None:
                 from sim.scenario import load_scenario
 
-                base = load_scenario(p.scenario).spec.plant.model_dump()
-                plant = PlantParams.model_validate(_deep_merge(base, p.plant))
+                scenario = load_scenario(p.scenario)  # once: its plant section is the base of the overrides
+                plant = PlantParams.model_validate(_deep_merge(scenario.spec.plant.model_dump(), p.plant))
             self.session = SimSession(
-                self.ctx.machine, p.scenario, seed=p.seed, tick_hz=self.ctx.rate_hz, payload=p.payload,
+                self.ctx.machine, scenario, seed=p.seed, tick_hz=self.ctx.rate_hz, payload=p.payload,
                 effects=p.effects, plant_params=plant, cylinder_extensions=p.cylinder_extensions, rpm_sensor=p.rpm_sensor,
             )
         return self.session

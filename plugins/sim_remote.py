@@ -21,6 +21,7 @@ from pydantic import Field
 
 from felfw.bus import keys
 from felfw.bus.encoding import decode_json, decode_signal, encode_json, zenoh_encoding
+from felfw.bus.session import wait_for
 from felfw.errors import ConfigError
 from felfw.plugin import Phase, Plugin, PluginParams
 from plugins.sim_plant import PlantSignals, command
@@ -65,6 +66,7 @@ class SimRemote(Plugin):
         self._all = [sig for _, sig in self.writer.sensors + self.writer.joystick]
         self.inbox: queue.Queue = queue.Queue()
         self.latest: dict[str, tuple] = {}
+        self.undecodable_hw = self.undecodable_truth = 0  # before the subscribers' callbacks can run
         if self.params.mode == "lockstep":
             self.sub = session.declare_subscriber(keys.tick_key(machine, "plant"),
                                                   lambda s: self.inbox.put(s.payload.to_bytes()))
@@ -81,14 +83,14 @@ class SimRemote(Plugin):
         try:
             self.latest[str(sample.key_expr).rsplit("/", 1)[-1]] = decode_signal(sample.payload.to_bytes())
         except ValueError:
-            pass
+            self.undecodable_hw += 1  # one counter per callback thread; in report()
 
     def _on_truth(self, sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         try:
             self.truth_latest[name.removesuffix("_true")] = decode_signal(sample.payload.to_bytes()).value
         except ValueError:
-            pass
+            self.undecodable_truth += 1
 
     def update(self, t, dt):
         if self.params.mode == "lockstep":
@@ -129,6 +131,10 @@ class SimRemote(Plugin):
         truth = dict(self.truth_latest) if self.params.truth and len(self.truth_latest) == len(self.writer.truth) else {}
         self.writer.write(t, fresh, joystick if len(joystick) == len(JOYSTICK) else {}, truth)
 
+    def report(self):
+        """Samples from the remote plant that failed to decode (realtime mode): counted, not lost silently."""
+        return {"undecodable_hw": getattr(self, "undecodable_hw", 0), "undecodable_truth": getattr(self, "undecodable_truth", 0)}
+
     def close(self):
         for sub in (getattr(self, "sub", None), getattr(self, "truth_sub", None)):
             if sub is not None:
@@ -164,9 +170,7 @@ class SimRemoteCmd(Plugin):
     def update(self, t, dt):
         if self.pub is not None:
             if not self.matched:
-                deadline = time.monotonic() + self.params.timeout_s
-                while not self.pub.matching_status.matching and time.monotonic() < deadline:
-                    time.sleep(0.002)
+                wait_for(lambda: self.pub.matching_status.matching, self.params.timeout_s, 0.002)
                 self.matched = True
             self.pub.put(encode_json({"tick": self.k, "cmd": {"u1": command(self.u1), "u2": command(self.u2)}}))
         self.k += 1

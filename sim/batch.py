@@ -11,7 +11,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -99,7 +99,3 @@ def run_batch(jobs: list[BatchJob], processes: int | None = None) -> BatchResult
         with ctx.Pool(processes) as pool:
             results = pool.map(run_job, jobs, chunksize=1)
     return BatchResult(results, time.perf_counter() - t0, processes)
-
-
-def jobs_as_dicts(jobs: list[BatchJob]) -> list[dict[str, Any]]:
-    return [asdict(j) for j in jobs]

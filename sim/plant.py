@@ -41,9 +41,6 @@ def _clamp_pressure(p: float, p_max: float) -> float:
     return p
 
 
-STATE_NAMES = ("theta1", "theta2", "w1", "w2", "p1a", "p1b", "p2a", "p2b", "s1", "s2")
-
-
 @dataclass
 class PlantInputs:
     """What the outside world sets, held constant over one advance()."""
@@ -251,10 +248,6 @@ class LoaderPlant:
         return np.array(
             [self.theta1, self.theta2, self.w1, self.w2, self.p1a, self.p1b, self.p2a, self.p2b, self.spool1.position, self.spool2.position]
         )
-
-    def set_state(self, y) -> None:
-        (self.theta1, self.theta2, self.w1, self.w2, self.p1a, self.p1b, self.p2a, self.p2b,
-         self.spool1.position, self.spool2.position) = (float(v) for v in y)
 
     # -- what the sensors look at ------------------------------------------------------------
     def truth(self) -> dict[str, float]:

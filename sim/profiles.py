@@ -24,14 +24,8 @@ from felfw.errors import ConfigError
 class Profile:
     """value(t): a scalar function of time (s)."""
 
-    kind = "constant"
-
     def value(self, t: float) -> float:  # pragma: no cover - interface
         raise NotImplementedError
-
-    def breakpoints(self) -> list[float]:
-        """Times where the profile jumps or bends (for plotting and event checks)."""
-        return []
 
 
 class Constant(Profile):
@@ -47,7 +41,6 @@ class Points(Profile):
 
     def __init__(self, ts: list[float], vs: list[float], steps: bool = False) -> None:
         self.ts, self.vs, self.steps = ts, vs, steps
-        self.kind = "steps" if steps else "points"
 
     def value(self, t: float) -> float:
         ts, vs = self.ts, self.vs
@@ -61,13 +54,8 @@ class Points(Profile):
             return vs[i]
         return vs[i - 1] + (vs[i] - vs[i - 1]) * (t - t0) / (t1 - t0)
 
-    def breakpoints(self) -> list[float]:
-        return list(self.ts)
-
 
 class Pulses(Profile):
-    kind = "pulses"
-
     def __init__(self, start_s: float, period_s: float, width_s: float, amplitude: float, count: int, base: float = 0.0) -> None:
         self.start, self.period, self.width, self.amp, self.count, self.base = start_s, period_s, width_s, amplitude, count, base
 
@@ -78,12 +66,6 @@ class Pulses(Profile):
         if n >= self.count:
             return self.base
         return self.amp if (t - self.start - n * self.period) < self.width else self.base
-
-    def breakpoints(self) -> list[float]:
-        out = []
-        for n in range(self.count):
-            out += [self.start + n * self.period, self.start + n * self.period + self.width]
-        return out
 
 
 def _number(v: Any, where: str, resolve: Callable[[Any], float] | None) -> float:

@@ -68,10 +68,11 @@ class RemotePlant:
             for n in (*TRUTH, "payload_kg")
         }
         self._seq = 0
+        self.undecodable_cmd = 0  # command samples that failed to decode (realtime mode)
 
-    def _put_truth(self, t: float) -> None:
+    def _put_truth(self, t: float, truth: dict[str, float]) -> None:
         self._seq += 1
-        for name, value in truth_message(self.sim).items():
+        for name, value in truth.items():
             self._truth_pubs[name].put(encode_signal(t, value, self._seq, True))
 
     # -- lockstep -------------------------------------------------------------------------
@@ -94,9 +95,10 @@ class RemotePlant:
             wall0 = time.perf_counter()  # the factor counts the ticks, not the wait for the firmware
             sim.start()
             k = 0
-            last = encode_json({"tick": 0, "t": 0.0, "hw": hw_message(sim), "truth": truth_message(sim)})
+            truth = truth_message(sim)
+            last = encode_json({"tick": 0, "t": 0.0, "hw": hw_message(sim), "truth": truth})
             pub.put(last)
-            self._put_truth(0.0)
+            self._put_truth(0.0, truth)
             while k < n_max:
                 try:
                     msg = decode_json(self._next(inbox, pub, last))
@@ -112,9 +114,10 @@ class RemotePlant:
                 cmd = msg.get("cmd", {})
                 sim.tick(k + 1, float(cmd.get("u1", 0.0)), float(cmd.get("u2", 0.0)))
                 k += 1
-                last = encode_json({"tick": k, "t": sim.t, "hw": hw_message(sim), "truth": truth_message(sim)})
+                truth = truth_message(sim)
+                last = encode_json({"tick": k, "t": sim.t, "hw": hw_message(sim), "truth": truth})
                 pub.put(last)
-                self._put_truth(sim.t)
+                self._put_truth(sim.t, truth)
             else:
                 self.stopped_by = "duration reached"
             self.ticks = k
@@ -153,6 +156,7 @@ class RemotePlant:
             try:
                 s = decode_signal(sample.payload.to_bytes())
             except ValueError:
+                self.undecodable_cmd += 1  # reported: nothing is dropped silently
                 return
             latest[name] = (time.monotonic(), s.value, s.valid)
 
@@ -177,7 +181,7 @@ class RemotePlant:
                 sim.tick(k + 1, self._command(latest, "u1"), self._command(latest, "u2"))
                 k += 1
                 self._publish_hw(hw_pubs, seqs, sim.t)
-                self._put_truth(sim.t)
+                self._put_truth(sim.t, truth_message(sim))
             self.stopped_by = "duration reached" if k >= n_max else "stopped"
             self.ticks = k
         finally:
@@ -206,4 +210,5 @@ class RemotePlant:
         sim_s = self.ticks * self.sim.dt
         return {"mode": mode, "machine": self.machine, "ticks": self.ticks, "sim_s": round(sim_s, 6), "wall_s": round(wall_s, 4),
                 "realtime_factor": round(sim_s / wall_s, 2) if wall_s > 0 else None, "stopped_by": self.stopped_by,
+                "undecodable_cmd": self.undecodable_cmd,
                 **{k: v for k, v in self.sim.report().items() if k not in ("sim_s",)}}

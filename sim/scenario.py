@@ -142,9 +142,6 @@ class Scenario:
             gamma = 0.0
         return i.theta1_deg * DEG, th2, gamma
 
-    def with_plant(self, plant: PlantParams) -> "Scenario":
-        return Scenario(self.name, self.spec.model_copy(update={"plant": plant}), self.source, self.base_dir)
-
 
 def _read_yaml(path: Path) -> Any:
     try:

@@ -19,7 +19,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 import uuid
 from pathlib import Path
 from typing import Any, Sequence
@@ -226,11 +225,10 @@ class Rig:
 
     @staticmethod
     def wait_file(path: Path, timeout: float = 30.0) -> None:
-        deadline = time.monotonic() + timeout
-        while not path.exists():
-            if time.monotonic() > deadline:
-                raise RigError(f"{path.name} did not appear within {timeout:g} s")
-            time.sleep(0.02)
+        from felfw.bus.session import wait_for
+
+        if not wait_for(path.exists, timeout, 0.02):
+            raise RigError(f"{path.name} did not appear within {timeout:g} s")
 
     @staticmethod
     def _terminate(proc: subprocess.Popen) -> None:

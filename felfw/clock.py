@@ -14,8 +14,6 @@ import time
 
 
 class SteppedClock:
-    realtime = False
-
     def __init__(self, period_s: float) -> None:
         self.period = period_s
 
@@ -28,8 +26,6 @@ class SteppedClock:
 
 
 class WallClock:
-    realtime = True
-
     def __init__(self, period_s: float, spin_s: float = 0.0003) -> None:
         self.period = period_s
         self.spin = spin_s

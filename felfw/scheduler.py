@@ -100,10 +100,7 @@ class Scheduler:
             if slot.is_fallback_for:
                 continue
             for spec in slot.plugin.outputs():
-                if spec.name in self.signals:
-                    other = self.signals[spec.name].writer
-                    raise ConfigError(f"signal {spec.name!r} has two writers: plugins.{other} and plugins.{slot.name}")
-                slot.outputs.append(self.signals.declare(spec, slot.name))
+                slot.outputs.append(self.signals.declare(spec, slot.name))  # a second writer is a ConfigError
         for slot in self.slots.values():
             primary = slot.is_fallback_for
             if not primary:
@@ -289,19 +286,18 @@ class Scheduler:
             fn(k, t)
         self.tick_stats.add(clock_ns() - t0)
 
-    def run(self, n_ticks: int, clock: SteppedClock | WallClock | None = None, first_tick: int = 0) -> None:
-        """Run ticks first_tick .. first_tick + n_ticks - 1 (a wall clock may skip some)."""
+    def run(self, n_ticks: int, clock: SteppedClock | WallClock | None = None) -> None:
+        """Run ticks 0 .. n_ticks - 1 (a wall clock may skip some)."""
         clock = clock or SteppedClock(self.period)
         clock.start()
-        k = first_tick
-        end = first_tick + n_ticks
-        while k < end and not self._stop:
-            k2, late = clock.wait_tick(k - first_tick)
-            if k2 != k - first_tick:
+        k = 0
+        while k < n_ticks and not self._stop:
+            k2, late = clock.wait_tick(k)
+            if k2 != k:
                 self.overruns += 1
-                self.skipped += k2 - (k - first_tick)
-                k = k2 + first_tick
-                if k >= end:
+                self.skipped += k2 - k
+                k = k2
+                if k >= n_ticks:
                     break
             self.lateness_stats.add(int(late * 1e9))
             self.step(k)

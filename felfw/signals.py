@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Iterator
 
+from felfw.errors import ConfigError
+
 PLANES = ("sig", "cmd", "truth")
 
 
@@ -90,7 +92,7 @@ class SignalTable:
     def declare(self, spec: Output, writer: str) -> Signal:
         if spec.name in self._by_name:
             other = self._by_name[spec.name].writer
-            raise ValueError(f"signal {spec.name} has two writers: {other} and {writer}")
+            raise ConfigError(f"signal {spec.name!r} has two writers: plugins.{other} and plugins.{writer}")
         sig = Signal(spec, writer)
         self._by_name[spec.name] = sig
         return sig

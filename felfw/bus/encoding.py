@@ -43,14 +43,15 @@ def decode_signal(payload: bytes) -> SignalSample:
 
 
 def encode_json(obj: Any) -> bytes:
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_jsonable).encode()
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=jsonable).encode()
 
 
 def decode_json(payload: bytes) -> Any:
     return json.loads(payload)
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """json.dumps' default for arrays and pydantic models (the bus and the CLI's --json)."""
     if hasattr(obj, "tolist"):
         return obj.tolist()
     if hasattr(obj, "model_dump"):

@@ -45,10 +45,6 @@ def stat_key(machine: str, plugin: str) -> str:
     return f"{machine_prefix(machine)}/stat/{chunk(plugin, 'plugin name')}"
 
 
-def param_key(machine: str, plugin: str) -> str:
-    return f"{machine_prefix(machine)}/param/{chunk(plugin, 'plugin name')}"
-
-
 def alive_key(machine: str, plugin: str) -> str:
     return f"{machine_prefix(machine)}/alive/{chunk(plugin, 'plugin name')}"
 

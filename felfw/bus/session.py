@@ -129,7 +129,7 @@ class FirmwareBus:
                 keys.fault_key(m, name), encoding=self._fault_enc,
                 congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH,
                 express=True)
-        self._stat_pub = session.declare_publisher(f"{keys.machine_prefix(m)}/stat/scheduler", encoding=self._stat_enc,
+        self._stat_pub = session.declare_publisher(keys.stat_key(m, "scheduler"), encoding=self._stat_enc,
                                                    congestion_control=zenoh.CongestionControl.DROP)
         self._plugin_stat_pubs = {name: session.declare_publisher(keys.stat_key(m, name), encoding=self._stat_enc,
                                                                   congestion_control=zenoh.CongestionControl.DROP)

@@ -67,7 +67,7 @@ def register(app: typer.Typer) -> None:
         with tool_session(connect, config_file=zenoh_config) as session:
             cat = fetch_catalogue(session, machine)
             subs = [session.declare_subscriber(f"{keys.PREFIX}/{machine}/{plane}/**", on_sample)
-                    for plane in ("sig", "cmd", "sim/truth")]
+                    for plane in keys.PLANE_KEYS.values()]
             time.sleep(duration)
             for sub in subs:
                 sub.undeclare()
@@ -166,8 +166,11 @@ def _param_call(plugin: str, changes: dict | None, machine: str, connect: str, z
                 json_out: bool) -> None:
     from felfw.bus.session import tool_session
 
-    keys.chunk(plugin, "plugin name")
-    with tool_session(connect, config_file=zenoh_config) as session:
+    try:
+        keys.chunk(plugin, "plugin name")
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    with tool_session(connect, config_file=zenoh_config) as session:  # machine may be '*': any firmware
         replies = query_json(session, f"{keys.PREFIX}/{machine}/param/{plugin}", {"set": changes} if changes else {})
     if not replies:
         raise UserError(f"no firmware answered for plugin {plugin!r} on {connect}: is felfw run going?")

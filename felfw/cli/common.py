@@ -10,6 +10,7 @@ from typing import Any, Iterator, Optional
 
 import typer
 
+from felfw.bus.encoding import jsonable
 from felfw.errors import UserError
 
 LoaderOpt = typer.Option("RL-80", "--loader", "-l", help="loader model (deploy/loaders/<L>.yaml)")
@@ -34,13 +35,9 @@ def emit_json(obj: Any) -> None:
 
 
 def _default(obj: Any) -> Any:
-    if hasattr(obj, "tolist"):
-        return obj.tolist()
-    if hasattr(obj, "model_dump"):
-        return obj.model_dump(mode="json")
     if isinstance(obj, Path):
         return str(obj)
-    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+    return jsonable(obj)  # arrays and pydantic models, as on the bus
 
 
 def console(stderr: bool = False):

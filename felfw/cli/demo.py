@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Any, Optional
@@ -135,17 +134,12 @@ def register(app: typer.Typer) -> None:
         summary["total_wall_s"] = round(time.perf_counter() - t0, 2)
         import json
 
-        (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_nan_free) + "\n")
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
         if json_out:
             emit_json(summary)
             return
         _print(con, summary)
 
-
-def _nan_free(obj: Any) -> Any:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    raise TypeError(type(obj).__name__)
 
 
 def _fmt(v: Optional[float], unit: str) -> str:

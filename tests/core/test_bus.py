@@ -92,6 +92,12 @@ def test_ls_and_echo_tools_see_a_running_firmware(tmp_path, port):
         assert echo.returncode == 0, echo.stderr
         samples = json.loads(echo.stdout)["samples"]
         assert len(samples) == 3 and all(s["value"] == -0.25 for s in samples)
+        # any machine ('*', the default) answers a param get; a bad plugin name is one line, exit 2
+        got = felfw("param", "get", "joy", "--json", "--connect", f"tcp/127.0.0.1:{port}", timeout=60)
+        assert got.returncode == 0, got.stderr
+        assert json.loads(got.stdout)["params"]["value"] == -0.25
+        bad = felfw("param", "get", "Joy/1", "--connect", f"tcp/127.0.0.1:{port}", timeout=60)
+        assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "Joy/1" in bad.stderr
     finally:
         fw.terminate()  # SIGTERM: the loop ends cleanly, valves neutral
         fw.wait(timeout=60)

@@ -67,15 +67,14 @@ def calibrate_sensors(log: Path, loader: str, implement: str, config: list[Path]
     cal = cfg.calibration
     results = []
     for joint in joints:
-        xcol, _ = JOINTS[joint]
+        xcol, cylinder = JOINTS[joint]
         if xcol not in data:
             raise DataError(f"{log}: no column {xcol}: calibrating {joint} needs the cylinder extension sensor")
         i = joint[-1]
         current = CurrentCalibration(math.radians(getattr(cal, f"theta{i}_offset_deg")), getattr(cal, f"x{i}_gain"),
                                      getattr(cal, f"x{i}_offset_m"))
         theta_raw, x_raw = current.raw(data[joint], data[xcol])
-        cyl = model.lift if joint == "theta1" else model.tilt
-        results.append(calibrate_joint(cyl, joint, theta_raw, x_raw))
+        results.append(calibrate_joint(getattr(model, cylinder), joint, theta_raw, x_raw))
     report = {"log": str(log), "loader": cfg.loader.model, "implement": cfg.implement.name,
               "machine": cfg.machine.name, "machine_config": str(layer),
               "joints": {r.joint: {"offset_deg": r.offset_deg, "offset_std_deg": math.degrees(r.offset_std_rad),

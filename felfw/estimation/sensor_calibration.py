@@ -24,7 +24,7 @@ Gauss-Newton standard deviation of the offset from the residual scatter.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -51,13 +51,6 @@ class JointCalibration:
     @property
     def offset_deg(self) -> float:
         return math.degrees(self.offset_rad)
-
-    def as_dict(self) -> dict:
-        d = asdict(self)
-        d["offset_deg"] = self.offset_deg
-        d["offset_std_deg"] = math.degrees(self.offset_std_rad)
-        d["span_deg"] = math.degrees(self.span_rad)
-        return d
 
 
 def _inner_fit(x_model: np.ndarray, design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -292,8 +292,9 @@ class DeclaredModel:
     def regression(self, s: MotionSamples, inst: MotionSamples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(y, X, r) (N m, N m per parameter, N m/kg): y from the measured samples s, the
         columns from the same samples with instrumented pressures (instrumented())."""
-        y, _, _ = self.qs.regression(s, self.directions)
-        _, X, r = self.qs.regression(inst, self.directions)
+        y, X, r = self.qs.regression(inst, self.directions)
+        if s is not inst:  # y from the measured samples; the same call serves both when they are one
+            y = self.qs.regression(s, self.directions)[0]
         return y, X[:, self._keep], r
 
 

@@ -182,10 +182,6 @@ class Fit:
     def rms_Nm(self) -> float:
         return float(np.sqrt(np.mean(self.residual**2)))
 
-    def design(self) -> np.ndarray:
-        """[X, effect columns] at the fit (a correction's columns are its sensitivities here)."""
-        return np.column_stack([self.block.X] + [self.block.effect(c.family) for c in self.effects])
-
     def parameters(self) -> list[dict]:
         sd = np.sqrt(np.clip(np.diag(self.cov), 0.0, None))
         return [{"name": n, "value": float(v), "std": float(s)} for n, v, s in zip(self.names, self.values, sd)]
@@ -238,6 +234,3 @@ def fit(model: DeclaredModel, parts: list[RunPart], effects: list[Candidate], la
         j += c.k
     return Fit(list(effects), sol[:q], beta, corrections, names, np.array(values), cov, blk, resid, it)
 
-
-def rms(x: np.ndarray) -> float:
-    return float(math.sqrt(np.mean(np.square(x)))) if np.size(x) else float("nan")

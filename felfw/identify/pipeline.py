@@ -13,9 +13,10 @@ import numpy as np
 from felfw.dataset import Dataset
 from felfw.errors import DataError
 from felfw.estimation.motion import RegionCriteria
+from felfw.estimation.offline import error_fs_pct
 from felfw.estimation.regressors import PayloadRegressors
 from felfw.identify.declared import DeclaredModel, ModelSpec, RunPart, prepare_runs
-from felfw.identify.design import Fit, build, hac_lags
+from felfw.identify.design import Fit, hac_lags
 from felfw.identify.diagnostics import diagnose
 from felfw.identify.estimate import RunEstimate, estimate_run
 from felfw.identify.library import FAMILIES, by_family, library
@@ -37,7 +38,7 @@ class RunResult:
     def error_fs_pct(self, est: RunEstimate, fs: float) -> float | None:
         if self.truth_kg is None or not math.isfinite(est.mass_kg):
             return None
-        return 100.0 * abs(est.mass_kg - self.truth_kg) / fs
+        return error_fs_pct(est.mass_kg, self.truth_kg, fs)
 
     def as_dict(self, fs: float) -> dict:
         out = {"file": self.file, "role": self.role, "estimate_before_kg": _r(self.before.mass_kg, 2),
@@ -157,7 +158,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
         if why:
             raise DataError(f"--model {spec.text}: cannot add {f.family}: {why}")
     lags = hac_lags()
-    n_windows = int(build(model, cal, {}, [], None).y.size)
+    n_windows = sum(len(part) for part in cal)  # build() stacks one row per window
     n_params = len(model.names) + sum(f.k for f in forced)
     if n_windows < MIN_WINDOWS_PER_PARAMETER * (n_params + 1):
         raise DataError(f"{ds.root}: the calibration runs hold {n_windows} one-second windows of steady motion; "

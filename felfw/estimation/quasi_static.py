@@ -223,6 +223,13 @@ class QuasiStaticModel:
         return np.concatenate(cols, axis=-1)  # (N, k) for arrays, (k,) for one sample
 
 
+def unit_rms(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A with every column scaled to unit RMS, the scales); an all-zero column keeps scale 1."""
+    scale = np.sqrt(np.mean(A * A, axis=0))
+    scale[scale == 0] = 1.0
+    return A / scale, scale
+
+
 def _hac_lags(dt_s: float) -> int:
     return max(1, int(round(HAC_WINDOW_S / dt_s)))
 
@@ -236,9 +243,7 @@ def least_squares_hac(y: np.ndarray, X: np.ndarray, maxlags: int, ridge: float =
     leaves the well-determined ones as they are.
     """
     n, k = X.shape
-    scale = np.sqrt(np.mean(X * X, axis=0))
-    scale[scale == 0] = 1.0
-    Xs = X / scale
+    Xs, scale = unit_rms(X)
     bread = np.linalg.pinv(Xs.T @ Xs + ridge * n * np.eye(k))
     beta_s = bread @ (Xs.T @ y)
     resid = y - Xs @ beta_s
@@ -271,9 +276,7 @@ def calibrate(
     if len(y) <= 3 * len(names):
         raise DataError(f"calibration: {len(y)} constant-velocity samples are too few for {len(names)} parameters")
     beta, cov, resid = least_squares_hac(y, X, _hac_lags(motions[0].dt_s), CALIBRATION_RIDGE)
-    scale = np.sqrt(np.mean(X * X, axis=0))
-    scale[scale == 0] = 1.0
-    rank = int(np.linalg.matrix_rank(X / scale, tol=1e-8 * math.sqrt(len(y))))
+    rank = int(np.linalg.matrix_rank(unit_rms(X)[0], tol=1e-8 * math.sqrt(len(y))))
     extra = {"rank": rank} if rank < len(names) else {}
     return LiftCalibration(
         model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous, model.inertia,

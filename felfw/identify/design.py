@@ -30,6 +30,7 @@ from felfw.estimation.quasi_static import (
     CALIBRATION_RIDGE,
     MotionSamples,
     least_squares_hac,
+    unit_rms,
 )
 from felfw.identify.declared import STEP_S, WINDOW_S, DeclaredModel, RunPart
 from felfw.identify.library import Candidate, Correction, TimeDelay
@@ -149,9 +150,7 @@ def build(model: DeclaredModel, parts: list[RunPart], corrections: dict[str, tup
 
 def scaled_lstsq(A: np.ndarray, y: np.ndarray, ridge: float = CALIBRATION_RIDGE) -> np.ndarray:
     """Least squares on unit-RMS columns with the payload calibration's relative ridge."""
-    scale = np.sqrt(np.mean(A * A, axis=0))
-    scale[scale == 0] = 1.0
-    As = A / scale
+    As, scale = unit_rms(A)
     n, k = As.shape
     beta = np.linalg.solve(As.T @ As + ridge * n * np.eye(k), As.T @ y)
     return beta / scale

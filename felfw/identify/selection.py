@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from statsmodels.regression.linear_model import OLS
 
+from felfw.estimation.quasi_static import unit_rms
 from felfw.identify.declared import DeclaredModel, RunPart
 from felfw.identify.design import Block, Fit, build, fit, scaled_lstsq
 from felfw.identify.library import Candidate
@@ -91,9 +92,7 @@ def _g(x: float) -> float | None:
 
 
 def _scale(A: np.ndarray) -> np.ndarray:
-    s = np.sqrt(np.mean(A * A, axis=0))
-    s[s == 0] = 1.0
-    return A / s
+    return unit_rms(A)[0]
 
 
 def _orthogonal(D: np.ndarray, C: np.ndarray) -> np.ndarray:

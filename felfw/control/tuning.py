@@ -74,12 +74,18 @@ class DomainBounds:
         return (hi - lo) / (hi + lo)
 
 
-def _meterings(model: LoaderModel, stack: ValveStack, th1: float, th2: float, payload: float, motion: str,
+def _cylinder_forces(model: LoaderModel, th1: float, th2: float, payload: float) -> tuple[float, float]:
+    """(N the lift cylinders hold (extending), N the tilt holds, eq. 3.7 sign: > 0 holds the tool
+    from dumping) against gravity at a pose: the same for every uncertainty corner there."""
+    g1, g2 = model.dynamics.gravity(th1, th2, payload)
+    return g1 / model.lift.lever(th1), g2 / abs(model.tilt.lever(th2))
+
+
+def _meterings(model: LoaderModel, stack: ValveStack, forces: tuple[float, float], motion: str,
                force_scale: float, c_scale: float) -> tuple[Metering, Metering]:
     lift, tilt = model.lift, model.tilt
-    g1, g2 = model.dynamics.gravity(th1, th2, payload)
-    f1 = g1 / lift.lever(th1) * force_scale  # N the lift cylinders hold (extending)
-    fh2 = g2 / abs(tilt.lever(th2)) * force_scale  # N, eq. 3.7 sign: > 0 holds the tool from dumping
+    f1 = forces[0] * force_scale
+    fh2 = forces[1] * force_scale
     if motion == "lowering":  # lift: rod side fills; tilt in: rod side a fills (eq. 4.4)
         return (Metering(lift.area_b, lift.area_a, stack.supply_to_b, stack.a_to_tank, -f1),
                 Metering(tilt.area_a, tilt.area_b, stack.supply_to_a * c_scale, stack.b_to_tank * c_scale, fh2))
@@ -118,9 +124,10 @@ def domain_bounds(model: LoaderModel, stack: ValveStack, noise_std: float, resol
                 v_in, v_out = (va, vb) if motion == "lowering" else (vb, va)
                 arm1, kappa = lift.lever(th1), 1.0 / abs(tilt.lever(th2))
                 kappas.append(kappa)
+                forces = _cylinder_forces(model, th1, th2, payload)
                 for f, c, mg in corners:
                     st = margins[mg]
-                    ml, mt = _meterings(model, st, th1, th2, payload, motion, f, c)
+                    ml, mt = _meterings(model, st, forces, motion, f, c)
                     ps = supply_pressure([ml, mt], st)
                     pt_ = section_point(mt, ps, st)
                     if pt_.stalled:
@@ -129,7 +136,7 @@ def domain_bounds(model: LoaderModel, stack: ValveStack, noise_std: float, resol
                     phi, eta = phi_eta(mt, pt_, ps, v_in, v_out, st)
                     phis.append(phi)
                     etas.append(eta)
-                ml, mt = _meterings(model, stack, th1, th2, payload, motion, 1.0, 1.0)
+                ml, mt = _meterings(model, stack, forces, motion, 1.0, 1.0)
                 ps = supply_pressure([ml, mt], stack)
                 pl, ptl = section_point(ml, ps, stack), section_point(mt, ps, stack)
                 ratio_area = (mt.area_in / kappa) / arm1  # tilt inflow area x dl2/dl1 for dtheta2 = -dtheta1
@@ -364,20 +371,24 @@ def tune(model: LoaderModel, stack: ValveStack, noise_std: float, resolution: fl
                     n += 1
                     band = noise_band(par, noise_std, dt)
                     low = ultimate_bound(par, bounds["lowering"])
-                    if objective == "quietest" and low.bound + band > target_bound and best is not None and best_key[0] == 0:
+                    ok_low = low.bound + band <= target_bound
+                    if objective == "tightest":  # lifting does not rank: its bound is the winner's alone
+                        key = (0 if ok_low else 1, low.bound + band, noise_activity(par, noise_std, dt))
+                        if best_key is None or key < best_key:
+                            best, best_key = (par, {"lowering": low}, band), key
+                        continue
+                    if low.bound + band > target_bound and best is not None and best_key[0] == 0:
                         continue  # a feasible one is known: skip the lifting work for this one
                     res = {"lowering": low, "lifting": ultimate_bound(par, bounds["lifting"])}
-                    ok_low = low.bound + band <= target_bound
                     ok_lift = res["lifting"].bound + band <= target_bound
                     # rank: feasible in lowering first, then lifting bounded too, then the quietest valve;
                     # infeasible ones by their lowering bound
-                    if objective == "tightest":
-                        key = (0 if ok_low else 1, low.bound + band, noise_activity(par, noise_std, dt))
-                    else:
-                        key = (0, 0 if ok_lift else 1, noise_activity(par, noise_std, dt)) if ok_low else (1, 1, low.bound)
+                    key = (0, 0 if ok_lift else 1, noise_activity(par, noise_std, dt)) if ok_low else (1, 1, low.bound)
                     if best_key is None or key < best_key:
                         best, best_key = (par, res, band), key
     par, res, band = best
+    if "lifting" not in res:
+        res = {**res, "lifting": ultimate_bound(par, bounds["lifting"])}
     feasible = best_key[0] == 0
     notes = []
     if not feasible:

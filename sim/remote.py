@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import math
 import queue
+import signal
 import time
 from typing import Any
 
@@ -140,6 +141,19 @@ class RemotePlant:
                 pub.put(last)
 
     # -- realtime -------------------------------------------------------------------------
+    def serve(self, lockstep: bool, duration_s: float | None = None) -> dict[str, Any]:
+        """Lockstep or realtime (by default for the scenario's duration); SIGTERM ends a realtime
+        run cleanly (a service stop), and the previous handler is back afterwards."""
+        stop = {"now": False}
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
+        try:
+            if lockstep:
+                return self.run_lockstep(duration_s)
+            return self.run_realtime(duration_s if duration_s is not None else self.sim.scenario.duration_s,
+                                     stop=lambda: stop["now"])
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
     def run_realtime(self, duration_s: float | None = None, stop=None) -> dict[str, Any]:
         """Run on the wall clock; `stop()` returning True ends it early (e.g. SIGTERM)."""
         import zenoh

@@ -13,7 +13,6 @@ configs it uses, so an installed cab computer runs it from $FELFW_DEPLOY_DIR lik
 from __future__ import annotations
 
 import importlib.util
-import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -200,14 +199,9 @@ def register(app: typer.Typer) -> None:
         cfg = load(loader, implement, config)
         sim = SimSession(cfg, scenario, seed=seed, payload=_payload(payload) if payload else None)
         session = open_session(make_config(config_file=str(zenoh_config)))
-        stop = {"now": False}
-        previous = signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
         try:
-            plant = RemotePlant(session, sim, cfg.machine.name, timeout_s=timeout)
-            report = plant.run_lockstep(duration) if lockstep else plant.run_realtime(
-                duration if duration is not None else sim.scenario.duration_s, stop=lambda: stop["now"])
+            report = RemotePlant(session, sim, cfg.machine.name, timeout_s=timeout).serve(lockstep, duration)
         finally:
-            signal.signal(signal.SIGTERM, previous)
             session.close()
         if json_out:
             emit_json(report)

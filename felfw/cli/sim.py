@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import signal
 from pathlib import Path
 from typing import Any, Optional
 
@@ -59,15 +58,9 @@ def _remote(cfg, scenario: str, lockstep: bool, seed: int, payload: Optional[str
     except Exception as exc:
         raise UserError(f"sim --listen {listen} --connect {connect}: {str(exc).splitlines()[0][:160]}") from None
     session = open_session(conf)
-    stop = {"now": False}
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     try:
-        plant = RemotePlant(session, sim, cfg.machine.name, timeout_s=timeout)
-        if lockstep:
-            return plant.run_lockstep(duration)
-        return plant.run_realtime(duration if duration is not None else sim.scenario.duration_s, stop=lambda: stop["now"])
+        return RemotePlant(session, sim, cfg.machine.name, timeout_s=timeout).serve(lockstep, duration)
     finally:
-        signal.signal(signal.SIGTERM, previous)
         session.close()
 
 

@@ -35,14 +35,16 @@ def calibration_for(ds, terms, calibration: Optional[Path]):
     return cal
 
 
-def estimate_report(ds, terms, cal, method: str, motion: str, include_calibration: bool = False) -> tuple[dict, list[str]]:
-    """The `estimate --json` object and the problems (one line each) of runs without an estimate."""
+def estimate_report(ds, terms, cal, method: str, motion: str, include_calibration: bool = False,
+                    samples: dict | None = None) -> tuple[dict, list[str]]:
+    """The `estimate --json` object and the problems (one line each) of runs without an estimate.
+    samples: run file -> blinded_samples(run), when several methods weigh the same runs."""
     from felfw.estimation.offline import error_fs_pct, estimate_run
 
     runs = ds.runs if include_calibration else ds.test_runs
     out, problems = [], []
     for run in runs:
-        est = estimate_run(run, terms, cal, method, motion)
+        est = estimate_run(run, terms, cal, method, motion, samples=(samples or {}).get(run.file))
         row = {"file": run.file, "estimate_kg": _r(est.estimate_kg), "std_kg": _r(est.std_kg)}
         if run.payload_kg is not None and est.estimate_kg is not None:
             row["error_fs_pct"] = round(error_fs_pct(est.estimate_kg, run.payload_kg, terms.full_scale_kg), 3)
@@ -133,14 +135,15 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Every method side by side on the same test runs: max and RMS error in % FS."""
         from felfw.dataset import read_dataset
-        from felfw.estimation.offline import ALL_METHODS, summarise
+        from felfw.estimation.offline import ALL_METHODS, blinded_samples, summarise
 
         ds = read_dataset(dataset)
         terms = _terms(ds, config)
         cal = calibration_for(ds, terms, calibration)
         out = {"full_scale_kg": terms.full_scale_kg, "loader": ds.loader, "implement": ds.implement, "methods": {}}
+        samples = {run.file: blinded_samples(run) for run in ds.test_runs}  # once, for every method
         for method in ALL_METHODS:
-            rep, problems = estimate_report(ds, terms, cal, method, motion)
+            rep, problems = estimate_report(ds, terms, cal, method, motion, samples=samples)
             errs = [r.get("error_fs_pct") for r in rep["runs"]]
             out["methods"][method] = {**summarise(errs), "no_estimate": len(problems)}
         if json_out:
@@ -194,11 +197,12 @@ def comparison_rows(ds, terms, cal) -> list[dict]:
 
     import numpy as np
 
-    from felfw.estimation.offline import choose_direction, error_fs_pct, estimate_run, run_samples, steady
+    from felfw.estimation.offline import blinded_samples, choose_direction, error_fs_pct, estimate_run, steady
 
     rows = []
     for run in ds.test_runs:
-        s, regions = run_samples(run.blinded())
+        samples = blinded_samples(run)
+        s, regions = samples
         d = choose_direction(regions, "auto")
         sel = steady(s, regions, d) if d is not None else None
         row = {
@@ -209,7 +213,7 @@ def comparison_rows(ds, terms, cal) -> list[dict]:
             "gamma_deg": None if sel is None else round(math.degrees(float(np.mean(sel.theta1 + sel.theta2 + sel.pitch))) - 90.0, 1),
         }
         for m in FIGURE_METHODS:
-            est = estimate_run(run, terms, cal, m)
+            est = estimate_run(run, terms, cal, m, samples=samples)
             ok = est.estimate_kg is not None and run.payload_kg is not None
             row[m] = round(error_fs_pct(est.estimate_kg, run.payload_kg, terms.full_scale_kg), 3) if ok else None
         rows.append(row)

@@ -176,6 +176,12 @@ class RunEstimate:
     problem: str | None = None
 
 
+def blinded_samples(run: Run, criteria: RegionCriteria = RegionCriteria()) -> tuple[MotionSamples, list[Region]]:
+    """What every method estimates a run from: the blinded run's samples and its
+    constant-velocity regions (compute once when several methods weigh the same run)."""
+    return run_samples(run.blinded(), criteria)
+
+
 def estimate_run(
     run: Run,
     terms: PayloadRegressors,
@@ -183,14 +189,15 @@ def estimate_run(
     method: str,
     motion: str = "auto",
     criteria: RegionCriteria = RegionCriteria(),
+    samples: tuple[MotionSamples, list[Region]] | None = None,
 ) -> RunEstimate:
-    """Estimate one run's payload with one method. The run is blinded first."""
+    """Estimate one run's payload with one method. The run is blinded first; samples, when
+    given, are blinded_samples(run, criteria) computed already."""
     if method not in ALL_METHODS:
         raise DataError(f"unknown method {method!r} (expected one of {', '.join(ALL_METHODS)})")
     if motion not in MOTIONS:
         raise DataError(f"unknown motion {motion!r} (expected one of {', '.join(MOTIONS)})")
-    run = run.blinded()
-    s, regions = run_samples(run, criteria)
+    s, regions = samples if samples is not None else blinded_samples(run, criteria)
     direction = choose_direction(regions, motion)
     if direction is None:
         what = {"auto": "lifting or lowering", "lift": "lifting", "lower": "lowering"}[motion]

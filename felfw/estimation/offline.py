@@ -138,7 +138,7 @@ def calibrate_dataset(ds: Dataset, terms: PayloadRegressors, criteria: RegionCri
     notes = []
     methods = {}
     for method in only:
-        model = QuasiStaticModel(terms, method)
+        model = QuasiStaticModel.for_calibrating(terms, method)
         use = range(len(motions))
         if method == "paper-c":  # no friction: lifting and lowering torques differ by twice the friction
             use = [i for i in use if directions[i] == [1]] or list(use)

@@ -66,6 +66,19 @@ HAC_WINDOW_S = 0.3
 # by this much (_independence). Measured on fleet machines of both loaders: calibrated at one
 # speed 0.075-0.096, at three speeds 0.51-0.60.
 STRIBECK_MIN_INDEPENDENCE = 0.25
+# A chamber that cavitates holds the oil's vapour (air-release) pressure, a few kPa absolute: about
+# -1 bar gauge under the atmosphere's 1.01 bar. The transducers measure gauge pressure from 0 bar
+# (loaders.json range_bar [0, 400]), so there they read the bottom of their range, saturated,
+# and their own offset no longer shows. On the fleet it happens in loaded lifts with ESL on: the
+# tool's load overruns the tilt and the lift's priority flow starves its supply side (p2b,
+# 0-75 % of a loaded lift's steady samples per machine), and in lowering (p1b). Gauge Pa.
+CAVITATION_PRESSURE_PA = -1.0e5
+# a reading within this of the range's bottom is saturated (Pa; the readings are clamped to it exactly)
+SATURATION_TOLERANCE_PA = 1.0
+CHAMBERS = ("p1a", "p1b", "p2a", "p2b")
+# A chamber's saturated-offset column (QuasiStaticModel.floor_offsets) is fitted only when the
+# calibration separates it from the other columns by this much (_independence), as the Stribeck column
+FLOOR_OFFSET_MIN_INDEPENDENCE = 0.25
 
 
 @dataclass(frozen=True)
@@ -194,6 +207,7 @@ class QuasiStaticModel:
         temperature_ref_degC: float | None = None,
         stribeck: bool | None = None,
         tilt_friction: Sequence[str] = TILT_FRICTION,
+        floor_offsets: Sequence[str] = (),
     ) -> None:
         if method not in METHODS:
             raise DataError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
@@ -207,18 +221,31 @@ class QuasiStaticModel:
         self.tilt_friction = tuple(tilt_friction)  # the moment method's tilt friction parameters
         # the moment method's by default: its other errors are small enough for the slow lift's to show
         self.stribeck = (method == "moment") if stribeck is None else (stribeck and method != "paper-c")
+        # the chambers whose transducer offset gets a column where their reading is saturated
+        # (saturated_offset_columns); calibrate() keeps those its runs determine
+        used = CHAMBERS if method == "moment" else CHAMBERS[:2]
+        self.floor_offsets = tuple(c for c in floor_offsets if c in used) if method != "paper-c" else ()
 
     @classmethod
     def for_calibration(cls, terms: PayloadRegressors, cal: "LiftCalibration") -> "QuasiStaticModel":
         """The model a calibration was made with."""
         # a calibration written before the tilt's viscous column was dropped keeps it
         tilt = tuple(p for p in FRICTION_PARAMETERS if f"tilt_{p}" in cal.names) or TILT_FRICTION
-        return cls(terms, cal.method, cal.viscous, cal.inertia, cal.temperature_ref_degC, cal.stribeck, tilt)
+        floor = tuple(c for c in CHAMBERS if f"{c}_offset_Pa" in cal.names)  # files written before them: none
+        return cls(terms, cal.method, cal.viscous, cal.inertia, cal.temperature_ref_degC, cal.stribeck, tilt, floor)
+
+    @classmethod
+    def for_calibrating(cls, terms: PayloadRegressors, method: str) -> "QuasiStaticModel":
+        """A method's model with every optional column calibrate() may keep."""
+        return cls(terms, method, floor_offsets=CHAMBERS)
 
     def regression(self, s: MotionSamples, directions: Sequence[int]):
         """(y, X, r) with y = X theta_cal + m r + e: y the measured torque minus the empty
         tool's gravity (N m), X the calibrated columns, r the payload regressor (N m/kg)."""
         t = self.terms
+        floor = saturation(s, t.pressure_floor_Pa)
+        if floor is not None:
+            s = replace(s, **{c: read_pressure(getattr(s, c), sat) for c, sat in floor.items()})
         phi = t.gravity_columns(s.theta1, s.theta2, s.pitch, s.roll)
         y = t.lift_torque(s.theta1, s.p1a, s.p1b) - t.tool_gravity(phi)
         r = t.payload_regressor(phi)
@@ -230,7 +257,33 @@ class QuasiStaticModel:
             r = r - t.payload_regressor_tool(phi)
             if self.inertia:
                 y, r = y + d2, r - d2_kg
-        return y, self._columns(s, phi, directions), r
+        X = self._columns(s, phi, directions)
+        if self.floor_offsets:
+            X = np.concatenate([X, self.saturated_offset_columns(s, floor)], axis=-1)
+        return y, X, r
+
+    def saturated_offset_columns(self, s: MotionSamples, floor: dict | None) -> np.ndarray:
+        """The columns (N m/Pa) of floor_offsets: -dy/dp_c where chamber c's reading is saturated.
+
+        Where a transducer reads, its offset o_c adds dy/dp_c o_c to y, which the force-bias
+        (and, with one direction, Coulomb) columns take up as a constant. Where it is saturated
+        the reading stands for the cavitation pressure (read_pressure) and carries no offset, so
+        the bias columns over-correct by dy/dp_c o_c: this column, with parameter o_c (Pa, plus
+        whatever the true cavitation pressure differs from CAVITATION_PRESSURE_PA), takes it back.
+        dy/dp_c = n A_c dl/dtheta (the lift's, eq. 3.7 and loaders.md f1) and, for the moment
+        method, minus the tilt's."""
+        t = self.terms
+        cols = []
+        for c in self.floor_offsets:
+            sat = False if floor is None else floor[c]
+            if c in ("p1a", "p1b"):
+                dy = t.lift_torque(s.theta1, 1.0, 0.0) if c == "p1a" else t.lift_torque(s.theta1, 0.0, 1.0)
+            else:
+                dy = -(t.tilt_torque(s.theta2, 1.0, 0.0) if c == "p2a" else t.tilt_torque(s.theta2, 0.0, 1.0))
+            cols.append(-dy * sat)
+        if np.ndim(s.theta1) == 0:
+            return np.array(cols, dtype=float)
+        return np.stack(np.broadcast_arrays(*cols), axis=-1).astype(float)
 
     def _friction_names(self) -> list[str]:
         return list(FRICTION_PARAMETERS if self.viscous else FRICTION_PARAMETERS[:-1])
@@ -247,7 +300,7 @@ class QuasiStaticModel:
             names.append("lift_stribeck_N")
         if self.method == "moment":
             names += ["tilt_force_bias_N"] + [f"tilt_{p}" for p in fr if p in self.tilt_friction]
-        return names
+        return names + [f"{c}_offset_Pa" for c in self.floor_offsets]
 
     def _columns(self, s: MotionSamples, phi, directions: Sequence[int]) -> np.ndarray:
         t = self.terms
@@ -270,6 +323,27 @@ class QuasiStaticModel:
                 keep = [i for i, p in enumerate(fr) if p in self.tilt_friction]
                 cols.append(tilt[..., keep])
         return np.concatenate(cols, axis=-1)  # (N, k) for arrays, (k,) for one sample
+
+
+def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
+    """{chamber: True where its reading sits at the bottom of the transducer's range (floor_Pa,
+    gauge Pa)}, for arrays or one sample; None where the floor is unknown or nothing is saturated."""
+    if floor_Pa is None:
+        return None
+    limit = floor_Pa + SATURATION_TOLERANCE_PA
+    if np.ndim(s.p1a) == 0:  # one sample (online): plain floats
+        sat = {c: getattr(s, c) <= limit for c in CHAMBERS}
+        return sat if any(sat.values()) else None
+    sat = {c: np.asarray(getattr(s, c)) <= limit for c in CHAMBERS}
+    return sat if any(m.any() for m in sat.values()) else None
+
+
+def read_pressure(p, saturated):
+    """A chamber pressure reading, Pa, with the saturated ones taken as the cavitation pressure:
+    below its range's bottom a chamber can only be cavitating (CAVITATION_PRESSURE_PA)."""
+    if np.ndim(p) == 0:
+        return CAVITATION_PRESSURE_PA if saturated else p
+    return np.where(saturated, CAVITATION_PRESSURE_PA, p)
 
 
 def unit_rms(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -339,8 +413,13 @@ def calibrate(
         # the calibration ran at one speed: the column is the Coulomb one again, and fitting it
         # would only extrapolate noise to the speeds it did not run at
         model.stribeck = False
-        keep = [i for i, n in enumerate(names) if n != "lift_stribeck_N"]
-        X, names = X[:, keep], [names[i] for i in keep]
+        X, names = _without(X, names, "lift_stribeck_N")
+    for c in model.floor_offsets:
+        # no saturated reading of c (a zero column), or only where another column already
+        # is (p1b saturated through every lowering: the bias and Coulomb columns' difference)
+        if _independence(X, names.index(f"{c}_offset_Pa")) < FLOOR_OFFSET_MIN_INDEPENDENCE:
+            X, names = _without(X, names, f"{c}_offset_Pa")
+    model.floor_offsets = tuple(c for c in model.floor_offsets if f"{c}_offset_Pa" in names)
     if len(y) <= 3 * len(names):
         raise DataError(f"calibration: {len(y)} constant-velocity samples are too few for {len(names)} parameters")
     lags = _hac_lags(motions[0].dt_s)
@@ -359,6 +438,11 @@ def calibrate(
         model.method, names, beta, cov, dirs, float(np.sqrt(np.mean(resid**2))), len(y), model.viscous, model.inertia,
         model.temperature_ref_degC, extra, model.stribeck, by_dir, corr, bias,
     )
+
+
+def _without(X: np.ndarray, names: list[str], name: str) -> tuple[np.ndarray, list[str]]:
+    keep = [i for i, n in enumerate(names) if n != name]
+    return X[:, keep], [names[i] for i in keep]
 
 
 def run_bias_rms(segments: Sequence[np.ndarray], correlation: float) -> float:

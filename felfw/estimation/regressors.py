@@ -17,11 +17,15 @@ class PayloadRegressors:
     """Torques and gravity regressors of one loader + implement, with the payload as a point
     mass at the implement's payload_cog_m (loaders.md "Centres of gravity")."""
 
-    def __init__(self, model: LoaderModel, relief_pressure_Pa: float | None = None) -> None:
+    def __init__(self, model: LoaderModel, relief_pressure_Pa: float | None = None,
+                 pressure_floor_Pa: float | None = None) -> None:
         self.model = model
         # the relief valve's setting (the config's hydraulics.relief_pressure_bar), Pa: samples
         # at relief are kept out of the steady ones (felfw.estimation.motion.at_relief); None: not known
         self.relief_pressure_Pa = relief_pressure_Pa
+        # the bottom of the cylinder pressure transducers' range (sensors.cylinder_pressures.range_bar),
+        # Pa: a reading there is saturated (felfw.estimation.quasi_static.read_pressure); None: not known
+        self.pressure_floor_Pa = pressure_floor_Pa
         imp = model.implement
         self.lift = model.lift
         self.tilt = model.tilt
@@ -37,7 +41,8 @@ class PayloadRegressors:
 
     @classmethod
     def from_config(cls, cfg) -> "PayloadRegressors":
-        return cls(LoaderModel.from_config(cfg), float(cfg.hydraulics.relief_pressure_bar) * 1e5)
+        return cls(LoaderModel.from_config(cfg), float(cfg.hydraulics.relief_pressure_bar) * 1e5,
+                   float(cfg.sensors.cylinder_pressures.range_bar[0]) * 1e5)
 
     # -- cylinders -------------------------------------------------------------------------
     def lift_lever_arm(self, theta1):

@@ -73,8 +73,13 @@ STRIBECK_MIN_INDEPENDENCE = 0.25
 # tool's load overruns the tilt and the lift's priority flow starves its supply side (p2b,
 # 0-75 % of a loaded lift's steady samples per machine), and in lowering (p1b). Gauge Pa.
 CAVITATION_PRESSURE_PA = -1.0e5
-# a reading within this of the range's bottom is saturated (Pa; the readings are clamped to it exactly)
+# a reading within this of the range's bottom is saturated (Pa; a saturated output is the floor exactly)
 SATURATION_TOLERANCE_PA = 1.0
+# Offline, a reading at the floor counts as saturated where at least this share of the readings
+# in a window of this length around it are (a run's samples are consecutive). Online, one sample
+# at a time, every reading at the floor counts.
+SATURATION_WINDOW_S = 0.3
+SATURATION_MIN_SHARE = 0.9
 CHAMBERS = ("p1a", "p1b", "p2a", "p2b")
 # A chamber's saturated-offset column (QuasiStaticModel.floor_offsets) is fitted only when the
 # calibration separates it from the other columns by this much (_independence), as the Stribeck column
@@ -330,11 +335,17 @@ def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
     gauge Pa)}, for arrays or one sample; None where the floor is unknown or nothing is saturated."""
     if floor_Pa is None:
         return None
-    limit = floor_Pa + SATURATION_TOLERANCE_PA
+    # at the floor, not below it: a transducer that reports below its range reads that pressure
     if np.ndim(s.p1a) == 0:  # one sample (online): plain floats
-        sat = {c: getattr(s, c) <= limit for c in CHAMBERS}
+        sat = {c: abs(getattr(s, c) - floor_Pa) <= SATURATION_TOLERANCE_PA for c in CHAMBERS}
         return sat if any(sat.values()) else None
-    sat = {c: np.asarray(getattr(s, c)) <= limit for c in CHAMBERS}
+    at_floor = {c: np.abs(np.asarray(getattr(s, c)) - floor_Pa) <= SATURATION_TOLERANCE_PA for c in CHAMBERS}
+    # persistently: a chamber whose reading sits 2 noise stds (0.5 bar, loaders.json) above the
+    # floor clips 2 % of its samples by noise alone, and those are readings, not cavitation
+    half = max(1, int(round(SATURATION_WINDOW_S / 2.0 / s.dt_s)))
+    box = np.ones(2 * half + 1)
+    count = np.convolve(np.ones(len(s.p1a)), box, mode="same")  # fewer at the ends
+    sat = {c: m & (np.convolve(m.astype(float), box, mode="same") >= SATURATION_MIN_SHARE * count) for c, m in at_floor.items()}
     return sat if any(m.any() for m in sat.values()) else None
 
 

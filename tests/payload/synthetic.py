@@ -47,7 +47,11 @@ def synthetic_run(
     noise_bar: float = 0.5,
     angle_noise_deg: float = 0.03,
     friction: tuple[float, float, float] = (1500.0, 0.05, 3.0e4),
+    tilt_b_bar: float = 3.0,
+    pressure_floor_bar: float | None = None,
 ) -> Run:
+    """tilt_b_bar: the tilt's b chamber where a holds the tool (e.g. -0.97: cavitating); pressure_floor_bar:
+    the transducers' readings saturate there (the bottom of their range), None: they do not."""
     rng = np.random.default_rng(seed)
     a, b = (110.0, 50.0) if lower else (50.0, 110.0)
     t, th1, v1 = trajectory(speed_deg_s, a, b)
@@ -74,9 +78,9 @@ def synthetic_run(
     lift, tilt = model.lift, model.tilt
     p1a = (f1 + lift.area_b * p1b) / lift.area_a
     fh2 = -g2 / tilt.lever(th2)  # rod-side (a) force that holds the tool, eq. 3.7
-    back = 3.0e5
-    p2a = np.where(fh2 > 0, (fh2 + tilt.area_b * back) / tilt.area_a, back)
-    p2b = np.where(fh2 > 0, back, (tilt.area_a * back - fh2) / tilt.area_b)
+    back, back_b = 3.0e5, tilt_b_bar * 1e5
+    p2a = np.where(fh2 > 0, (fh2 + tilt.area_b * back_b) / tilt.area_a, back)
+    p2b = np.where(fh2 > 0, back_b, (tilt.area_a * back - fh2) / tilt.area_b)
     noise = lambda: rng.normal(0.0, noise_bar * 1e5, len(t))  # noqa: E731
     ang = lambda: rng.normal(0.0, math.radians(angle_noise_deg), len(t))  # noqa: E731
     data = {
@@ -90,4 +94,7 @@ def synthetic_run(
         "pitch": np.full(len(t), pitch) + rng.normal(0.0, math.radians(0.05), len(t)),
         "payload_kg": np.full(len(t), float(payload_kg)),
     }
+    if pressure_floor_bar is not None:
+        for c in ("p1a", "p1b", "p2a", "p2b"):
+            data[c] = np.maximum(data[c], pressure_floor_bar * 1e5)
     return Run(file, role, float(payload_kg), data)

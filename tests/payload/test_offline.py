@@ -12,6 +12,7 @@ import pytest
 from felfw.dataset import Dataset
 from felfw.estimation.offline import calibrate_dataset, error_fs_pct, estimate_run
 
+from .conftest import CALIBRATION_PLAN, TEST_PLAN, machine
 from .synthetic import synthetic_run
 
 
@@ -134,3 +135,40 @@ def test_calibration_keeps_the_residual_rms_of_each_direction(rl80_bucket):
     assert min(rms.values()) ** 2 <= pooled_sq + 1e-6 and pooled_sq <= max(rms.values()) ** 2 + 1e-6
     again = type(c).from_dict(c.as_dict(), "test")
     assert again.rms_residual_by_direction_Nm == rms and again.run_bias_rms_by_direction_Nm == c.run_bias_rms_by_direction_Nm
+
+
+def test_a_saturated_tilt_pressure_is_read_as_cavitation():
+    """Loaded lifts with ESL starve the tilt's supply side, which cavitates (~-1 bar gauge); its
+    transducer, -2 bar off, saturates at the bottom of its 0-400 bar range and reads 0. Taken at
+    face value, with the offset that the unsaturated samples carry, the tilt torque is ~3 bar x
+    A2b x lever off, about 1 % FS of payload; read as cavitation, with the offset's own column,
+    the calibration (the dealer's plan: three loads x three speeds x three tool angles, lifting
+    and lowering) weighs it within 0.5 % FS (0.30 % FS with the pressures unsaturated)."""
+    from felfw.estimation.regressors import PayloadRegressors
+
+    model, _ = machine("RL-80", "bucket-200")
+    fs = PayloadRegressors(model).full_scale_kg
+    offsets = (1.0, -0.5, 1.0, -2.0)
+    angles = ((0.0, 15.0, -5.0), (15.0, -5.0, 0.0), (-5.0, 0.0, 15.0))  # sim.dealer's Latin square
+    plan = [(f, v, g, lower) for f, gs in zip((0.0, 0.5, 0.9), angles) for v, g in zip((3.0, 6.0, 12.0), gs)
+            for lower in (False, True)]
+
+    def run(i, role, f, speed, gamma, lower=False):
+        # the tilt's b chamber cavitates in a loaded lift, holds 3 bar otherwise
+        b = -0.97 if f > 0 and not lower else 3.0
+        return synthetic_run(model, f"{role}-{i:02d}.csv", role, round(f * fs), speed_deg_s=speed, gamma_deg=gamma, lower=lower,
+                             seed=700 + i, offsets_bar=offsets, tilt_b_bar=b, pressure_floor_bar=0.0)
+
+    runs = [run(i, "calibration", *p) for i, p in enumerate(plan)]
+    runs += [run(50 + i, "test", f, v, g) for i, (f, v, g) in enumerate(TEST_PLAN)]
+    ds = Dataset(Path("."), "RL-80", "bucket-200", runs)
+    assert min(np.mean(r["p2b"] <= 0.0) for r in ds.test_runs) > 0.9  # the case under test: saturated readings
+    knows_floor = PayloadRegressors(model, pressure_floor_Pa=0.0)
+    blind = PayloadRegressors(model)  # the transducers' range unknown: the saturated readings at face value
+    cal = calibrate_dataset(ds, knows_floor, only=("moment",))
+    assert "p2b_offset_Pa" in cal.methods["moment"].names
+    fixed = _errors(knows_floor, ds, cal, "moment")
+    before = _errors(blind, ds, calibrate_dataset(ds, blind, only=("moment",)), "moment")
+    print("saturated p2b: error % FS, read as cavitation", fixed.round(3), "at face value", before.round(3))
+    assert fixed.max() <= 0.5, fixed
+    assert before.max() > 3.0 * fixed.max(), (before, fixed)

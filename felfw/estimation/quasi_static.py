@@ -343,9 +343,15 @@ def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
     # persistently: a chamber whose reading sits 2 noise stds (0.5 bar, loaders.json) above the
     # floor clips 2 % of its samples by noise alone, and those are readings, not cavitation
     half = max(1, int(round(SATURATION_WINDOW_S / 2.0 / s.dt_s)))
-    box = np.ones(2 * half + 1)
-    count = np.convolve(np.ones(len(s.p1a)), box, mode="same")  # fewer at the ends
-    sat = {c: m & (np.convolve(m.astype(float), box, mode="same") >= SATURATION_MIN_SHARE * count) for c, m in at_floor.items()}
+    n = len(s.p1a)
+    i = np.arange(n)
+    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, n)  # fewer at the ends
+
+    def persistent(m):
+        at = np.concatenate(([0], np.cumsum(m)))
+        return m & (at[hi] - at[lo] >= SATURATION_MIN_SHARE * (hi - lo))
+
+    sat = {c: persistent(m) for c, m in at_floor.items()}
     return sat if any(m.any() for m in sat.values()) else None
 
 

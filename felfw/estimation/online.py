@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from felfw.estimation.motion import RegionCriteria, at_relief, relief_limit_Pa
-from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel
+from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel, window_saturation
 from felfw.estimation.rls import ScalarRecursiveLeastSquares
 
 
@@ -157,6 +157,8 @@ class OnlinePayloadEstimator:
         self.detector = SteadyMotionDetector(dt, settings)
         self.fill_below = boom_min_rad + math.radians(settings.fill_zone_deg)
         self.relief_limit = relief_limit_Pa(relief_Pa, settings.relief_margin_bar)
+        # the transducers' range floor: saturated readings (quasi_static.window_saturation)
+        self.pressure_floor = model.terms.pressure_floor_Pa if isinstance(model, QuasiStaticModel) else None
         # samples per independent one, per direction: as the calibration's residuals measured it
         # (their Newey-West long-run variance), else correlation_s of samples
         fallback = max(1.0, settings.correlation_s / dt)
@@ -226,7 +228,11 @@ class OnlinePayloadEstimator:
             a1 = self.detector.centre_acceleration()
             a2 = self.detector.centre_acceleration(self.tool_speeds)
             sample = MotionSamples(th1, th2, q1a, q1b, q2a, q2b, v1, v2, a1, a2, pt, rl, temp, self.dt)
-            y, X, r = self.model.regression(sample, self.cal.directions)
+            if self.pressure_floor is None:  # an identified model, or the transducers' range unknown
+                y, X, r = self.model.regression(sample, self.cal.directions)
+            else:  # a reading at the floor is saturated where the pending window's mostly are (as offline)
+                sat = window_saturation([p[2:6] for p in self.pending], self.pressure_floor)
+                y, X, r = self.model.regression(sample, self.cal.directions, sat)
             r = float(r)
             y = float(y) - float(X @ self.cal.theta)
             sigma = self.sigma[direction]

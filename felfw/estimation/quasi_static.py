@@ -244,12 +244,14 @@ class QuasiStaticModel:
         """A method's model with every optional column calibrate() may keep."""
         return cls(terms, method, floor_offsets=CHAMBERS)
 
-    def regression(self, s: MotionSamples, directions: Sequence[int]):
+    def regression(self, s: MotionSamples, directions: Sequence[int], saturated: dict | None = None):
         """(y, X, r) with y = X theta_cal + m r + e: y the measured torque minus the empty
-        tool's gravity (N m), X the calibrated columns, r the payload regressor (N m/kg)."""
+        tool's gravity (N m), X the calibrated columns, r the payload regressor (N m/kg).
+        saturated: which chamber readings are saturated (window_saturation, online), else
+        saturation(s) decides."""
         t = self.terms
-        floor = saturation(s, t.pressure_floor_Pa)
-        if floor is not None:
+        floor = saturated if saturated is not None else saturation(s, t.pressure_floor_Pa)
+        if floor:
             s = replace(s, **{c: read_pressure(getattr(s, c), sat) for c, sat in floor.items()})
         phi = t.gravity_columns(s.theta1, s.theta2, s.pitch, s.roll)
         y = t.lift_torque(s.theta1, s.p1a, s.p1b) - t.tool_gravity(phi)
@@ -280,7 +282,7 @@ class QuasiStaticModel:
         t = self.terms
         cols = []
         for c in self.floor_offsets:
-            sat = False if floor is None else floor[c]
+            sat = floor.get(c, False) if floor else False
             if c in ("p1a", "p1b"):
                 dy = t.lift_torque(s.theta1, 1.0, 0.0) if c == "p1a" else t.lift_torque(s.theta1, 0.0, 1.0)
             else:
@@ -353,6 +355,21 @@ def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
 
     sat = {c: persistent(m) for c, m in at_floor.items()}
     return sat if any(m.any() for m in sat.values()) else None
+
+
+def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None) -> dict | None:
+    """Online: saturation() of window[0], the sample weighed, whose window holds its chamber
+    readings (p1a, p1b, p2a, p2b, Pa) and those of the samples after it: a reading at the floor
+    is saturated where SATURATION_MIN_SHARE of the window's are, as offline. {} when none is."""
+    if floor_Pa is None:
+        return {}
+    first = window[0]
+    at = [abs(p - floor_Pa) <= SATURATION_TOLERANCE_PA for p in first]
+    if not any(at):  # the usual case: no chamber at the floor, nothing more to look at
+        return {}
+    need = SATURATION_MIN_SHARE * len(window)
+    return {c: at[j] and sum(abs(w[j] - floor_Pa) <= SATURATION_TOLERANCE_PA for w in window) >= need
+            for j, c in enumerate(CHAMBERS)}
 
 
 def read_pressure(p, saturated):

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from felfw.estimation.motion import RegionCriteria, at_relief, relief_limit_Pa
-from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel, window_saturation
+from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel, saturation_band_std_Pa, window_saturation
 from felfw.estimation.rls import ScalarRecursiveLeastSquares
 
 
@@ -159,6 +159,8 @@ class OnlinePayloadEstimator:
         self.relief_limit = relief_limit_Pa(relief_Pa, settings.relief_margin_bar)
         # the transducers' range floor: saturated readings (quasi_static.window_saturation)
         self.pressure_floor = model.terms.pressure_floor_Pa if isinstance(model, QuasiStaticModel) else None
+        self.band_std = saturation_band_std_Pa(calibration, self.pressure_floor)  # Pa per parameter, mostly zeros
+        self.has_band = bool(self.band_std.any())
         # samples per independent one, per direction: as the calibration's residuals measured it
         # (their Newey-West long-run variance), else correlation_s of samples
         fallback = max(1.0, settings.correlation_s / dt)
@@ -199,6 +201,8 @@ class OnlinePayloadEstimator:
             var += float(g @ self.cal.cov @ g)
             # a torque error b that lasts the whole run moves the least-squares m by b sum(r) / sum(r^2)
             var += (self.run_bias_used * self.sum_r / self.sum_rr) ** 2
+            if self.has_band:  # the pressure behind saturated readings (quasi_static.saturation_band_std_Pa)
+                var += float(np.sum((g * self.band_std) ** 2))
         return math.sqrt(var)
 
     def step(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch=0.0, roll=0.0, temperature=math.nan) -> OnlineState:

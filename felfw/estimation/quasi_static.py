@@ -372,6 +372,22 @@ def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None)
             for j, c in enumerate(CHAMBERS)}
 
 
+def saturation_band_std_Pa(cal: "LiftCalibration", floor_Pa: float | None) -> np.ndarray:
+    """Per calibrated parameter: the std (Pa) of the pressure behind a saturated reading, for
+    the saturated-offset columns (zero for the others). A saturated reading says only that
+    p_c + o_c <= floor: the chamber holds anywhere from the cavitation pressure to floor - o_c
+    (e.g. -1 to +1.4 bar under a transducer reading 2.4 bar low), and it was taken as the
+    cavitation pressure. Uniform over that band: its width / sqrt(12). An error that lasts as
+    long as the chamber cavitates: the estimate's std carries it like the run-to-run error."""
+    out = np.zeros(len(cal.theta))
+    if floor_Pa is None:
+        return out
+    for i, n in enumerate(cal.names):
+        if n.endswith("_offset_Pa"):  # its parameter is o_c (plus the cavitation pressure's own error)
+            out[i] = max(0.0, floor_Pa - float(cal.theta[i]) - CAVITATION_PRESSURE_PA) / math.sqrt(12.0)
+    return out
+
+
 def read_pressure(p, saturated):
     """A chamber pressure reading, Pa, with the saturated ones taken as the cavitation pressure:
     below its range's bottom a chamber can only be cavitating (CAVITATION_PRESSURE_PA)."""
@@ -520,4 +536,7 @@ def estimate(model: QuasiStaticModel, s: MotionSamples, cal: LiftCalibration, di
     (m,), cov, resid = least_squares_hac(y, r[:, None], _hac_lags(s.dt_s))
     grad = -(r @ X) / (r @ r)  # dm/dtheta_cal
     var = float(cov[0, 0]) + float(grad @ cal.cov @ grad)
+    # the pressure behind the saturated readings, unknown within its band (X's saturated-offset
+    # columns are -dy/dp_c where c is saturated: dm/dp_c = grad there)
+    var += float(np.sum((grad * saturation_band_std_Pa(cal, model.terms.pressure_floor_Pa)) ** 2))
     return PayloadEstimate(float(m), math.sqrt(max(var, 0.0)), len(s), direction, float(np.sqrt(np.mean(resid**2))))

@@ -50,6 +50,26 @@ def synthetic_dataset(loader: str, implement: str, seed: int = 0) -> Dataset:
     return Dataset(Path("."), loader, implement, runs)
 
 
+def cavitating_tilt_dataset(offsets_bar=(1.0, -0.5, 1.0, -2.0)) -> Dataset:
+    """RL-80 + bucket: the dealer's plan (three loads x three speeds x sim.dealer's tool angles,
+    lifting and lowering) and TEST_PLAN's lifts, where a loaded lift's tilt b chamber cavitates
+    (-0.97 bar gauge; 3 bar otherwise) and the transducers saturate at 0 bar."""
+    model, regs = machine("RL-80", "bucket-200")
+    fs = regs.full_scale_kg
+    angles = ((0.0, 15.0, -5.0), (15.0, -5.0, 0.0), (-5.0, 0.0, 15.0))  # sim.dealer.PAYLOAD_TOOL_ANGLES
+    plan = [(f, v, g, lower) for f, gs in zip((0.0, 0.5, 0.9), angles) for v, g in zip((3.0, 6.0, 12.0), gs)
+            for lower in (False, True)]
+
+    def run(i, role, f, speed, gamma, lower=False):
+        b = -0.97 if f > 0 and not lower else 3.0
+        return synthetic_run(model, f"{role}-{i:02d}.csv", role, round(f * fs), speed_deg_s=speed, gamma_deg=gamma, lower=lower,
+                             seed=700 + i, offsets_bar=offsets_bar, tilt_b_bar=b, pressure_floor_bar=0.0)
+
+    runs = [run(i, "calibration", *p) for i, p in enumerate(plan)]
+    runs += [run(50 + i, "test", f, v, g) for i, (f, v, g) in enumerate(TEST_PLAN)]
+    return Dataset(Path("."), "RL-80", "bucket-200", runs)
+
+
 @pytest.fixture(scope="session")
 def rl80_bucket():
     model, regs = machine("RL-80", "bucket-200")

@@ -12,7 +12,7 @@ import pytest
 from felfw.dataset import Dataset
 from felfw.estimation.offline import calibrate_dataset, error_fs_pct, estimate_run
 
-from .conftest import CALIBRATION_PLAN, TEST_PLAN, machine
+from .conftest import cavitating_tilt_dataset, machine
 from .synthetic import synthetic_run
 
 
@@ -142,26 +142,12 @@ def test_a_saturated_tilt_pressure_is_read_as_cavitation():
     transducer, -2 bar off, saturates at the bottom of its 0-400 bar range and reads 0. Taken at
     face value, with the offset that the unsaturated samples carry, the tilt torque is ~3 bar x
     A2b x lever off, about 1 % FS of payload; read as cavitation, with the offset's own column,
-    the calibration (the dealer's plan: three loads x three speeds x three tool angles, lifting
-    and lowering) weighs it within 0.5 % FS (0.30 % FS with the pressures unsaturated)."""
+    the calibration (the dealer's plan) weighs it within 0.5 % FS (0.30 % FS with the pressures
+    unsaturated), and the std carries the pressure a saturated reading cannot tell (-1..+1 bar here)."""
     from felfw.estimation.regressors import PayloadRegressors
 
     model, _ = machine("RL-80", "bucket-200")
-    fs = PayloadRegressors(model).full_scale_kg
-    offsets = (1.0, -0.5, 1.0, -2.0)
-    angles = ((0.0, 15.0, -5.0), (15.0, -5.0, 0.0), (-5.0, 0.0, 15.0))  # sim.dealer's Latin square
-    plan = [(f, v, g, lower) for f, gs in zip((0.0, 0.5, 0.9), angles) for v, g in zip((3.0, 6.0, 12.0), gs)
-            for lower in (False, True)]
-
-    def run(i, role, f, speed, gamma, lower=False):
-        # the tilt's b chamber cavitates in a loaded lift, holds 3 bar otherwise
-        b = -0.97 if f > 0 and not lower else 3.0
-        return synthetic_run(model, f"{role}-{i:02d}.csv", role, round(f * fs), speed_deg_s=speed, gamma_deg=gamma, lower=lower,
-                             seed=700 + i, offsets_bar=offsets, tilt_b_bar=b, pressure_floor_bar=0.0)
-
-    runs = [run(i, "calibration", *p) for i, p in enumerate(plan)]
-    runs += [run(50 + i, "test", f, v, g) for i, (f, v, g) in enumerate(TEST_PLAN)]
-    ds = Dataset(Path("."), "RL-80", "bucket-200", runs)
+    ds = cavitating_tilt_dataset()
     assert min(np.mean(r["p2b"] <= 0.0) for r in ds.test_runs) > 0.9  # the case under test: saturated readings
     knows_floor = PayloadRegressors(model, pressure_floor_Pa=0.0)
     blind = PayloadRegressors(model)  # the transducers' range unknown: the saturated readings at face value
@@ -172,3 +158,7 @@ def test_a_saturated_tilt_pressure_is_read_as_cavitation():
     print("saturated p2b: error % FS, read as cavitation", fixed.round(3), "at face value", before.round(3))
     assert fixed.max() <= 0.5, fixed
     assert before.max() > 3.0 * fixed.max(), (before, fixed)
+    # the band -1..+0.7 bar (offset -1.7 fitted) through dm/dp2b: 8-10 kg of std (errors 1-3 kg),
+    # where the sampling and calibration parts alone give 0.6-1.0 kg
+    stds = np.array([estimate_run(r, knows_floor, cal, "moment").std_kg for r in ds.test_runs])
+    assert 3.0 < stds.min() and stds.max() < 15.0, stds

@@ -192,3 +192,31 @@ def test_online_weighs_an_accelerating_lift_with_its_inertia(rl80_bucket):
     assert tr.valid[-1]
     # without the accelerations online: 1.08 % FS off (measured when this test was written)
     assert abs(tr.estimate_kg[-1] - payload) / fs * 100 <= min(0.3, 0.3 * inertia_fs)
+
+
+def test_online_reads_a_saturated_tilt_pressure_as_offline_does():
+    """The cavitating tilt of tests/payload/conftest.cavitating_tilt_dataset (p2b saturated at
+    0 bar in every loaded test lift): online, each test lift's last estimate is the offline one
+    within 0.3 % FS and within 0.6 % FS of the truth, and its std holds the saturated band
+    (>= 3 kg; 0.6-1.0 kg without it, test_offline)."""
+    from felfw.estimation.offline import calibrate_dataset, estimate_run
+    from felfw.estimation.regressors import PayloadRegressors
+
+    from .conftest import cavitating_tilt_dataset, machine
+
+    model, _ = machine("RL-80", "bucket-200")
+    regs = PayloadRegressors(model, pressure_floor_Pa=0.0)
+    ds = cavitating_tilt_dataset()
+    calset = calibrate_dataset(ds, regs, only=("moment",))
+    cal = calset.methods["moment"]
+    fs = regs.full_scale_kg
+    for run in ds.test_runs:
+        est = OnlinePayloadEstimator(QuasiStaticModel.for_calibration(regs, cal), cal, 0.01, regs.model.boom_range[0])
+        tr = replay(est, run.blinded().data)
+        steady = np.flatnonzero(np.isfinite(tr.estimate_kg))
+        last, std = tr.estimate_kg[steady[-1]], tr.std_kg[steady[-1]]
+        offline = estimate_run(run, regs, calset, "moment").estimate_kg
+        print(f"{run.file}: online {last:.1f} +- {std:.1f} kg, offline {offline:.1f}, truth {run.payload_kg:.0f}")
+        assert abs(last - offline) <= 0.003 * fs, (run.file, last, offline)
+        assert abs(last - run.payload_kg) <= 0.006 * fs, (run.file, last)
+        assert std >= 3.0, (run.file, std)

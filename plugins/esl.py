@@ -180,6 +180,9 @@ class EslController(Plugin):
         boom_rate_from_valve: bool = Field(True, description="the boom rate from the lift command and the lift "
                                            "valve's flow (3.1-3.4), corrected by the angle; false: the angle alone",
                                            json_schema_extra=LIVE)
+        boom_rate_accel_lead_s: float = Field(0.08, ge=0, le=0.5, description="the boom rate is taken this far ahead "
+                                              "along its slope while the lift drives (the tilt's answer lag; "
+                                              "felfw.control.boom_rate) [s]; 0: not")
         rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples: the pump flow is unknown [s]")
         tuning_bound_deg: float = Field(0.25, gt=0, le=10, description="ultimate bound the automatic tuning aims at [deg]; "
                                         "it takes the smallest bound the machine can guarantee")
@@ -335,11 +338,13 @@ class EslController(Plugin):
 
     def _boom_rate(self, k1: float, dt: float) -> ValveFlowBoomRate:
         # the oil spring of chamber a (3.5) and a lead of the tilt's own lag: its spool, and the tick
-        # before the plant reads u2 (felfw.control.boom_rate)
+        # before the plant reads u2, on the lift spool's path; along the rate's slope, the tilt's
+        # answer lag with the fork on its oil spring (felfw.control.boom_rate)
         lift = self.model.lift
         return ValveFlowBoomRate(self.metering, lift.lever, k1, dt, self.model.boom_range,
                                  volume_a=lambda theta1: lift.chamber_volumes(lift.position(theta1))[0],
-                                 lead_s=self.metering.spool_time_constant + dt)
+                                 lead_s=self.metering.spool_time_constant + dt,
+                                 accel_lead_s=self.params.boom_rate_accel_lead_s)
 
     def _row_gains(self, tuning: TuningResult) -> tuple[ProposedGains, ADRCGains]:
         """The laws' gains from a tuning row, the configured values winning."""

@@ -40,6 +40,19 @@ lead_s: the tilt section answers a command after its own spool lag, so the feed-
 wants the boom rate that much ahead. The lift spool's path over the lead is known exactly
 (the same first-order lag towards the command): the model rate is evaluated at the spool
 position lead_s ahead; the angle's correction and the oil spring are today's.
+
+accel_lead_s: the boom's own rocking is not in the spool's path. With a full load high on the
+lift (RL-60 + pallet-fork, both lifting and lowering from the top) the boom rocks on its oil
+spring at ~2.5 Hz; the tilt answers its command ~0.1 s late (its spool plus the fork on the
+tilt's oil spring: measured on RL-60 machines 3 and 5, 2026-12-24, docs/esl.md), i.e. ~90 deg
+behind the rocking, and a feed-forward that follows the rate that late feeds the mode: the
+levelling error modulates the boom's load (the fork's moment), the oil spring turns that into
+boom rate, and the loop oscillates (with the tilt held at a constant opening the same run is
+smooth). The rate is taken accel_lead_s ahead along its own slope, d(rate)/dt low-passed over
+accel_filter_s (the first-order extrapolation rate(t + T) ~ rate + T d(rate)/dt), only while
+the lift valve drives a free boom farther than accel_band from its end stops (an end stop's
+impact is no motion to anticipate) and never past zero (the prediction does not reverse the
+boom).
 """
 
 from __future__ import annotations
@@ -55,17 +68,24 @@ class ValveFlowBoomRate:
     def __init__(self, metering: LiftMetering, lever: Callable[[float], float], k1: float, dt: float,
                  angle_range: tuple[float, float] = (-math.inf, math.inf), end_stop_band: float = math.radians(0.1),
                  volume_a: Callable[[float], float] | None = None, pressure_filter_s: float = 0.02,
-                 lead_s: float = 0.0) -> None:
+                 lead_s: float = 0.0, accel_lead_s: float = 0.0, accel_filter_s: float = 0.03,
+                 accel_band: float = math.radians(1.0)) -> None:
         """lever(theta1): dx1/dtheta1 of the lift cylinder, m/rad; k1: the observer gain (1/s);
         dt: the tick (s); angle_range: the boom's end stops (rad); volume_a(theta1): the lift's
         chamber a volume (m^3) for its oil spring, None: no oil spring; pressure_filter_s: the
-        low-pass of dp1a/dt (s); lead_s: how far ahead the spool's path is taken (s)."""
+        low-pass of dp1a/dt (s); lead_s: how far ahead the spool's path is taken (s); accel_lead_s:
+        how far ahead the rate is taken along its low-passed slope (s, 0 = not); accel_filter_s:
+        that slope's low-pass (s); accel_band: no slope lead this close to an end stop (rad)."""
         if not metering.spool_time_constant > 0:
             raise ValueError(f"spool time constant {metering.spool_time_constant!r}: expected > 0 s")
         if not pressure_filter_s > 0:
             raise ValueError(f"boom-rate pressure filter {pressure_filter_s!r}: expected > 0 s")
         if not 0.0 <= lead_s <= 1.0:
             raise ValueError(f"boom-rate lead {lead_s!r}: expected 0..1 s")
+        if not 0.0 <= accel_lead_s <= 0.5:
+            raise ValueError(f"boom-rate slope lead {accel_lead_s!r}: expected 0..0.5 s")
+        if not accel_filter_s > 0:
+            raise ValueError(f"boom-rate slope filter {accel_filter_s!r}: expected > 0 s")
         self.metering = metering
         self.lever = lever
         self.dt = float(dt)
@@ -75,6 +95,9 @@ class ValveFlowBoomRate:
         self.volume_a = volume_a if metering.bulk_modulus < math.inf else None
         self._p_follow = 1.0 - math.exp(-self.dt / pressure_filter_s)
         self.lo, self.hi = angle_range[0] + end_stop_band, angle_range[1] - end_stop_band
+        self.accel_lead_s = float(accel_lead_s)
+        self._a_follow = 1.0 - math.exp(-self.dt / accel_filter_s)
+        self.lead_lo, self.lead_hi = angle_range[0] + accel_band, angle_range[1] - accel_band
         self.reset()
 
     def reset(self) -> None:
@@ -87,6 +110,8 @@ class ValveFlowBoomRate:
         self.driving = False  # the lift valve is open towards a free boom (not into its end stop)
         self._p1a = math.nan  # Pa: the last measured piston pressure
         self.p1a_dot = 0.0  # Pa/s, low-passed
+        self._rate_now = math.nan  # rad/s: the last rate before the slope lead
+        self.accel = 0.0  # rad/s^2: its slope, low-passed
 
     def update(self, theta1: float, u1: float | None, p1a: float | None, q_pump: float = math.inf) -> float:
         """The newest boom angle theta1 (rad), the lift command u1 the spool followed since the
@@ -108,8 +133,19 @@ class ValveFlowBoomRate:
                 if self._ahead else w
         self.model_angle += 0.5 * (self.model_rate + w) * self.dt  # trapezoid: the angle the model moved
         self.model_rate = w
-        self.rate = ahead + self.observer.update(theta1 - self.model_angle)
+        now = ahead + self.observer.update(theta1 - self.model_angle)
+        self.rate = self._slope_lead(theta1, now)
         return self.rate
+
+    def _slope_lead(self, theta1: float, now: float) -> float:
+        """now (rad/s) taken accel_lead_s ahead along its low-passed slope (module text)."""
+        if self._rate_now == self._rate_now:
+            self.accel += ((now - self._rate_now) / self.dt - self.accel) * self._a_follow
+        self._rate_now = now
+        if not self.accel_lead_s or not self.driving or not self.lead_lo < theta1 < self.lead_hi:
+            return now
+        ahead = now + self.accel_lead_s * self.accel  # first-order extrapolation of the rate
+        return ahead if ahead * now > 0.0 else 0.0
 
     def _model_rate(self, theta1: float, spool: float, p1a: float | None, q_pump: float, spring: float) -> float:
         """w_model (rad/s) at a spool position: the orifices' flow less the oil spring's share

@@ -21,10 +21,14 @@ K1 = 10.16  # 1/s: the tuning's boom-rate gain on RL-80 (below the boom mode)
 
 @pytest.fixture(scope="module")
 def runs():
-    """Measured theta1 and p1a, the lift command and the true boom rate of two firmware runs."""
+    """Measured theta1 and p1a, the lift command and the true boom rate of two firmware runs (ESL
+    without the slope lead: the runs the figures below were measured on; the estimates here are
+    the lift valve's, whatever the tilt does)."""
     out = {}
+    esl = {"boom_rate_accel_lead_s": 0.0}
     for scenario, seconds in (("lower-pulsed", 6.0), ("lower-medium", 10.0)):
-        cfg = sim_config("RL-80", "bucket-200", scenario, payload="full", controllers=controller_plugins("proposed", flow_limit=True))
+        cfg = sim_config("RL-80", "bucket-200", scenario, payload="full",
+                         controllers=controller_plugins("proposed", params=esl, flow_limit=True))
         r = run_stepped(cfg, seconds, record=["theta1", "u1", "p1a", "theta1_dot_true"])
         model = LoaderModel.from_config(cfg)
         out[scenario] = (r, model, LiftMetering.from_config(cfg, model.lift))
@@ -183,3 +187,71 @@ def test_the_valve_drives_the_boom_only_towards_a_free_end(runs):
     for _ in range(20):
         e.update(lo + math.radians(5.0), 0.0, 80e5)
     assert not e.driving  # the spool back inside its dead zone
+
+
+def _rocking_lift(lead_s, rng_seed=5, rocking=True):
+    """A boom lifting at 8 deg/s and rocking +-5 deg/s at 2.5 Hz on its oil spring (RL-60 full fork near
+    the top, docs/esl.md: p1a swinging +-40 bar), the lever held up, the angle and the pressure with
+    their transducers' noise: (true rate, estimate) per tick, rad/s."""
+    cfg = sim_config("RL-60", "pallet-fork", "lift-fast", payload="full")
+    model = LoaderModel.from_config(cfg)
+    met = LiftMetering.from_config(cfg, model.lift)
+    e = ValveFlowBoomRate(met, model.lift.lever, K1, DT, angle_range=model.boom_range, volume_a=chamber_a(model),
+                          accel_lead_s=lead_s)
+    rng = np.random.default_rng(rng_seed)
+    w = 2 * math.pi * 2.5
+    swing = math.radians(5.0) if rocking else 0.0
+    truth, est = [], []
+    for k in range(300):
+        t = k * DT
+        rate = math.radians(8.0) + swing * math.sin(w * t)
+        theta1 = math.radians(95.0) + math.radians(8.0) * t - swing / w * (math.cos(w * t) - 1.0)
+        p1a = 130e5 - 8e5 * math.degrees(swing) * math.sin(w * t)  # the oil spring: p1a swings against the rate (~+-40 bar)
+        est.append(e.update(theta1 + rng.normal(0.0, math.radians(0.02)), 1.0, p1a + rng.normal(0.0, 0.5e5)))
+        truth.append(rate)
+    return np.array(truth), np.array(est)
+
+
+def _phase_deg(x, f_hz=2.5):
+    """Phase (deg) of x's component at f_hz, least squares over the ticks."""
+    t = np.arange(x.size) * DT
+    a = np.column_stack([np.sin(2 * math.pi * f_hz * t), np.cos(2 * math.pi * f_hz * t), np.ones_like(t)])
+    c, *_ = np.linalg.lstsq(a, x, rcond=None)
+    return math.degrees(math.atan2(c[1], c[0])), math.hypot(c[0], c[1])
+
+
+def test_the_slope_lead_advances_the_rocking_estimate_by_the_tilts_lag():
+    truth, plain = _rocking_lift(0.0)
+    _, led = _rocking_lift(0.08)
+    s = slice(100, 300)  # after the observer has converged
+    phase_plain, amp_plain = _phase_deg(plain[s])
+    phase_led, amp_led = _phase_deg(led[s])
+    # 0.08 s at 2.5 Hz is 72 deg; along a slope low-passed over 0.03 s the first-order extrapolation
+    # advances the rocking by atan(wT) less the filter's lag, ~35-50 deg (the loop oscillates without)
+    assert 30.0 < phase_led - phase_plain < 60.0
+    assert amp_plain > math.radians(2.0)  # the rocking is in the estimate (from the oil spring)
+    assert amp_led < 2.0 * amp_plain  # the extrapolation does not blow it up
+    # and the transducers' noise alone, the boom lifting steadily: the lead adds < 1 deg/s of it
+    quiet_plain, quiet_led = (_rocking_lift(lead, rocking=False)[1][100:] for lead in (0.0, 0.08))
+    assert math.degrees(float(np.std(quiet_led - quiet_plain))) < 1.0
+
+
+def test_no_slope_lead_at_an_end_stop_nor_past_zero():
+    cfg = sim_config("RL-60", "pallet-fork", "lift-fast", payload="full")
+    model = LoaderModel.from_config(cfg)
+    met = LiftMetering.from_config(cfg, model.lift)
+    lo, hi = model.boom_range
+    e = ValveFlowBoomRate(met, model.lift.lever, K1, DT, angle_range=(lo, hi), accel_lead_s=0.08)
+    theta1 = hi - math.radians(10.0)
+    for k in range(100):  # lifting at ~9 deg/s towards the stop
+        theta1 += math.radians(9.0) * DT
+        e.update(theta1, 1.0, 130e5)
+    for _ in range(10):  # the boom stops dead: the slope's extrapolation would reverse the boom
+        r = e.update(theta1, 1.0, 130e5)
+        assert r >= 0.0
+    near = ValveFlowBoomRate(met, model.lift.lever, K1, DT, angle_range=(lo, hi), accel_lead_s=0.08)
+    plain = ValveFlowBoomRate(met, model.lift.lever, K1, DT, angle_range=(lo, hi))
+    theta1 = hi - math.radians(0.9)  # inside the 1 deg band: the estimate is the plain one
+    for k in range(30):
+        th = theta1 + math.radians(0.05) * math.sin(2 * math.pi * 2.5 * k * DT)
+        assert near.update(th, 1.0, 130e5) == plain.update(th, 1.0, 130e5)

@@ -64,6 +64,11 @@ from felfw.control.differentiators import HighGainObserver
 from felfw.control.lift_metering import LiftMetering
 
 
+# the spool within this of the lift command (normalised): its path is over, what the boom still does
+# is the load's (the slope lead's business), not the valve's (lead_s's)
+SPOOL_SETTLED = 0.01
+
+
 class ValveFlowBoomRate:
     def __init__(self, metering: LiftMetering, lever: Callable[[float], float], k1: float, dt: float,
                  angle_range: tuple[float, float] = (-math.inf, math.inf), end_stop_band: float = math.radians(0.1),
@@ -110,6 +115,7 @@ class ValveFlowBoomRate:
         self.driving = False  # the lift valve is open towards a free boom (not into its end stop)
         self._p1a = math.nan  # Pa: the last measured piston pressure
         self.p1a_dot = 0.0  # Pa/s, low-passed
+        self._u1 = 0.0  # the last lift command
         self._rate_now = math.nan  # rad/s: the last rate before the slope lead
         self.accel = 0.0  # rad/s^2: its slope, low-passed
 
@@ -125,6 +131,7 @@ class ValveFlowBoomRate:
             self.driving = False
         else:
             u1 = min(1.0, max(-1.0, u1))
+            self._u1 = u1
             self.spool += (u1 - self.spool) * self._follow
             S = self.metering.opening(self.spool)
             self.driving = (S < 0.0 and theta1 > self.lo) or (S > 0.0 and theta1 < self.hi)
@@ -142,7 +149,8 @@ class ValveFlowBoomRate:
         if self._rate_now == self._rate_now:
             self.accel += ((now - self._rate_now) / self.dt - self.accel) * self._a_follow
         self._rate_now = now
-        if not self.accel_lead_s or not self.driving or not self.lead_lo < theta1 < self.lead_hi:
+        if (not self.accel_lead_s or not self.driving or not self.lead_lo < theta1 < self.lead_hi
+                or abs(self._u1 - self.spool) > SPOOL_SETTLED):
             return now
         ahead = now + self.accel_lead_s * self.accel  # first-order extrapolation of the rate
         return ahead if ahead * now > 0.0 else 0.0

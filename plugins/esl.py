@@ -180,9 +180,10 @@ class EslController(Plugin):
         boom_rate_from_valve: bool = Field(True, description="the boom rate from the lift command and the lift "
                                            "valve's flow (3.1-3.4), corrected by the angle; false: the angle alone",
                                            json_schema_extra=LIVE)
-        boom_rate_accel_lead_s: float = Field(0.08, ge=0, le=0.5, description="the boom rate is taken this far ahead "
-                                              "along its slope while the lift drives (the tilt's answer lag; "
-                                              "felfw.control.boom_rate) [s]; 0: not")
+        boom_rate_accel_lead_s: float = Field(0.0, ge=0, le=0.5, description="the boom rate is taken this far ahead "
+                                              "along its slope while the lift drives, its spool settled (the tilt's "
+                                              "answer lag; felfw.control.boom_rate) [s]; 0: not (off by default: "
+                                              "docs/esl.md, the boom's rocking)")
         rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples: the pump flow is unknown [s]")
         tuning_bound_deg: float = Field(0.25, gt=0, le=10, description="ultimate bound the automatic tuning aims at [deg]; "
                                         "it takes the smallest bound the machine can guarantee")

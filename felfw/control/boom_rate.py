@@ -51,8 +51,11 @@ boom rate, and the loop oscillates (with the tilt held at a constant opening the
 smooth). The rate is taken accel_lead_s ahead along its own slope, d(rate)/dt low-passed over
 accel_filter_s (the first-order extrapolation rate(t + T) ~ rate + T d(rate)/dt), only while
 the lift valve drives a free boom farther than accel_band from its end stops (an end stop's
-impact is no motion to anticipate) and never past zero (the prediction does not reverse the
-boom).
+impact is no motion to anticipate), with the spool settled at the command (a lever step is the
+spool's path, led by lead_s; the slope on top of it made the full-fork bursts worse), and never
+past zero (the prediction does not reverse the boom). It damps the rocking on most fleet
+machines but starts it on others, the nominal RL-60 among them: off by default (accel_lead_s 0,
+the firmware's plugins/esl.py `boom_rate_accel_lead_s`), figures in docs/esl.md.
 """
 
 from __future__ import annotations

@@ -29,10 +29,21 @@ Shutting the channel down and the exit handler put what is queued first (the val
 frame at exit goes out). With nobody listening in another process, `send` puts in its own thread
 (~2 µs: an in-process simulation on the stepped clock is not slowed by the hand-over).
 
+Frames from other processes wait in Zenoh (a RingChannel of RX_RING_FRAMES per channel, in Rust)
+until a bus of the channel in this process receives or sends: that thread moves them into the
+buses' receive queues. No Python callback runs per frame, so no Zenoh thread takes the GIL from
+the firmware's loop (600 frames/s of the standard sensors, each a GIL hand-over in the tick it
+arrived in). A ring, not a FifoChannel: a full FIFO blocks Zenoh's receiving thread, which holds
+back the sender in the other process (congestion control BLOCK): a stalled firmware would stall
+the plant. A ring drops its oldest frames instead; that happens only when no bus of the channel
+was used while RX_RING_FRAMES arrived, and a drain that finds the ring full counts it
+(`rx_ring_full`: frames may have been lost there).
+
 The receive queue is a `queue.SimpleQueue` (a put and a get ~0.1 µs, against ~1.9 µs for a
 `queue.Queue`), its bound checked by its size, and `recv` with a zero timeout (a driver draining
-its frames each tick) skips BusABC.recv's clock reads and the queue's Empty exception; a blocking
-`recv` is python-can's own.
+its frames each tick) skips BusABC.recv's clock reads and the queue's Empty exception. A blocking
+`recv` is python-can's loop over a wait that looks at the ring every RX_POLL_S (a frame from
+another process is seen within that; one from this process at once).
 """
 
 from __future__ import annotations
@@ -61,6 +72,9 @@ CAN_BUS_LOG = logging.getLogger("can.bus")  # where BusABC.recv logs each receiv
 TX_QUEUE_FRAMES = 32
 TX_FLUSH_S = 2.0  # how long closing a channel waits for its queued frames to be put
 TX_WAIT_POLL_S = 0.0002  # a sender waiting for room in a full transmit queue looks again after this (s)
+RX_RING_FRAMES = 8192  # frames from other processes Zenoh holds per channel until a bus here takes them (~13 s
+# of the standard sensors' 600 frames/s)
+RX_POLL_S = 0.001  # a blocking recv looks at the ring this often (s)
 
 
 def encode_frame(msg: can.Message) -> bytes:
@@ -132,6 +146,47 @@ class _Transmitter:
             self._remote.close()
 
 
+class _Channel:
+    """One CAN channel of a shared session: its buses, publisher, transmit FIFO and the ring
+    (Zenoh's) that holds the frames from other processes until `drain` moves them to the buses."""
+
+    __slots__ = ("buses", "publisher", "subscriber", "tx", "_take", "_lock", "ring_full")
+
+    def __init__(self, publisher, subscriber, tx: _Transmitter) -> None:
+        self.buses: list[ZenohCanBus] = []  # copy on write: readers iterate without the lock
+        self.publisher = publisher
+        self.subscriber = subscriber
+        self.tx = tx
+        self._take = subscriber.try_recv
+        self._lock = threading.Lock()  # one drainer at a time keeps the frames in order
+        self.ring_full = 0  # drains that found the ring full (its oldest frames may have been dropped)
+
+    def drain(self) -> None:
+        """Every frame waiting in the ring to every bus's receive queue (in the calling thread)."""
+        with self._lock:
+            sample = self._take()
+            if sample is None:  # the usual call: ~0.1 µs
+                return
+            taken = 0
+            buses = self.buses
+            while sample is not None:
+                payload = sample.payload.to_bytes()
+                for bus in buses:
+                    bus._deliver_payload(payload)
+                taken += 1
+                sample = self._take()
+            if taken >= RX_RING_FRAMES:
+                self.ring_full += 1
+
+    def close(self) -> None:
+        self.tx.close()
+        for ent in (self.subscriber, self.publisher):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
+
+
 class _SharedSession:
     """One Zenoh session of this process for a set of options, and its CAN channels."""
 
@@ -146,7 +201,7 @@ class _SharedSession:
         self.options_key = options_key
         self.session = open_session(conf)
         self.lock = threading.Lock()
-        self.channels: dict[str, dict[str, Any]] = {}  # key -> {"buses", "publisher", "subscriber"}
+        self.channels: dict[str, _Channel] = {}
         self.users = 0
         self._zenoh = zenoh
 
@@ -178,7 +233,7 @@ class _SharedSession:
         for shared in sessions:
             shared.users = 0
             for ch in list(shared.channels.values()):
-                ch["tx"].close()  # the frames sent by exit handlers (valves to neutral) first
+                ch.tx.close()  # the frames sent by exit handlers (valves to neutral) first
             try:
                 shared.session.close()
             except Exception:  # at exit: nothing may raise
@@ -195,59 +250,43 @@ class _SharedSession:
         except Exception:  # closing at exit must not raise
             pass
 
-    def attach(self, key: str, bus: "ZenohCanBus") -> None:
+    def attach(self, key: str, bus: "ZenohCanBus") -> _Channel:
         z = self._zenoh
         with self.lock:
             ch = self.channels.get(key)
             if ch is None:
-                ch = {"buses": []}
-                ch["publisher"] = self.session.declare_publisher(
+                publisher = self.session.declare_publisher(
                     key, encoding=z.Encoding.APPLICATION_OCTET_STREAM.with_schema(ENCODING_SCHEMA),
                     congestion_control=z.CongestionControl.BLOCK, priority=z.Priority.REAL_TIME, express=True,
                     reliability=z.Reliability.RELIABLE, allowed_destination=z.Locality.REMOTE)
-                # indirect=False: the callback runs on Zenoh's own thread. The default (a Python
-                # thread per callback subscriber, not a daemon) keeps a process from exiting until
-                # the session closes, and would keep the valves' exit handler from ever running.
-                handler = z.handlers.Callback(lambda sample, _key=key: self._from_remote(_key, sample), indirect=False)
-                ch["subscriber"] = self.session.declare_subscriber(key, handler, allowed_origin=z.Locality.REMOTE)
-                ch["tx"] = _Transmitter(ch["publisher"], key.rsplit("/", 1)[-1], MatchFlag(ch["publisher"]))
-                self.channels[key] = ch
-            ch["buses"] = ch["buses"] + [bus]  # copy on write: readers iterate without the lock
+                subscriber = self.session.declare_subscriber(key, z.handlers.RingChannel(RX_RING_FRAMES),
+                                                             allowed_origin=z.Locality.REMOTE)
+                tx = _Transmitter(publisher, key.rsplit("/", 1)[-1], MatchFlag(publisher))
+                ch = self.channels[key] = _Channel(publisher, subscriber, tx)
+            ch.buses = ch.buses + [bus]
+            return ch
 
     def detach(self, key: str, bus: "ZenohCanBus") -> None:
         with self.lock:
             ch = self.channels.get(key)
             if ch is None:
                 return
-            ch["buses"] = [b for b in ch["buses"] if b is not bus]
-            if not ch["buses"]:
-                ch["tx"].close()
-                for ent in ("subscriber", "publisher"):
-                    try:
-                        ch[ent].undeclare()
-                    except Exception:
-                        pass
+            ch.buses = [b for b in ch.buses if b is not bus]
+            if not ch.buses:
+                ch.close()
                 del self.channels[key]
 
-    def _from_remote(self, key: str, sample) -> None:
-        ch = self.channels.get(key)
-        if ch is None:
-            return
-        payload = sample.payload.to_bytes()
-        for bus in ch["buses"]:
-            bus._deliver_payload(payload)
-
-    def send(self, key: str, sender: "ZenohCanBus", msg: can.Message) -> None:
-        ch = self.channels[key]
+    def send(self, ch: _Channel, sender: "ZenohCanBus", msg: can.Message) -> None:
+        ch.drain()  # what arrived before goes first; and a bus that only sends keeps the ring from filling
         payload = encode_frame(msg)
-        for bus in ch["buses"]:
+        for bus in ch.buses:
             if bus is not sender or bus.receive_own_messages:
                 bus._deliver_payload(payload)
-        ch["tx"].send(payload)
+        ch.tx.send(payload)
 
     def remote_matching(self, key: str) -> bool:
         ch = self.channels.get(key)
-        return bool(ch and ch["publisher"].matching_status.matching)
+        return bool(ch and ch.publisher.matching_status.matching)
 
 
 class ZenohCanBus(can.BusABC):
@@ -278,10 +317,15 @@ class ZenohCanBus(can.BusABC):
                    "multicast_scouting": bool(multicast_scouting), "zenoh_config": zenoh_config}
         self._shared = _SharedSession.acquire(options)
         try:
-            self._shared.attach(self.key, self)
+            self._channel = self._shared.attach(self.key, self)
         except Exception:
             self._shared.release()
             raise
+
+    @property
+    def rx_ring_full(self) -> int:
+        """Times the channel's ring from other processes was found full (frames may have been lost)."""
+        return self._channel.ring_full
 
     def _deliver_payload(self, payload: bytes) -> None:
         if self._rx.qsize() >= self._rx_size:  # full: no message is built for a frame that is dropped
@@ -298,7 +342,9 @@ class ZenohCanBus(can.BusABC):
             return super().recv(timeout)
         rx = self._rx
         if rx.empty():  # one reader per bus: nothing takes the frame between the check and the get
-            return None
+            self._channel.drain()
+            if rx.empty():
+                return None
         msg = rx.get_nowait()
         if msg and self._matches_filters(msg):  # BusABC's test: a frame whose dlc is 0 is not returned
             if CAN_BUS_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
@@ -307,10 +353,15 @@ class ZenohCanBus(can.BusABC):
         return None
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        """One look (BusABC.recv calls this until its timeout is spent): the ring moved to the
+        queue, then a wait of at most RX_POLL_S for a frame, which a bus of this process wakes at once."""
+        rx = self._rx
+        if rx.empty():
+            self._channel.drain()
         try:
             if timeout is not None and timeout <= 0:
-                return self._rx.get_nowait(), False
-            return self._rx.get(timeout=timeout), False
+                return rx.get_nowait(), False
+            return rx.get(timeout=RX_POLL_S if timeout is None else min(timeout, RX_POLL_S)), False
         except queue.Empty:
             return None, False
 
@@ -320,7 +371,7 @@ class ZenohCanBus(can.BusABC):
         if len(msg.data or b"") > 64:
             raise can.CanOperationError(f"{self.channel_info}: {len(msg.data)} data bytes, at most 64")
         try:
-            self._shared.send(self.key, self, msg)
+            self._shared.send(self._channel, self, msg)
         except Exception as exc:
             raise can.CanOperationError(f"{self.channel_info}: send failed: {exc}") from None
 

@@ -53,6 +53,56 @@ def test_the_receive_queue_is_bounded_and_a_zero_timeout_poll_is_busabc_recv():
         a.shutdown(), b.shutdown()
 
 
+def _bus_pair(port: int, **b_kwargs):
+    """Two buses of one channel on two sessions of this process (listen / connect: other options,
+    another session), so Zenoh carries the frames between them as between two processes."""
+    a = can.Bus(interface="zenoh", channel="r1", machine="unit", listen=[f"tcp/127.0.0.1:{port}"])
+    b = can.Bus(interface="zenoh", channel="r1", machine="unit", connect=[f"tcp/127.0.0.1:{port}"], **b_kwargs)
+    assert a.wait_for_remote(10.0) and b.wait_for_remote(10.0)
+    return a, b
+
+
+def _send_ids(bus, ids) -> None:
+    for fid in ids:
+        bus.send(can.Message(arbitration_id=fid, data=bytes([fid & 0xFF]), is_extended_id=False))
+
+
+def test_frames_from_another_session_wait_in_zenoh_until_a_bus_of_the_channel_is_used():
+    """No Python runs on a Zenoh thread per frame: the frames sit in the channel's ring until this
+    process receives (in order) or sends (a bus that only sends still counts its overruns)."""
+    a, b = _bus_pair(free_port(), rx_queue_size=3)
+    try:
+        _send_ids(a, range(0x100, 0x105))
+        time.sleep(0.3)
+        assert b._rx.empty() and b.rx_overruns == 0  # nothing moved them: they wait in Zenoh
+        assert [b.recv(0.0).arbitration_id for _ in range(3)] == [0x100, 0x101, 0x102]
+        assert b.recv(0.0) is None and b.rx_overruns == 2  # the queue held 3 when the poll moved them
+        _send_ids(a, range(0x110, 0x115))
+        time.sleep(0.3)
+        _send_ids(b, [0x7FF])  # a send moves them too
+        assert b.rx_overruns == 4 and b.recv(0.0).arbitration_id == 0x110
+        threading.Timer(0.1, _send_ids, (a, [0x120])).start()
+        assert [b.recv(0.0).arbitration_id for _ in range(2)] == [0x111, 0x112]
+        assert b.recv(2.0).arbitration_id == 0x120  # a blocking recv sees a frame that arrives while it waits
+        assert b.rx_ring_full == 0
+    finally:
+        a.shutdown(), b.shutdown()
+
+
+def test_a_full_ring_keeps_the_newest_frames_and_is_counted(monkeypatch):
+    monkeypatch.setattr(zenoh_can, "RX_RING_FRAMES", 8)
+    a, b = _bus_pair(free_port())
+    try:
+        _send_ids(a, range(0x200, 0x214))
+        time.sleep(0.3)
+        got = []
+        while (msg := b.recv(0.0)) is not None:
+            got.append(msg.arbitration_id)
+        assert got == list(range(0x20C, 0x214)) and b.rx_ring_full == 1
+    finally:
+        a.shutdown(), b.shutdown()
+
+
 class _Wire:
     """A publisher stand-in: records puts; blocks while `hold` is clear; fails while `fail` is set."""
 

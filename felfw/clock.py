@@ -5,7 +5,8 @@ simulator (or a test) is the only thing that advances time. Deterministic.
 
 WallClock: absolute deadlines start + k x period (no drift), sleep until just before the
 deadline, then spin. A tick that starts more than one period late skips the missed ticks
-(counted, never bunched).
+(counted, never bunched). Between the sleep and the spin it runs the caller's `idle` once, if the
+deadline has not passed: work that is ready before the tick (the scheduler's between_ticks).
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ class SteppedClock:
     def start(self) -> None:
         pass
 
-    def wait_tick(self, k: int) -> tuple[int, float]:
-        """Returns (tick to run, lateness in s)."""
+    def wait_tick(self, k: int, idle=None) -> tuple[int, float]:
+        """Returns (tick to run, lateness in s). No waiting, so `idle` is never run: a stepped
+        run does the same work whatever the wall clock does."""
         return k, 0.0
 
 
@@ -37,7 +39,7 @@ class WallClock:
     def deadline(self, k: int) -> float:
         return self.t0 + k * self.period
 
-    def wait_tick(self, k: int) -> tuple[int, float]:
+    def wait_tick(self, k: int, idle=None) -> tuple[int, float]:
         deadline = self.deadline(k)
         now = time.perf_counter()
         if now - deadline >= self.period:
@@ -48,6 +50,8 @@ class WallClock:
         remaining = deadline - now
         if remaining > self.spin:
             time.sleep(remaining - self.spin)
+        if idle is not None and time.perf_counter() < deadline:
+            idle()
         while True:
             now = time.perf_counter()
             if now >= deadline:

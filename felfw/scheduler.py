@@ -2,6 +2,9 @@
 
 Per tick: read phase (drivers) -> update phase (estimators, controllers, safety) -> write
 phase (actuators), each phase in data-flow order; then every signal is handed to the bus.
+On the wall clock, a plugin's optional `between_ticks()` runs in the loop thread just before each
+deadline (felfw.clock.WallClock's spin): a driver's work that is ready before the tick (a CAN
+bus decoding the frames that arrived while the loop slept), timed apart (`between_ticks_stats`).
 A failing plugin is isolated: deactivated, outputs invalidated (commands to neutral in the
 same tick), a fault published, its fallback activated; the loop keeps running.
 """
@@ -79,6 +82,8 @@ class Scheduler:
         self.tick = 0
         self.tick_stats = TimingStats()
         self.lateness_stats = TimingStats()
+        self.between_ticks_stats = TimingStats()
+        self._between: list[Slot] = []  # the slots whose plugin has between_ticks()
         self.overruns = 0
         self.skipped = 0
         self.bus = None  # felfw.bus.session.FirmwareBus, attached by the runtime
@@ -112,6 +117,7 @@ class Scheduler:
         self._declare_outputs()
         self._bind_inputs()
         self.order = self._sort()
+        self._between = [s for s in self.order if callable(getattr(s.plugin, "between_ticks", None))]
 
     def _declare_outputs(self) -> None:
         for slot in self.slots.values():
@@ -387,9 +393,10 @@ class Scheduler:
         """Run ticks 0 .. n_ticks - 1 (a wall clock may skip some)."""
         clock = clock or SteppedClock(self.period)
         clock.start()
+        idle = self._between_ticks if self._between else None
         k = 0
         while k < n_ticks and not self._stop:
-            k2, late = clock.wait_tick(k)
+            k2, late = clock.wait_tick(k, idle)
             if k2 != k:
                 self.overruns += 1
                 self.skipped += k2 - k
@@ -400,6 +407,18 @@ class Scheduler:
             self.step(k)
             k += 1
         self.tick = k
+
+    def _between_ticks(self) -> None:
+        """Every active plugin's between_ticks(); one that raises fails as in update()."""
+        clock_ns = time.perf_counter_ns
+        t0 = clock_ns()
+        for slot in self._between:
+            if slot.active:
+                try:
+                    slot.plugin.between_ticks()
+                except Exception as exc:
+                    self._fail(slot, "plugin.exception", exc)
+        self.between_ticks_stats.add(clock_ns() - t0)
 
     def request_stop(self) -> None:
         self._stop = True

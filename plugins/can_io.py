@@ -148,6 +148,7 @@ class CanSensors(Plugin):
                 if f"x{i}" in self.calib:
                     self.calib[f"x{i}"] = (getattr(cal, f"x{i}_gain"), getattr(cal, f"x{i}_offset_m"))
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
+        self._prefetch = getattr(self.bus, "prefetch", None) or (lambda: None)
         self.error_frames = 0
         self.max_drained = 0
 
@@ -161,6 +162,11 @@ class CanSensors(Plugin):
 
     def _now(self) -> float:
         return self.ctx.faults.t
+
+    def between_ticks(self):
+        """Frames that arrived from other processes while the loop slept, into the bus's queue
+        before the tick (a bus without such a step, socketcan's, has its kernel queue)."""
+        self._prefetch()
 
     def update(self, t, dt):
         rx, faults, recv = self.rx, self.faults, self.bus.recv

@@ -322,6 +322,11 @@ class ZenohCanBus(can.BusABC):
             self._shared.release()
             raise
 
+    def prefetch(self) -> None:
+        """Move the frames waiting in Zenoh for this channel into the receive queues now (a
+        driver calls it before its tick, so the poll in the tick finds them decoded)."""
+        self._channel.drain()
+
     @property
     def rx_ring_full(self) -> int:
         """Times the channel's ring from other processes was found full (frames may have been lost)."""

@@ -313,6 +313,7 @@ def summarise(run: dict, feed: dict, notify: NotifyListener, sampler: ProcSample
         "ticks": rep["ticks"], "overruns": rep["overruns"], "skipped_ticks": rep["skipped_ticks"],
         "tick_us": rep["tick_us"] | {"mean": round(tick_mean_ns / 1000.0, 2)},
         "lateness_us": rep["lateness_us"],
+        "between_ticks_us": rep.get("between_ticks_us"),
         "plugins": plugins,
         "core": {"mean_us": round(core_mean_ns / 1000.0, 2),
                  "share_of_tick": round(core_mean_ns / tick_mean_ns, 3) if tick_mean_ns else None},

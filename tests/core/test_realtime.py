@@ -39,3 +39,87 @@ def test_wall_clock_skips_missed_ticks_instead_of_bunching():
     assert k >= 5 and late < 0.01
     k2, _ = clock.wait_tick(k + 1)
     assert k2 == k + 1
+
+
+class _Prefetcher:
+    """A driver whose between_ticks() prepares what its next update() uses (as a CAN bus's frames)."""
+
+    @staticmethod
+    def make():
+        from felfw.plugin import Phase, Plugin, PluginParams
+        from felfw.ports import Out
+
+        class Prefetcher(Plugin):
+            class Params(PluginParams):
+                fail_after: int = -1
+
+            phase = Phase.READ
+            o = Out("1")
+
+            def configure(self):
+                self.prepared = self.calls = 0
+                self.per_tick = []
+
+            def between_ticks(self):
+                self.calls += 1
+                if self.calls == self.params.fail_after:
+                    raise RuntimeError("bus gone")
+                self.prepared += 1
+
+            def update(self, t, dt):
+                self.per_tick.append(self.prepared)  # what was prepared since the last tick
+                self.prepared = 0
+                self.o.set(float(len(self.per_tick)), t)
+
+        return Prefetcher
+
+
+def _prefetch_scheduler(fail_after: int = -1):
+    from felfw.config import load_config
+    from felfw.registry import register_type
+    from felfw.scheduler import Scheduler
+
+    register_type("test.prefetch", _Prefetcher.make())
+    cfg = load_config(overrides={"bus": {"enabled": False}, "scheduler": {"rate_hz": 100.0},
+                                 "plugins": {"drv": {"type": "test.prefetch", "params": {"fail_after": fail_after}}}})
+    sched = Scheduler(cfg)
+    sched.start()
+    return sched
+
+
+def test_between_ticks_runs_once_before_each_wall_clock_tick_and_never_stepped():
+    from felfw.clock import WallClock
+
+    sched = _prefetch_scheduler()
+    try:
+        sched.run(30, WallClock(sched.period))
+        drv = sched.slots["drv"].plugin
+        ran = len(drv.per_tick)
+        assert ran + sched.skipped == 30
+        # tick 0 starts at the clock's start (nothing to wait for); a later tick has its driver's
+        # work done just before it, once (not when a VM stall used up the wait: at most half here)
+        assert drv.per_tick[0] == 0 and set(drv.per_tick) <= {0, 1}
+        assert sum(drv.per_tick) >= (ran - 1) // 2 and sched.between_ticks_stats.count == drv.calls
+    finally:
+        sched.stop()
+    stepped = _prefetch_scheduler()
+    try:
+        stepped.run(30)
+        assert stepped.slots["drv"].plugin.calls == 0  # a stepped run never waits: the same work every run
+    finally:
+        stepped.stop()
+
+
+def test_a_between_ticks_that_raises_fails_its_plugin_like_update():
+    from felfw.clock import WallClock
+
+    sched = _prefetch_scheduler(fail_after=5)
+    try:
+        sched.run(20, WallClock(sched.period))
+        slot = sched.slots["drv"]
+        assert slot.failed and not slot.active
+        assert not sched.signals["o"].valid
+        assert [f["code"] for f in sched.faults.raised()] == ["plugin.exception"]
+        assert len(slot.plugin.per_tick) <= 6  # it stopped at the failure
+    finally:
+        sched.stop()

@@ -8,6 +8,13 @@ says READY=1 at activate (the unit is Type=notify), WATCHDOG=1 every update (the
 sd_notify is a datagram on the unix socket named by $NOTIFY_SOCKET (a path, or an abstract
 name starting with '@'); pure Python, no libsystemd. Without $NOTIFY_SOCKET (a run outside
 systemd, a test, the simulator) every call is a no-op.
+
+On the wall clock the ping an update asks for is sent by between_ticks(), in the loop thread
+while it waits for the next deadline, not in the tick: the send (~20-45 µs, most of it the GIL
+handed to another thread while the socket call runs) no longer lands in every 10th tick. It is
+still the loop that sends, so a loop that stops sends no more pings. The first ping (tick 0: no
+wait before it) and a ping still unsent at the next update (a loop without spare time before its
+deadlines) are sent in the update, as on the stepped clock, where there is no waiting.
 """
 
 from __future__ import annotations
@@ -114,8 +121,12 @@ class SystemdNotify(Plugin):
                     f"but systemd's WatchdogSec is {self.timeout_s:g} s; need rate_hz >= "
                     f"{self.params.min_pings_per_timeout / self.timeout_s:g}")
         self._warned = False
+        self.sent_between_ticks = 0
+        self._ping_due = False  # an update asked for a ping that between_ticks has not sent yet
+        self._waits = False  # the loop has waited for a deadline since activation (wall clock)
 
     def activate(self) -> None:
+        self._ping_due = self._waits = False
         state = "READY=1"
         if self.params.status:
             state += f"\nSTATUS=felfw running {self.ctx.machine.machine.name}"
@@ -124,6 +135,21 @@ class SystemdNotify(Plugin):
     def update(self, t: float, dt: float) -> None:
         if self.timeout_s is None:
             return
+        if self._ping_due:  # the last one is still unsent: the loop did not wait since (no spare time)
+            self._waits = False
+        if self._waits:
+            self._ping_due = True  # sent before the next tick
+            return
+        self._ping()
+
+    def between_ticks(self) -> None:
+        self._waits = True
+        if self._ping_due:
+            self._ping()
+            self.sent_between_ticks += 1
+
+    def _ping(self) -> None:
+        self._ping_due = False
         if not self.notifier.send("WATCHDOG=1") and not self._warned:
             # Not a plugin failure: stopping the pings would get the firmware killed for a
             # full socket queue. systemd's own timeout is the judge of a dead loop.
@@ -135,7 +161,8 @@ class SystemdNotify(Plugin):
 
     def report(self) -> dict:
         return {"enabled": self.enabled, "watchdog_s": self.timeout_s,
-                "sent": self.notifier.sent, "errors": self.notifier.errors}
+                "sent": self.notifier.sent, "errors": self.notifier.errors,
+                "pings_between_ticks": self.sent_between_ticks}
 
     def close(self) -> None:
         notifier = getattr(self, "notifier", None)  # absent when configure failed before it

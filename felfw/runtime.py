@@ -204,10 +204,11 @@ def make_report(cfg: MachineConfig, sched: Scheduler, wall_s: float, realtime: b
         "skipped_ticks": sched.skipped,
         "tick_us": {k: v for k, v in sched.tick_stats.summary_us().items() if k != "count"},
         "lateness_us": {k: v for k, v in sched.lateness_stats.summary_us().items() if k != "count"},
-        "between_ticks_us": sched.between_ticks_stats.summary_us(),
         "plugins": sched.plugin_stats(),
         "faults": sched.faults.raised(),
     }
+    if sched.between_ticks_stats.count:  # only a wall-clock run waits: a stepped run's report is as it was
+        report["between_ticks_us"] = sched.between_ticks_stats.summary_us()
     for slot in sched.order:
         try:
             extra = slot.plugin.report()

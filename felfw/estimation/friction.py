@@ -61,14 +61,15 @@ def friction_columns(
     of fits where that matters).
     """
     v = joint_speed_rad_s
-    if np.ndim(v) == 0:  # one sample (online): plain floats are ~10x faster than numpy here
+    scalar = isinstance(v, float) or np.ndim(v) == 0  # np.ndim of a float costs ~1 us (an exception, an array)
+    if scalar:  # one sample (online): plain floats are ~10x faster than numpy here
         s = (1.0 if v > 0 else -1.0) if abs(v) > deadband_rad_s else 0.0
     else:
         s = np.where(np.abs(v) > deadband_rad_s, np.sign(v), 0.0)
     cols = [s * lever_m, s * lever_m * chamber_force_a_N, s * lever_m * chamber_force_b_N]
     if viscosity_ratio is not None:
         cols.append(viscosity_ratio * lever_m * lever_m * v)  # b v dl/dtheta, v = dl/dtheta theta_dot
-    if np.ndim(v) == 0:
+    if scalar:
         return np.array(cols, dtype=float)
     return np.stack(np.broadcast_arrays(*cols), axis=-1)
 
@@ -86,7 +87,7 @@ def stribeck_column(lever_m, joint_speed_rad_s, deadband_rad_s: float = 0.0):
     Tustin's form sign(v) exp(-|v| / v_s) with v = dl/dtheta theta_dot the rod speed (m/s):
     its parameter is the extra breakaway force at standstill, N (sign as friction_columns')."""
     v = joint_speed_rad_s
-    if np.ndim(v) == 0:
+    if isinstance(v, float) or np.ndim(v) == 0:
         if abs(v) <= deadband_rad_s:
             return 0.0
         return (1.0 if v > 0 else -1.0) * lever_m * math.exp(-abs(lever_m * v) / STRIBECK_SPEED_M_PER_S)

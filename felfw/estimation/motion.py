@@ -55,7 +55,7 @@ class RegionCriteria:
 def at_relief(speed, p1a, p1b, limit_Pa: float):
     """True where the lift's driving chamber (p1a lifting, p1b lowering; Pa) reads at or above
     limit_Pa (the relief setting less the margin). Floats (online, per tick) or arrays (offline)."""
-    if np.ndim(speed):
+    if not isinstance(speed, float) and np.ndim(speed):  # np.ndim of a float costs ~1 us (an exception, an array)
         return np.where(np.asarray(speed) > 0, p1a, p1b) >= limit_Pa
     return (p1a if speed > 0 else p1b) >= limit_Pa
 

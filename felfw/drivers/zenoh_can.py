@@ -39,6 +39,15 @@ the plant. A ring drops its oldest frames instead; that happens only when no bus
 was used while RX_RING_FRAMES arrived, and a drain that finds the ring full counts it
 (`rx_ring_full`: frames may have been lost there).
 
+zenoh-python releases the GIL in every `try_recv` (even on an empty ring), and a thread waiting
+for it then runs before the caller continues: a look at the ring inside a tick is a place where
+the tick can be held up. A driver that prefetches (ZenohCanBus.prefetch, from the scheduler's
+between_ticks, just before the deadline) takes the ring's frames there; its poll in the tick then
+does not look at the ring again (frames that arrive in the last ~0.3 ms before the deadline are
+read in the next tick, as if the bus had been sampled that much earlier), and while it prefetches
+a send does not look at it either. Without a prefetch (a stepped run, an overrun tick), the poll
+and the send look at the ring as above.
+
 The receive queue is a `queue.SimpleQueue` (a put and a get ~0.1 µs, against ~1.9 µs for a
 `queue.Queue`), its bound checked by its size, and `recv` with a zero timeout (a driver draining
 its frames each tick) skips BusABC.recv's clock reads and the queue's Empty exception. A blocking
@@ -51,6 +60,7 @@ from __future__ import annotations
 import atexit
 import json
 import logging
+import math
 import queue
 import struct
 import threading
@@ -75,6 +85,7 @@ TX_WAIT_POLL_S = 0.0002  # a sender waiting for room in a full transmit queue lo
 RX_RING_FRAMES = 8192  # frames from other processes Zenoh holds per channel until a bus here takes them (~13 s
 # of the standard sensors' 600 frames/s)
 RX_POLL_S = 0.001  # a blocking recv looks at the ring this often (s)
+PREFETCH_HOLD_S = 0.5  # a send leaves the ring to a prefetch made within this long (s)
 
 
 def encode_frame(msg: can.Message) -> bytes:
@@ -150,7 +161,7 @@ class _Channel:
     """One CAN channel of a shared session: its buses, publisher, transmit FIFO and the ring
     (Zenoh's) that holds the frames from other processes until `drain` moves them to the buses."""
 
-    __slots__ = ("buses", "publisher", "subscriber", "tx", "_take", "_lock", "ring_full")
+    __slots__ = ("buses", "publisher", "subscriber", "tx", "_take", "_lock", "ring_full", "prefetched", "prefetch_s")
 
     def __init__(self, publisher, subscriber, tx: _Transmitter) -> None:
         self.buses: list[ZenohCanBus] = []  # copy on write: readers iterate without the lock
@@ -160,6 +171,18 @@ class _Channel:
         self._take = subscriber.try_recv
         self._lock = threading.Lock()  # one drainer at a time keeps the frames in order
         self.ring_full = 0  # drains that found the ring full (its oldest frames may have been dropped)
+        self.prefetched = False  # a prefetch drained the ring since a poll last found its queue empty
+        self.prefetch_s = -math.inf  # time.monotonic() of the last prefetch
+
+    def prefetch(self) -> None:
+        self.drain()
+        self.prefetched = True
+        self.prefetch_s = time.monotonic()
+
+    def send_drain(self) -> None:
+        """A send's look at the ring, unless a driver prefetches (it did within PREFETCH_HOLD_S)."""
+        if time.monotonic() - self.prefetch_s > PREFETCH_HOLD_S:
+            self.drain()
 
     def drain(self) -> None:
         """Every frame waiting in the ring to every bus's receive queue (in the calling thread)."""
@@ -277,7 +300,7 @@ class _SharedSession:
                 del self.channels[key]
 
     def send(self, ch: _Channel, sender: "ZenohCanBus", msg: can.Message) -> None:
-        ch.drain()  # what arrived before goes first; and a bus that only sends keeps the ring from filling
+        ch.send_drain()  # what arrived before goes first; and a bus that only sends keeps the ring from filling
         payload = encode_frame(msg)
         for bus in ch.buses:
             if bus is not sender or bus.receive_own_messages:
@@ -325,7 +348,7 @@ class ZenohCanBus(can.BusABC):
     def prefetch(self) -> None:
         """Move the frames waiting in Zenoh for this channel into the receive queues now (a
         driver calls it before its tick, so the poll in the tick finds them decoded)."""
-        self._channel.drain()
+        self._channel.prefetch()
 
     @property
     def rx_ring_full(self) -> int:
@@ -347,7 +370,11 @@ class ZenohCanBus(can.BusABC):
             return super().recv(timeout)
         rx = self._rx
         if rx.empty():  # one reader per bus: nothing takes the frame between the check and the get
-            self._channel.drain()
+            ch = self._channel
+            if ch.prefetched:  # the ring was drained just before this tick: the poll ends here
+                ch.prefetched = False
+                return None
+            ch.drain()
             if rx.empty():
                 return None
         msg = rx.get_nowait()

@@ -89,6 +89,24 @@ def test_frames_from_another_session_wait_in_zenoh_until_a_bus_of_the_channel_is
         a.shutdown(), b.shutdown()
 
 
+def test_after_a_prefetch_the_poll_and_the_send_leave_the_ring_alone():
+    """zenoh-python releases the GIL in every look at the ring: a driver that prefetched before its
+    tick reads what that took, and a frame arriving after it waits for the next look."""
+    a, b = _bus_pair(free_port())
+    try:
+        _send_ids(a, [0x300, 0x301])
+        time.sleep(0.3)
+        b.prefetch()  # before the tick: both move to the queue
+        _send_ids(a, [0x302])  # arrives after the prefetch
+        time.sleep(0.3)
+        _send_ids(b, [0x7FF])  # a send of the prefetching process does not look either
+        assert [b.recv(0.0).arbitration_id for _ in range(2)] == [0x300, 0x301]
+        assert b.recv(0.0) is None  # the tick's poll ends with what the prefetch took
+        assert b.recv(0.0).arbitration_id == 0x302  # the next poll (no prefetch since) looks at the ring
+    finally:
+        a.shutdown(), b.shutdown()
+
+
 def test_a_full_ring_keeps_the_newest_frames_and_is_counted(monkeypatch):
     monkeypatch.setattr(zenoh_can, "RX_RING_FRAMES", 8)
     a, b = _bus_pair(free_port())

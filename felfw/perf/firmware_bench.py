@@ -332,7 +332,7 @@ def summarise(run: dict, feed: dict, notify: NotifyListener, sampler: ProcSample
         "watchdog_pings": notify.pings,
         "faults": {"raised": len(faults), "codes": sorted({f["code"] for f in faults}),
                    "first": [{k: f[k] for k in ("tick", "plugin", "code", "message")} for f in faults[:10]]},
-        "drivers": {name: rep.get(name) for name in ("sensors", "imu", "valves", "log")},
+        "drivers": {name: rep.get(name) for name in ("sensors", "imu", "valves", "log", "sd_notify")},
         "bus_puts": tot.get("bus"),
         "feed": feed,
         "load_avg_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],

@@ -68,3 +68,7 @@ def test_the_report_has_the_documented_figures(bench_run):
     assert 20.0 < r["rss_mb"]["steady"] <= r["rss_mb"]["peak"] + 1.0
     assert r["heavy_modules_at_start"] == []
     assert set(r["startup_s"]) == {"interpreter", "imports", "config_and_start"}
+    # the work done while the loop waits for its deadline: the CAN ring's frames, the watchdog's pings
+    # (not before every tick: a VM stall can use up the wait)
+    assert r["between_ticks_us"]["count"] >= 0.5 * r["ticks"] and r["between_ticks_us"]["p50"] > 0
+    assert r["drivers"]["sd_notify"]["pings_between_ticks"] >= 0.5 * r["watchdog_pings"]

@@ -209,6 +209,8 @@ def make_report(cfg: MachineConfig, sched: Scheduler, wall_s: float, realtime: b
     }
     if sched.between_ticks_stats.count:  # only a wall-clock run waits: a stepped run's report is as it was
         report["between_ticks_us"] = sched.between_ticks_stats.summary_us()
+    if sched.gc_stats.count:  # ... and only it collects after its ticks
+        report["gc_after_tick_us"] = sched.gc_stats.summary_us()
     for slot in sched.order:
         try:
             extra = slot.plugin.report()

@@ -5,6 +5,9 @@ phase (actuators), each phase in data-flow order; then every signal is handed to
 On the wall clock, a plugin's optional `between_ticks()` runs in the loop thread just before each
 deadline (felfw.clock.WallClock's spin): a driver's work that is ready before the tick (a CAN
 bus decoding the frames that arrived while the loop slept), timed apart (`between_ticks_stats`).
+On the wall clock the garbage collector runs after a tick, never inside one: automatic collection
+is off while the loop runs, and the loop collects the generation CPython's thresholds call for
+once the tick is done (timed apart, `gc_stats`), where the loop would otherwise sleep.
 A failing plugin is isolated: deactivated, outputs invalidated (commands to neutral in the
 same tick), a fault published, its fallback activated; the loop keeps running.
 """
@@ -83,6 +86,7 @@ class Scheduler:
         self.tick_stats = TimingStats()
         self.lateness_stats = TimingStats()
         self.between_ticks_stats = TimingStats()
+        self.gc_stats = TimingStats()  # the collections the wall-clock loop made after its ticks
         self._between: list[Slot] = []  # the slots whose plugin has between_ticks()
         self.overruns = 0
         self.skipped = 0
@@ -392,21 +396,45 @@ class Scheduler:
     def run(self, n_ticks: int, clock: SteppedClock | WallClock | None = None) -> None:
         """Run ticks 0 .. n_ticks - 1 (a wall clock may skip some)."""
         clock = clock or SteppedClock(self.period)
-        clock.start()
         idle = self._between_ticks if self._between else None
-        k = 0
-        while k < n_ticks and not self._stop:
-            k2, late = clock.wait_tick(k, idle)
-            if k2 != k:
-                self.overruns += 1
-                self.skipped += k2 - k
-                k = k2
-                if k >= n_ticks:
-                    break
-            self.lateness_stats.add(int(late * 1e9))
-            self.step(k)
-            k += 1
-        self.tick = k
+        own_gc = not isinstance(clock, SteppedClock) and gc.isenabled()  # a stepped run never waits
+        if own_gc:
+            gc.disable()
+        try:
+            clock.start()
+            k = 0
+            while k < n_ticks and not self._stop:
+                k2, late = clock.wait_tick(k, idle)
+                if k2 != k:
+                    self.overruns += 1
+                    self.skipped += k2 - k
+                    k = k2
+                    if k >= n_ticks:
+                        break
+                self.lateness_stats.add(int(late * 1e9))
+                self.step(k)
+                if own_gc:
+                    self._collect_after_tick()
+                k += 1
+            self.tick = k
+        finally:
+            if own_gc:
+                gc.enable()
+
+    def _collect_after_tick(self) -> None:
+        """The collection CPython would have made by now, if any: the oldest generation whose
+        count exceeds its threshold (allocations for 0, younger collections for 1 and 2), as
+        gc_collect_generations does, but for a full collection without its rule that the
+        long-lived objects grew by 25 % (not visible from Python): more often, over a small heap
+        (start() froze the start-up's objects). Every thread's allocations count, so no
+        collection lands in a tick of this loop."""
+        c0, c1, c2 = gc.get_count()
+        t0, t1, t2 = gc.get_threshold()
+        if c0 <= t0 or t0 == 0:  # t0 = 0: the process turned collection off
+            return
+        start = time.perf_counter_ns()
+        gc.collect(2 if c2 > t2 else 1 if c1 > t1 else 0)
+        self.gc_stats.add(time.perf_counter_ns() - start)
 
     def _between_ticks(self) -> None:
         """Every active plugin's between_ticks(); one that raises fails as in update()."""

@@ -314,6 +314,7 @@ def summarise(run: dict, feed: dict, notify: NotifyListener, sampler: ProcSample
         "tick_us": rep["tick_us"] | {"mean": round(tick_mean_ns / 1000.0, 2)},
         "lateness_us": rep["lateness_us"],
         "between_ticks_us": rep.get("between_ticks_us"),
+        "gc_after_tick_us": rep.get("gc_after_tick_us"),
         "plugins": plugins,
         "core": {"mean_us": round(core_mean_ns / 1000.0, 2),
                  "share_of_tick": round(core_mean_ns / tick_mean_ns, 3) if tick_mean_ns else None},

@@ -123,3 +123,52 @@ def test_a_between_ticks_that_raises_fails_its_plugin_like_update():
         assert len(slot.plugin.per_tick) <= 6  # it stopped at the failure
     finally:
         sched.stop()
+
+
+def test_on_the_wall_clock_garbage_is_collected_after_the_ticks_never_inside_one():
+    """Reference cycles made in the ticks are collected (after them, timed apart); inside a tick
+    automatic collection is off; afterwards, and all through a stepped run, it is on again."""
+    import gc
+    import weakref
+
+    from felfw.clock import WallClock
+    from felfw.config import load_config
+    from felfw.plugin import Phase, Plugin
+    from felfw.registry import register_type
+    from felfw.scheduler import Scheduler
+
+    class Node:
+        pass
+
+    class CycleMaker(Plugin):
+        phase = Phase.UPDATE
+
+        def configure(self):
+            self.first = None
+            self.gc_on = []
+
+        def update(self, t, dt):
+            self.gc_on.append(gc.isenabled())
+            for _ in range(300):  # 300 cycles a tick: a generation-0 collection every ~2 ticks
+                a, b = Node(), Node()
+                a.other, b.other = b, a
+                if self.first is None:
+                    self.first = weakref.ref(a)
+
+    register_type("test.cycles", CycleMaker)
+    cfg = load_config(overrides={"bus": {"enabled": False}, "plugins": {"cycles": {"type": "test.cycles"}}})
+    assert gc.isenabled()
+    for wall in (True, False):
+        sched = Scheduler(cfg)
+        sched.start()
+        try:
+            sched.run(40, WallClock(sched.period) if wall else None)
+            maker = sched.slots["cycles"].plugin
+            assert gc.isenabled()
+            if wall:
+                assert not any(maker.gc_on) and sched.gc_stats.count >= 5
+                assert maker.first() is None  # the first tick's cycle was collected
+            else:
+                assert all(maker.gc_on) and sched.gc_stats.count == 0
+        finally:
+            sched.stop()

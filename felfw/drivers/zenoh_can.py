@@ -44,9 +44,11 @@ for it then runs before the caller continues: a look at the ring inside a tick i
 the tick can be held up. A driver that prefetches (ZenohCanBus.prefetch, from the scheduler's
 between_ticks, just before the deadline) takes the ring's frames there; its poll in the tick then
 does not look at the ring again (frames that arrive in the last ~0.3 ms before the deadline are
-read in the next tick, as if the bus had been sampled that much earlier), and while it prefetches
-a send does not look at it either. Without a prefetch (a stepped run, an overrun tick), the poll
-and the send look at the ring as above.
+read in the next tick, as if the bus had been sampled that much earlier). Without a prefetch (a
+stepped run, an overrun tick), the poll looks at the ring as above. A send looks at it at most
+every SEND_DRAIN_S, and not while a driver prefetches: a look per send let other threads run
+between the frames of one burst (the bench's feeder sends six a tick, with ~50 bus samples a
+tick arriving as callbacks), which spread the burst over the receiver's sampling instant.
 
 The receive queue is a `queue.SimpleQueue` (a put and a get ~0.1 µs, against ~1.9 µs for a
 `queue.Queue`), its bound checked by its size, and `recv` with a zero timeout (a driver draining
@@ -86,6 +88,7 @@ RX_RING_FRAMES = 8192  # frames from other processes Zenoh holds per channel unt
 # of the standard sensors' 600 frames/s)
 RX_POLL_S = 0.001  # a blocking recv looks at the ring this often (s)
 PREFETCH_HOLD_S = 0.5  # a send leaves the ring to a prefetch made within this long (s)
+SEND_DRAIN_S = 0.05  # a bus that only sends empties the ring this often (s): far within RX_RING_FRAMES
 
 
 def encode_frame(msg: can.Message) -> bytes:
@@ -161,7 +164,8 @@ class _Channel:
     """One CAN channel of a shared session: its buses, publisher, transmit FIFO and the ring
     (Zenoh's) that holds the frames from other processes until `drain` moves them to the buses."""
 
-    __slots__ = ("buses", "publisher", "subscriber", "tx", "_take", "_lock", "ring_full", "prefetched", "prefetch_s")
+    __slots__ = ("buses", "publisher", "subscriber", "tx", "_take", "_lock", "ring_full", "prefetched", "prefetch_s",
+                 "drain_s")
 
     def __init__(self, publisher, subscriber, tx: _Transmitter) -> None:
         self.buses: list[ZenohCanBus] = []  # copy on write: readers iterate without the lock
@@ -173,6 +177,7 @@ class _Channel:
         self.ring_full = 0  # drains that found the ring full (its oldest frames may have been dropped)
         self.prefetched = False  # a prefetch drained the ring since a poll last found its queue empty
         self.prefetch_s = -math.inf  # time.monotonic() of the last prefetch
+        self.drain_s = -math.inf  # ... and of the last drain
 
     def prefetch(self) -> None:
         self.drain()
@@ -180,13 +185,16 @@ class _Channel:
         self.prefetch_s = time.monotonic()
 
     def send_drain(self) -> None:
-        """A send's look at the ring, unless a driver prefetches (it did within PREFETCH_HOLD_S)."""
-        if time.monotonic() - self.prefetch_s > PREFETCH_HOLD_S:
+        """A send's look at the ring: none within SEND_DRAIN_S of the last drain, nor while a
+        driver prefetches (it did within PREFETCH_HOLD_S)."""
+        now = time.monotonic()
+        if now - self.drain_s > SEND_DRAIN_S and now - self.prefetch_s > PREFETCH_HOLD_S:
             self.drain()
 
     def drain(self) -> None:
         """Every frame waiting in the ring to every bus's receive queue (in the calling thread)."""
         with self._lock:
+            self.drain_s = time.monotonic()
             sample = self._take()
             if sample is None:  # the usual call: ~0.1 µs
                 return
@@ -300,7 +308,7 @@ class _SharedSession:
                 del self.channels[key]
 
     def send(self, ch: _Channel, sender: "ZenohCanBus", msg: can.Message) -> None:
-        ch.send_drain()  # what arrived before goes first; and a bus that only sends keeps the ring from filling
+        ch.send_drain()  # a bus that only sends keeps the ring from filling
         payload = encode_frame(msg)
         for bus in ch.buses:
             if bus is not sender or bus.receive_own_messages:

@@ -107,6 +107,23 @@ def test_after_a_prefetch_the_poll_and_the_send_leave_the_ring_alone():
         a.shutdown(), b.shutdown()
 
 
+def test_a_send_looks_at_the_ring_only_every_send_drain_s(monkeypatch):
+    """Each look releases the GIL: a burst of sends must not look once per frame."""
+    a, b = _bus_pair(free_port())
+    monkeypatch.setattr(zenoh_can, "SEND_DRAIN_S", 3600.0)
+    try:
+        assert b.recv(0.0) is None  # a look: the clock of the last drain starts
+        _send_ids(a, [0x400])
+        time.sleep(0.3)
+        _send_ids(b, [0x7FF, 0x7FE])
+        assert b._rx.empty()  # the sends left 0x400 in the ring
+        monkeypatch.setattr(zenoh_can, "SEND_DRAIN_S", 0.0)
+        _send_ids(b, [0x7FD])
+        assert not b._rx.empty() and b.recv(0.0).arbitration_id == 0x400
+    finally:
+        a.shutdown(), b.shutdown()
+
+
 def test_a_full_ring_keeps_the_newest_frames_and_is_counted(monkeypatch):
     monkeypatch.setattr(zenoh_can, "RX_RING_FRAMES", 8)
     a, b = _bus_pair(free_port())

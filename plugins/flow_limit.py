@@ -64,6 +64,10 @@ class FlowLimit(Plugin):
     r_ref = Out("1", description="required tilt/lift flow ratio (eq. 4.4)")
     r_act = Out("1", description="actual flow ratio from the cylinder velocities (eq. 4.5)")
     r_difference = Out("1", description="1 - r_act / r_ref")
+    # two flags, because an rpm rise releases only the first: the pump's shortage is the engine's,
+    # the tilt's capacity is the machine's
+    flow_limited = Out("1", description="1 while the pump's shortage (level or catch-up) holds the boom lever back")
+    follow_capped = Out("1", description="1 while the follow cap (the tilt valve's capacity) holds the boom lever back")
 
     @staticmethod
     def _supply(cfg, lift) -> PumpSupply:
@@ -103,6 +107,7 @@ class FlowLimit(Plugin):
     def activate(self):
         self.limiter.reset()
         self.limited_ticks = 0
+        self.follow_ticks = 0
         self.short_ticks = 0
         self.max_difference = math.nan
 
@@ -123,8 +128,11 @@ class FlowLimit(Plugin):
                 sig.set(v, t)
             else:
                 sig.invalidate(t)
-        if lim.limiting and p.mitigation:
-            self.limited_ticks += 1
+        short, follow = p.mitigation and lim.short_limiting, p.mitigation and lim.follow_limiting
+        self.flow_limited.set(float(short), t)
+        self.follow_capped.set(float(follow), t)
+        self.limited_ticks += short or follow
+        self.follow_ticks += follow
         if lim.judged:
             self.short_ticks += lim.r_difference > lim.s.short_on
             if not self.max_difference >= lim.r_difference:
@@ -141,8 +149,10 @@ class FlowLimit(Plugin):
             "saturation_level": None if sat is None or not self.params.mitigation else round(sat, 4),
             "finds": lim.finds,
             "predictions": lim.predictions,
+            "follow_caps": lim.follow_caps,
             "releases": lim.releases,
             "limited_s": round(self.limited_ticks / self.ctx.rate_hz, 3),
+            "follow_capped_s": round(self.follow_ticks / self.ctx.rate_hz, 3),
             "flow_short_s": round(self.short_ticks / self.ctx.rate_hz, 3),
             "max_r_difference": None if self.max_difference != self.max_difference else round(self.max_difference, 4),
         }

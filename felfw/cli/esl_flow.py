@@ -28,27 +28,32 @@ def register(app: typer.Typer) -> None:
 # ------------------------------------------------------------------------------ flow-limit campaign
 FLOW_CASES = (("lower-low-rpm", "full"), ("rpm-step", "full"), ("rpm-step", "empty"))
 FLOW_RECORD = ("u1", "u2", "joy_boom", "rpm", "gamma", "gamma_ref", "gamma_true", "esl_enable", "theta1_dot_true", "theta1_true",
-               "theta2_true", "payload_kg")
+               "theta2_true", "payload_kg", "flow_limited", "follow_capped")
 FLOW_DURATION_S = 14.0
 RPM_RELEASED = 2000.0
 
 
 RELEASED_FOR_S = 0.5
+RELEASE_WITHIN_S = 1.0  # issue 14: the limit released within 1 s of the rpm step
 STROKE_END_DEG = 2.0
 
 
-def release_s(t, rpm, u1, joy_boom, theta1=None, boom_low=None) -> float | None:
-    """From the firmware's first sample of the raised rpm to the first tick from which the lever
-    passes unlimited for RELEASED_FOR_S (or to the end of the stroke, the boom within 2 deg of
-    its lower stop, where limiting is no longer the limiter's flow decision): how long the
-    limiter keeps holding the lever after the pump is back. None: no raised rpm, or never released."""
+def release_s(t, rpm, limited, theta1=None, boom_low=None) -> float | None:
+    """From the firmware's first sample of the raised rpm to the first tick from which `limited`
+    (bool per tick) stays false for RELEASED_FOR_S (or to the end of the stroke, the boom within
+    2 deg of its lower stop, where limiting is no longer the limiter's flow decision): how long
+    the limit keeps holding the lever after the pump is back. None: no raised rpm, or never released.
+
+    run_flow_limit asks it twice: on the pump's shortage flag (flow_limited: the issue's release,
+    what the rpm gives back) and on the lever itself (|u1| < |joy_boom|: the follow cap too, the
+    tilt valve's capacity, which no rpm raises)."""
     import numpy as np  # here, not at the top: `felfw --help` registers this command
 
     hi = np.flatnonzero(rpm >= RPM_RELEASED)
     if not hi.size:
         return None
     i0 = int(hi[0])
-    limited = np.abs(u1) < np.abs(joy_boom) - 1e-9
+    limited = np.asarray(limited, dtype=bool).copy()
     if theta1 is not None and boom_low is not None:
         limited &= theta1 > boom_low + math.radians(STROKE_END_DEG)
     dt = float(t[1] - t[0])
@@ -57,6 +62,14 @@ def release_s(t, rpm, u1, joy_boom, theta1=None, boom_low=None) -> float | None:
         if not limited[i:i + hold].any():
             return round(float(t[i] - t[i0]), 3)
     return None
+
+
+def lowering_rate_deg_s(tr) -> float:
+    """Mean |theta1'| (deg/s, the plant's) while the driver's lever lowers: what any limit costs."""
+    import numpy as np
+
+    on = tr["joy_boom"] < -0.05
+    return round(float(np.degrees(np.mean(np.abs(tr["theta1_dot_true"][on])))), 3) if on.any() else None
 
 
 def firmware_plugins() -> dict[str, Any]:
@@ -71,6 +84,8 @@ def run_flow_limit(loader: str, implement: str, cases=FLOW_CASES, *, machines: i
     """The standard firmware (flow limiter on) on the flow-limitation cases, on machines 0..N:
     per run the steady ESL error while lowering (the driver's view, esl compare's metric) and,
     for the rpm step, the release time; the fleet's figures per case."""
+    import numpy as np
+
     from felfw.cli.esl import _tool_free, esl_cell_metrics, fleet_summary
     from sim.batch import BatchJob, run_batch
     from sim.machine import draw
@@ -93,17 +108,26 @@ def run_flow_limit(loader: str, implement: str, cases=FLOW_CASES, *, machines: i
         machine = draw(loader, implement, j.machine, cfg=cfg) if j.machine else None
         m = esl_cell_metrics(r.t, tr, tool_free, machine, r.calibration)
         steady = m["steady_lowering_deg"]
+        rpm_step = j.scenario == "rpm-step"
+        held = np.abs(tr["u1"]) < np.abs(tr["joy_boom"]) - 1e-9  # anything holds the lever back
         cells.append({"case": f"{j.scenario}/{j.payload}", "scenario": j.scenario, "payload": j.payload,
                       **({"machine": j.machine} if j.machine is not None else {}),
                       "steady_error_deg": steady, "peak_error_deg": m["peak_error_deg"],
-                      "release_s": release_s(r.t, tr["rpm"], tr["u1"], tr["joy_boom"], tr["theta1_true"], boom_low)
-                      if j.scenario == "rpm-step" else None})
+                      "release_s": release_s(r.t, tr["rpm"], tr["flow_limited"] > 0.5, tr["theta1_true"], boom_low)
+                      if rpm_step else None,
+                      "lever_release_s": release_s(r.t, tr["rpm"], held, tr["theta1_true"], boom_low) if rpm_step else None,
+                      "lowering_rate_deg_s": lowering_rate_deg_s(tr)})
     out = {"loader": loader, "implement": implement, "cells": cells,
            "batch": {"wall_s": round(result.wall_s, 2), "where": result.where},
            "runs": len(batch), "runs_done": len(result.results), "failed": [r.error for r in result.failed],
            "interrupted": result.interrupted}
+    # a release that never came is no figure for the fleet's percentiles: listed here, with the late ones
+    out["release_late"] = {case: [c.get("machine", 0) for c in cells if c["case"] == case
+                                  and (c["release_s"] is None or c["release_s"] > RELEASE_WITHIN_S)]
+                           for case in dict.fromkeys(c["case"] for c in cells if c["scenario"] == "rpm-step")}
     if machines:
-        out["fleet"] = fleet_summary(cells, machines, "case", ("steady_error_deg", "peak_error_deg", "release_s"))
+        out["fleet"] = fleet_summary(cells, machines, "case", ("steady_error_deg", "peak_error_deg", "release_s",
+                                                                 "lever_release_s", "lowering_rate_deg_s"))
     return out
 
 

@@ -49,15 +49,23 @@ section in the current motion (1 = no limit).
    A pressure signal cannot show surplus flow (an open-centre compensator bypasses it at the
    same margin), so without rpm the level holds for the rest of the motion.
 6. Predict (beyond the thesis, with rpm and a PumpSupply): before any shortage shows, the level
-   is capped where the pump feeds the lift plus the levelling tilt and the tilt section, fully
-   open, passes what levelling needs at the boom's speed (4.4; a pulling load drains faster
-   than the supply fills it, so that speed comes from the meter-out orifice at the low-passed
-   piston pressure: _supply_cap). With the pressures on the bus the tilt's flow at full opening
-   is also taken no higher than the supply can push against the tilt's measured force with the
+   is capped where the pump feeds the lift plus the levelling tilt (4.4; a pulling load drains
+   faster than the supply fills it, so the boom's speed comes from the meter-out orifice at the
+   low-passed piston pressure: _supply_cap). The cap only lowers the level, like 1.-3.
+7. Follow (beyond the thesis, with a PumpSupply): the tilt section, fully open, passes a fixed
+   flow (the compensator's margin across its orifice, 3.1), so the boom is also capped where
+   that flow is what levelling needs at the boom's speed (_follow_cap). A pulling load's burst
+   overshoots the predicted speed while it accelerates (the drain, not the supply, sets it), so
+   `follow_margin` is kept on the drain-driven part of the speed only: an empty bucket, fed by
+   the supply, is not slowed. With the pressures on the bus the tilt's flow at full opening is
+   also taken no higher than the supply can push against the tilt's measured force with the
    compensator at relief (tilt_force_limit; PumpSupply.tilt_force_limited_flow, 3.1-3.4 with the
    cylinder's force balance): curling a full bucket, the tilt's load pressure nears relief and its
    flow falls whatever its opening. The force is p2a A2a - p2b A2b low-passed quickly up and slowly
-   down. The cap only lowers the level, like 1.-3.
+   down. This is the tilt valve's capacity, a limit of the machine and not of the pump's flow:
+   it has its own state (`follow`, not the level: no saturation level, no rpm release) and its
+   own flag (follow_limiting beside short_limiting), so the release after an rpm rise is judged
+   on the pump's shortage alone. It only lowers within a motion.
 
 No limit cycle: the level only moves down on a measured shortage (1.-3.: the tilt fully open
 and falling short, asking for more than tilt_high, or starved of the compensator's margin) and
@@ -143,13 +151,15 @@ class FlowLimitSettings(BaseModel):
     # 440 bar, still valid until the watchdog's verdict) made it slow every lowering
     tilt_force_limit: bool = Field(False, description="the supply cap also keeps the boom where the tilt, against "
                                    "its measured force and the supply at relief, follows (3.1-3.4)")
-    # the supply cap's tilt term (6.) sets the boom where the tilt, fully open, passes exactly what
-    # levelling needs: a full load's burst overshoots that speed while it accelerates and, when the
-    # level then cuts the lift, decelerates with the tilt's filling chamber at relief; this keeps
-    # the predicted boom speed below the tilt's by a margin (0: the bare cap)
-    follow_margin: float = Field(0.0, ge=0, lt=1, description="fraction of the tilt's full-opening flow the "
-                                 "supply cap keeps free: the boom is capped where levelling needs at most "
-                                 "(1 - follow_margin) of it", json_schema_extra=LIVE)
+    # the follow cap (7.) sets the boom where the tilt, fully open, passes what levelling needs at the
+    # predicted speed: a full load's burst overshoots that speed while it accelerates and, when the
+    # cap then cuts the lift, decelerates with the tilt's filling chamber at relief. The part of
+    # the speed the load drives through the drain (beyond what the supply feeds) is the part that
+    # overshoots, so the margin is kept on that part only (0: the bare cap)
+    follow_margin: float = Field(0.0, ge=0, lt=1, description="share of the pulling load's drain-driven speed "
+                                 "(beyond the supply-fed one) the follow cap adds on top of itself: the boom "
+                                 "is capped where the tilt follows v_fed + (v_drain - v_fed) / (1 - follow_margin)",
+                                 json_schema_extra=LIVE)
     # the tilt's load pressure rises within the first tenths of a burst: follow a rise at once,
     # a fall slowly (the cap errs towards the tilt's force limit, never past it)
     tilt_force_rise_s: float = Field(0.03, gt=0, le=10, description="low-pass of a rising tilt force the "
@@ -224,6 +234,14 @@ class PumpSupply:
         fed = abs(self.lift.supply_fed_speed(float(d)))
         return fed if p_drain is None else max(fed, abs(self.lift.drained_speed(float(d), p_drain)))
 
+    def follow_speed(self, d: int, p_drain: float | None, margin: float) -> float:
+        """|x1'| (m/s) at full lift opening the follow cap has the tilt keep up with: the
+        supply-fed speed plus the part a pulling load drives through the drain (full_opening_speed
+        beyond the fed one) taken 1 / (1 - margin) times. A load that does not pull (an empty
+        bucket: the drain passes more than the supply fills, 3.1-3.4) gets no margin."""
+        fed = abs(self.lift.supply_fed_speed(float(d)))
+        return fed + (self.full_opening_speed(d, p_drain) - fed) / (1.0 - margin)
+
     def pump_flow(self, rpm: float) -> float:
         return self.stack.pump_flow(rpm)
 
@@ -258,6 +276,7 @@ class FlowRatioLimiter:
         self.saturation_level: float | None = None  # the last level found, signed as u1 (kept across motions)
         self.finds = 0
         self.predictions = 0  # motions whose level the supply estimate set before a shortage showed
+        self.follow_caps = 0  # motions the follow cap (7.) held below the driver's lever
         self.releases = 0
 
     def retune(self, settings: FlowLimitSettings, margin_low: float) -> None:
@@ -274,6 +293,7 @@ class FlowRatioLimiter:
         self.direction = 0
         self.level = 1.0
         self.limited = False
+        self.follow = 1.0  # the follow cap (7.): the tilt valve's capacity, kept apart from the level
         self.reducing = False
         self.catchup = 1.0
         self.rest_since: float | None = None
@@ -351,9 +371,13 @@ class FlowRatioLimiter:
         magnitude = abs(joy)
         self._asked = magnitude
         levelling = not overriding
-        if self.mitigation and levelling and self.supply is not None and rpm is not None and rpm > 0 \
-                and theta1 is not None and theta2 is not None and not self.releasing:
-            self._supply_cap(theta1, theta2, d, magnitude, rpm, pressures is not None)
+        if self.mitigation and levelling and self.supply is not None and theta1 is not None and theta2 is not None:
+            ratio = self.ff.flows(theta1, theta2, d * s.min_boom_rate).ratio
+            if ratio == ratio and ratio > 0.0:
+                p_drain = self._drain_pressure(d, pressures is not None)
+                if rpm is not None and rpm > 0 and not self.releasing:
+                    self._supply_cap(ratio, d, magnitude, rpm, p_drain)
+                self._follow_cap(ratio, d, magnitude, p_drain, pressures is not None)
         moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
         pinned = -d * u2 >= s.tilt_open  # the tilt at full opening in the levelling direction
         self.judged = judged = moving and pinned
@@ -368,7 +392,7 @@ class FlowRatioLimiter:
         if short and not self.reducing and t - self.short_since >= s.confirm_s - 1e-9:
             self.reducing = True
             self.limited = True
-            self.level = min(self.level, magnitude)
+            self.level = min(self.level, magnitude, self.follow)  # from the command the boom gets now
             self._level_at_start = self.level
             self.releasing = False  # a shortage at the new rpm: find its level
         if self.reducing:
@@ -386,7 +410,7 @@ class FlowRatioLimiter:
         elif self.limited:
             self._rescale(rpm, magnitude, d)
         target = 1.0
-        if self.limited and levelling and lag == lag:
+        if (self.limited or self.follow < magnitude) and levelling and lag == lag:
             target = min(1.0, max(0.0, 1.0 - (lag - s.catchup_start) / s.catchup_span))
         # quick attack, slow release: the boom slows within ~1/catchup_attack s (no jerk on the load)
         # and speeds up again gradually, so the catch-up loop (boom rate -> ESL error -> boom rate)
@@ -395,7 +419,7 @@ class FlowRatioLimiter:
             self.catchup = max(target, self.catchup - s.catchup_attack * self.dt)
         else:
             self.catchup = min(target, self.catchup + s.catchup_release * self.dt)
-        allowed = min(magnitude, self.level)
+        allowed = min(magnitude, self.level, self.follow)
         applied = self._magnitude(self._opening(allowed, d) * self.catchup, d) if allowed > self.dz[d] else allowed
         use = -d * u2  # the tilt command in the levelling direction
         excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
@@ -409,7 +433,8 @@ class FlowRatioLimiter:
             opening = self._opening(self.level, d) * (1.0 - s.settle_rate * min(1.0, excess) * self.dt)
             self.level = max(self._magnitude(s.floor_opening, d), self._magnitude(opening, d))
             self._found(d, rpm)
-        if not self.mitigation or (self.level >= magnitude and self.catchup >= 1.0) or magnitude <= self.dz[d]:
+        if not self.mitigation or (min(self.level, self.follow) >= magnitude and self.catchup >= 1.0) \
+                or magnitude <= self.dz[d]:
             return joy  # exactly the lever (no round trip through the opening)
         return d * applied
 
@@ -431,38 +456,30 @@ class FlowRatioLimiter:
             old = getattr(self, name)
             setattr(self, name, old + (rise if f > old else fall) * (f - old))
 
-    def _supply_cap(self, theta1: float, theta2: float, d: int, magnitude: float, rpm: float,
-                    pressures_fresh: bool) -> None:
-        """Keep the lift opening S where the pump feeds the lift and the levelling tilt together,
-        and where the tilt section, fully open, passes what levelling needs (4.4):
+    def _drain_pressure(self, d: int, pressures_fresh: bool) -> float | None:
+        """Pa: the low-passed pressure of the lift's draining chamber (lowering drains the piston
+        side), None when not measured or out of what oil can have (a transducer stuck out of
+        range: the supply-fed speed, a weaker cap, never a stronger one)."""
+        if not pressures_fresh or self.lift_pressures is None:
+            return None
+        p = self.lift_pressures[0 if d < 0 else 1]
+        return p if 0.0 <= p <= self.supply.stack.relief_pressure * RELIEF_SLACK else None
 
-            S q1_full + r_ref A_fill S v_full <= q_pump      and      r_ref A_fill S v_full <= q2_full
+    def _supply_cap(self, ratio: float, d: int, magnitude: float, rpm: float, p_drain: float | None) -> None:
+        """Keep the lift opening S where the pump feeds the lift and the levelling tilt together (4.4):
+
+            S q1_full + r_ref A_fill S v_full <= q_pump
 
         q1_full is the lift's compensated supply flow at full opening; v_full its cylinder speed
         at full opening, which a pulling load raises above q1_full / A_fill (see
         PumpSupply.full_opening_speed): the tilt must follow the boom's speed, not the lift's
         inflow. No headroom here: a lever that the pump can follow passes untouched, and a
-        shortage the estimate misses is still found (and given its headroom) by the ratio test."""
-        ratio = self.ff.flows(theta1, theta2, d * self.s.min_boom_rate).ratio
-        if not ratio == ratio or ratio <= 0.0:
-            return
+        shortage the estimate misses is still found (and given its headroom) by the ratio test.
+        This is the pump's shortage: it sets the level, which an rpm rise releases (5.)."""
         sup = self.supply
         area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a  # lowering fills the rod side (4.4)
-        p = None
-        if pressures_fresh and self.lift_pressures is not None:
-            p = self.lift_pressures[0 if d < 0 else 1]  # the draining chamber: lowering drains the piston side
-            if not 0.0 <= p <= sup.stack.relief_pressure * RELIEF_SLACK:
-                p = None  # a transducer stuck out of range: the supply-fed speed (a weaker cap, never a stronger one)
-        tilt_need = ratio * area_fill * sup.full_opening_speed(d, p)  # m^3/s at S = 1
-        tilt_flow = sup.tilt_full_opening_flow(d)
-        if d < 0 and p is not None:
-            # lowering only (a pulling load overshoots the predicted speed; lifting is fed, at most
-            # the pump's), and only on a measured drain: a stuck or missing p1a leaves the bare cap
-            tilt_flow *= 1.0 - self.s.follow_margin
-        force = self.tilt_force_in if d < 0 else self.tilt_force_out
-        if self.s.tilt_force_limit and pressures_fresh and force == force:  # the tilt's force limit: the supply stops at relief
-            tilt_flow = min(tilt_flow, sup.tilt_force_limited_flow(d, force, self.tilt.area_a, self.tilt.area_b))
-        opening = min(sup.pump_flow(rpm) / (sup.full_opening_flow(d) + tilt_need), tilt_flow / tilt_need)
+        tilt_need = ratio * area_fill * sup.full_opening_speed(d, p_drain)  # m^3/s at S = 1
+        opening = sup.pump_flow(rpm) / (sup.full_opening_flow(d) + tilt_need)
         cap = self._magnitude(max(opening, self.s.floor_opening), d)
         if cap < min(magnitude, self.level):
             if not self.limited:
@@ -470,6 +487,34 @@ class FlowRatioLimiter:
             self.level = cap
             self.limited = True
             self._found(d, rpm)
+
+    def _follow_cap(self, ratio: float, d: int, magnitude: float, p_drain: float | None, pressures_fresh: bool) -> None:
+        """The follow cap (7.): keep S where the tilt section, fully open, passes what levelling
+        needs at the boom's speed (4.4),
+
+            r_ref A_fill S v_follow <= q2_full,
+
+        v_follow the full-opening speed with the margin on a pulling load's drain-driven part
+        (PumpSupply.follow_speed; lowering only, and only on a measured drain). q2_full is the
+        tilt valve's capacity at the compensator's margin (and, with tilt_force_limit, against
+        its measured force with the supply at relief): a fixed limit of the machine, not of the
+        pump's flow, so it has its own state, is not the saturation level and no rpm rise
+        releases it. It only lowers within a motion, like the level."""
+        sup = self.supply
+        area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a
+        if d < 0 and p_drain is not None:
+            speed = sup.follow_speed(d, p_drain, self.s.follow_margin)
+        else:  # lifting is fed (at most the pump's): no load drives it past the prediction
+            speed = sup.full_opening_speed(d, p_drain)
+        tilt_flow = sup.tilt_full_opening_flow(d)
+        force = self.tilt_force_in if d < 0 else self.tilt_force_out
+        if self.s.tilt_force_limit and pressures_fresh and force == force:  # the tilt's force limit: the supply stops at relief
+            tilt_flow = min(tilt_flow, sup.tilt_force_limited_flow(d, force, self.tilt.area_a, self.tilt.area_b))
+        cap = self._magnitude(max(tilt_flow / (ratio * area_fill * speed), self.s.floor_opening), d)
+        if cap < min(magnitude, self.follow):
+            if self.follow >= magnitude:
+                self.follow_caps += 1
+            self.follow = cap
 
     def _found(self, d: int, rpm: float | None) -> None:
         """The level is the saturation level for the pump flow at this rpm."""
@@ -495,14 +540,27 @@ class FlowRatioLimiter:
             self.level = min(self.level, self._magnitude(self._opening_found * ratio, d))
 
     def _forget(self) -> None:
-        keep = self.saturation_level, self.finds, self.predictions, self.releases
+        keep = self.saturation_level, self.finds, self.predictions, self.follow_caps, self.releases
         self.reset()
-        self.saturation_level, self.finds, self.predictions, self.releases = keep
+        self.saturation_level, self.finds, self.predictions, self.follow_caps, self.releases = keep
+
+    @property
+    def short_limiting(self) -> bool:
+        """The pump's shortage holds the command below the driver's now: the level (1.-6.) binds
+        (no tighter than the follow cap), or the catch-up while it is limited."""
+        return self.limited and ((self.level < self._asked and self.level <= self.follow) or self.catchup < 1.0)
+
+    @property
+    def follow_limiting(self) -> bool:
+        """The follow cap (7.) holds the command below the driver's and below the level now (or
+        its catch-up, with no shortage limit)."""
+        level = self.level if self.limited else 1.0
+        return self.follow < min(self._asked, level) or (not self.limited and self.catchup < 1.0)
 
     @property
     def limiting(self) -> bool:
-        """The level or the catch-up holds the command below the driver's now."""
-        return self.limited and (self.level < self._asked or self.catchup < 1.0)
+        """Anything holds the command below the driver's now."""
+        return self.short_limiting or self.follow_limiting
 
 
 __all__ = ["FlowLimitSettings", "FlowRatioLimiter", "PumpSupply"]

@@ -422,21 +422,37 @@ class FlowRatioLimiter:
         allowed = min(magnitude, self.level, self.follow)
         applied = self._magnitude(self._opening(allowed, d) * self.catchup, d) if allowed > self.dz[d] else allowed
         use = -d * u2  # the tilt command in the levelling direction
-        excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
+        tilt_excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
+        supply_excess = -math.inf
         if pressures is not None and self.margin_low > 0:
             ps, p1a, p1b, p2a, p2b = pressures
             fill = max(p1b, p2a) if d < 0 else max(p1a, p2b)  # lowering fills the rod sides (4.4)
-            excess = max(excess, (self.margin_low - (ps - fill)) / self.margin_low)
-        if moving and excess > 0.0 and self.limited and not self.reducing and not self.releasing \
-                and self.level <= magnitude:
+            supply_excess = (self.margin_low - (ps - fill)) / self.margin_low
+        excess = max(tilt_excess, supply_excess)
+        settling = moving and not self.reducing and not self.releasing
+        if settling and excess > 0.0 and self.limited and self.level <= min(magnitude, self.follow):
             # the flow still limits ESL at this level (3. in the module text): settle
-            opening = self._opening(self.level, d) * (1.0 - s.settle_rate * min(1.0, excess) * self.dt)
-            self.level = max(self._magnitude(s.floor_opening, d), self._magnitude(opening, d))
+            self.level = self._settled(self.level, excess, d)
             self._found(d, rpm)
+        elif settling and self.follow < min(magnitude, self.level if self.limited else 1.0):
+            # the follow cap binds: a tilt asking beyond tilt_high at it is the tilt valve's
+            # capacity, settled in the cap's own state; a starved supply is the pump's, so the
+            # level takes over from the cap and settles from there (the branch above)
+            if tilt_excess > 0.0:
+                self.follow = self._settled(self.follow, tilt_excess, d)
+            if supply_excess > 0.0:
+                self.level = self.follow
+                self.limited = True
+                self._found(d, rpm)
         if not self.mitigation or (min(self.level, self.follow) >= magnitude and self.catchup >= 1.0) \
                 or magnitude <= self.dz[d]:
             return joy  # exactly the lever (no round trip through the opening)
         return d * applied
+
+    def _settled(self, level: float, excess: float, d: int) -> float:
+        """The level's opening decayed for one tick at settle_rate x the excess (0..1)."""
+        opening = self._opening(level, d) * (1.0 - self.s.settle_rate * min(1.0, excess) * self.dt)
+        return max(self._magnitude(self.s.floor_opening, d), self._magnitude(opening, d))
 
     def _filter_lift_pressures(self, p1a: float, p1b: float) -> None:
         if self.lift_pressures is None:

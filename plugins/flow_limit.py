@@ -19,7 +19,7 @@ from felfw.control.lift_metering import LiftMetering
 from felfw.control.operating_point import ValveStack
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
-from felfw.safety.flow_limit import FlowLimitSettings, FlowRatioLimiter, PumpSupply
+from felfw.safety.flow_limit import BoomLoad, FlowLimitSettings, FlowRatioLimiter, PumpSupply
 from felfw.ports import In, Out, param
 
 PRESSURES = ("ps", "p1a", "p1b", "p2a", "p2b")  # the supply and the chambers: is the compensator's margin held?
@@ -92,11 +92,13 @@ class FlowLimit(Plugin):
         p, cfg = self.params, self.ctx.machine
         settings = self._settings(p)
         try:
-            geometry = LoaderModel.from_config(cfg).geometry
+            model = LoaderModel.from_config(cfg)
+            geometry = model.geometry
             self.limiter = FlowRatioLimiter(geometry, 1.0 / self.ctx.rate_hz,
                                             tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation,
                                             self._margin_low(p),
-                                            supply=self._supply(cfg, geometry.lift) if p.predict else None)
+                                            supply=self._supply(cfg, geometry.lift) if p.predict else None,
+                                            load=BoomLoad(model, cfg.full_scale_kg))
         except ValueError as exc:
             from felfw.errors import ConfigError
 

@@ -56,8 +56,9 @@ section in the current motion (1 = no limit).
    flow (the compensator's margin across its orifice, 3.1), so the boom is also capped where
    that flow is what levelling needs at the boom's speed (_follow_cap). A pulling load's burst
    overshoots the predicted speed while it accelerates (the drain, not the supply, sets it), so
-   `follow_margin` is kept on the drain-driven part of the speed only: an empty bucket, fed by
-   the supply, is not slowed. With the pressures on the bus the tilt's flow at full opening is
+   `follow_margin` of the tilt's flow is kept free in proportion to the load on the boom (from
+   the lift's holding pressure, BoomLoad: none up to follow_load_from of full scale, all of it at
+   full scale): an empty or light load is not slowed. With the pressures on the bus the tilt's flow at full opening is
    also taken no higher than the supply can push against the tilt's measured force with the
    compensator at relief (tilt_force_limit; PumpSupply.tilt_force_limited_flow, 3.1-3.4 with the
    cylinder's force balance): curling a full bucket, the tilt's load pressure nears relief and its
@@ -153,13 +154,15 @@ class FlowLimitSettings(BaseModel):
                                    "its measured force and the supply at relief, follows (3.1-3.4)")
     # the follow cap (7.) sets the boom where the tilt, fully open, passes what levelling needs at the
     # predicted speed: a full load's burst overshoots that speed while it accelerates and, when the
-    # cap then cuts the lift, decelerates with the tilt's filling chamber at relief. The part of
-    # the speed the load drives through the drain (beyond what the supply feeds) is the part that
-    # overshoots, so the margin is kept on that part only (0: the bare cap)
-    follow_margin: float = Field(0.0, ge=0, lt=1, description="share of the pulling load's drain-driven speed "
-                                 "(beyond the supply-fed one) the follow cap adds on top of itself: the boom "
-                                 "is capped where the tilt follows v_fed + (v_drain - v_fed) / (1 - follow_margin)",
-                                 json_schema_extra=LIVE)
+    # cap then cuts the lift, decelerates with the tilt's filling chamber at relief. The overshoot
+    # is a heavy load's, so the margin grows with the load on the boom (its holding pressure):
+    # none up to follow_load_from of full scale (0: the bare cap)
+    follow_margin: float = Field(0.0, ge=0, lt=1, description="fraction of the tilt's full-opening flow the "
+                                 "follow cap keeps free with a full-scale load on the boom (linearly less "
+                                 "down to none at follow_load_from)", json_schema_extra=LIVE)
+    follow_load_from: float = Field(0.5, ge=0, lt=1, description="load on the boom, as a fraction of full "
+                                    "scale from the lift's holding pressure, up to which the follow cap keeps "
+                                    "no margin", json_schema_extra=LIVE)
     # the tilt's load pressure rises within the first tenths of a burst: follow a rise at once,
     # a fall slowly (the cap errs towards the tilt's force limit, never past it)
     tilt_force_rise_s: float = Field(0.03, gt=0, le=10, description="low-pass of a rising tilt force the "
@@ -234,16 +237,27 @@ class PumpSupply:
         fed = abs(self.lift.supply_fed_speed(float(d)))
         return fed if p_drain is None else max(fed, abs(self.lift.drained_speed(float(d), p_drain)))
 
-    def follow_speed(self, d: int, p_drain: float | None, margin: float) -> float:
-        """|x1'| (m/s) at full lift opening the follow cap has the tilt keep up with: the
-        supply-fed speed plus the part a pulling load drives through the drain (full_opening_speed
-        beyond the fed one) taken 1 / (1 - margin) times. A load that does not pull (an empty
-        bucket: the drain passes more than the supply fills, 3.1-3.4) gets no margin."""
-        fed = abs(self.lift.supply_fed_speed(float(d)))
-        return fed + (self.full_opening_speed(d, p_drain) - fed) / (1.0 - margin)
-
     def pump_flow(self, rpm: float) -> float:
         return self.stack.pump_flow(rpm)
+
+
+@dataclass(frozen=True)
+class BoomLoad:
+    """The load on the boom as a fraction of full scale, from the lift's chamber pressures: at
+    rest the lift cylinders hold the boom's gravity torque, (p1a A_a - p1b A_b) h1' = G1 (the
+    static part of eq. 3.16 through h1), and G1 grows linearly with the payload (a point mass in
+    the implement), so the held force between the empty and the full-scale G1 of the config's
+    model places the load. Level ground assumed (a slope changes G1 by its cosine); SI units."""
+
+    model: object  # felfw.model.LoaderModel: static_pressure_torques(theta1, theta2, payload_kg) -> (G1, G2) N m
+    full_scale_kg: float
+
+    def fraction(self, theta1: float, theta2: float, p1a: float, p1b: float, lift) -> float:
+        """0 for the empty implement, 1 at full scale (not clipped); lift: the lift CylinderGeometry."""
+        g_empty = float(self.model.static_pressure_torques(theta1, theta2, 0.0)[0])
+        g_full = float(self.model.static_pressure_torques(theta1, theta2, self.full_scale_kg)[0])
+        held = (p1a * lift.area_a - p1b * lift.area_b) * float(lift.lever(theta1))  # N m
+        return (held - g_empty) / (g_full - g_empty)
 
 
 class FlowRatioLimiter:
@@ -255,7 +269,7 @@ class FlowRatioLimiter:
 
     def __init__(self, geometry: LoaderGeometry, dt: float, dead_zone: tuple[float, float],
                  settings: FlowLimitSettings = FlowLimitSettings(), mitigation: bool = True,
-                 margin_low: float = 0.0, supply: PumpSupply | None = None) -> None:
+                 margin_low: float = 0.0, supply: PumpSupply | None = None, load: BoomLoad | None = None) -> None:
         bl, br = float(dead_zone[0]), float(dead_zone[1])
         if not -1.0 < bl <= 0.0 <= br < 1.0:
             raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
@@ -267,6 +281,7 @@ class FlowRatioLimiter:
         self.mitigation = bool(mitigation)
         self.margin_low = float(margin_low)
         self.supply = supply
+        self.load = load  # None: the follow margin in full whatever the load
         self.x1_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.x2_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.lift_pressures: tuple[float, float] | None = None  # (p1a, p1b) low-passed, Pa; kept across motions
@@ -377,7 +392,7 @@ class FlowRatioLimiter:
                 p_drain = self._drain_pressure(d, pressures is not None)
                 if rpm is not None and rpm > 0 and not self.releasing:
                     self._supply_cap(ratio, d, magnitude, rpm, p_drain)
-                self._follow_cap(ratio, d, magnitude, p_drain, pressures is not None)
+                self._follow_cap(ratio, theta1, theta2, d, magnitude, p_drain, pressures is not None)
         moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
         pinned = -d * u2 >= s.tilt_open  # the tilt at full opening in the levelling direction
         self.judged = judged = moving and pinned
@@ -504,28 +519,36 @@ class FlowRatioLimiter:
             self.limited = True
             self._found(d, rpm)
 
-    def _follow_cap(self, ratio: float, d: int, magnitude: float, p_drain: float | None, pressures_fresh: bool) -> None:
+    def _follow_cap(self, ratio: float, theta1: float, theta2: float, d: int, magnitude: float, p_drain: float | None,
+                    pressures_fresh: bool) -> None:
         """The follow cap (7.): keep S where the tilt section, fully open, passes what levelling
         needs at the boom's speed (4.4),
 
-            r_ref A_fill S v_follow <= q2_full,
+            r_ref A_fill S v_full <= (1 - follow_margin w) q2_full,
 
-        v_follow the full-opening speed with the margin on a pulling load's drain-driven part
-        (PumpSupply.follow_speed; lowering only, and only on a measured drain). q2_full is the
+        w = clip((f - follow_load_from) / (1 - follow_load_from), 0, 1), f the load on the boom
+        as a fraction of full scale (BoomLoad, from the low-passed p1a, p1b; lowering only, and
+        only on a measured drain): an empty or light load keeps the bare cap. q2_full is the
         tilt valve's capacity at the compensator's margin (and, with tilt_force_limit, against
         its measured force with the supply at relief): a fixed limit of the machine, not of the
         pump's flow, so it has its own state, is not the saturation level and no rpm rise
         releases it. It only lowers within a motion, like the level."""
         sup = self.supply
         area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a
-        if d < 0 and p_drain is not None:
-            speed = sup.follow_speed(d, p_drain, self.s.follow_margin)
-        else:  # lifting is fed (at most the pump's): no load drives it past the prediction
-            speed = sup.full_opening_speed(d, p_drain)
         tilt_flow = sup.tilt_full_opening_flow(d)
+        if d < 0 and p_drain is not None:
+            # lowering only (lifting is fed, at most the pump's), on a measured drain, and growing
+            # with the load: the overshoot is a heavy load's
+            weight = 1.0
+            if self.load is not None:
+                p1a, p1b = self.lift_pressures
+                f = self.load.fraction(theta1, theta2, p1a, p1b, self.lift)
+                weight = min(1.0, max(0.0, (f - self.s.follow_load_from) / (1.0 - self.s.follow_load_from)))
+            tilt_flow *= 1.0 - self.s.follow_margin * weight
         force = self.tilt_force_in if d < 0 else self.tilt_force_out
         if self.s.tilt_force_limit and pressures_fresh and force == force:  # the tilt's force limit: the supply stops at relief
             tilt_flow = min(tilt_flow, sup.tilt_force_limited_flow(d, force, self.tilt.area_a, self.tilt.area_b))
+        speed = sup.full_opening_speed(d, p_drain)
         cap = self._magnitude(max(tilt_flow / (ratio * area_fill * speed), self.s.floor_opening), d)
         if cap < min(magnitude, self.follow):
             if self.follow >= magnitude:
@@ -579,4 +602,4 @@ class FlowRatioLimiter:
         return self.short_limiting or self.follow_limiting
 
 
-__all__ = ["FlowLimitSettings", "FlowRatioLimiter", "PumpSupply"]
+__all__ = ["BoomLoad", "FlowLimitSettings", "FlowRatioLimiter", "PumpSupply"]

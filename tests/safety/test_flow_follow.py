@@ -1,18 +1,21 @@
 """The follow cap: the lift's lowering opening is capped where the boom speed the firmware's lift
-model predicts needs more than the tilt, fully open, passes (4.4 with the tilt's section at the
-compensator's margin). The speed is the supply-fed one, or the meter-out orifice's at the held
-piston pressure when the load pulls harder (3.1-3.4); follow_margin is kept on the part the load
-drives through the drain only, so an empty bucket, fed by the supply, is not slowed. A lever
-below the cap passes untouched; a drain pressure no oil can have (a transducer stuck out of range)
-must not make the cap stronger. The cap is the tilt valve's capacity, not the pump's: it has its
-own state and flag, no saturation level, and an rpm rise releases only the pump's level."""
+model predicts (the meter-out orifice at the held piston pressure, 3.1-3.4) needs more than
+(1 - follow_margin w) of what the tilt, fully open, passes (4.4 with the tilt's section at the
+compensator's margin); w grows with the load on the boom (BoomLoad, from the holding pressure:
+0 up to follow_load_from of full scale, 1 at full scale), so an empty or light lowering keeps the
+bare cap. A lever below the cap passes untouched; a drain pressure no oil can have (a transducer
+stuck out of range) must not make the cap stronger. The cap is the tilt valve's capacity, not
+the pump's: it has its own state and flag, no saturation level, and an rpm rise releases only
+the pump's level."""
 
 import math
 
+import numpy as np
 import pytest
 
 from felfw.control.feedforward import FlowRatioFeedForward
-from felfw.safety.flow_limit import FlowLimitSettings, FlowRatioLimiter
+from felfw.model import LoaderModel
+from felfw.safety.flow_limit import BoomLoad, FlowLimitSettings, FlowRatioLimiter
 
 from .test_flow_force_limit import rl80  # noqa: F401  (the RL-80 config, geometry, stack and supply)
 
@@ -22,11 +25,17 @@ RPM = 2000.0
 MARGIN = 0.6  # the fleets' figure (docs/safety.md); off by default until the payload calibration is re-measured
 
 
-def lowered(rl80, joy, p1a_bar, margin):
-    """u1 after 0.5 s of lowering at lever joy with the piston side held at p1a_bar, ESL keeping up."""
+def boom_load(rl80):
+    cfg = rl80[0]
+    return BoomLoad(LoaderModel.from_config(cfg), cfg.full_scale_kg)
+
+
+def lowered(rl80, joy, p1a_bar, margin, load=None):
+    """u1 after 0.5 s of lowering at lever joy with the piston side held at p1a_bar, ESL keeping up
+    (load None: the margin in full whatever the pressure)."""
     cfg, geometry, stack, supply = rl80
     lim = FlowRatioLimiter(geometry, 0.01, tuple(cfg.hydraulics.dead_zone_normalised_current), supply=supply,
-                           settings=FlowLimitSettings(follow_margin=margin))
+                           settings=FlowLimitSettings(follow_margin=margin), load=load)
     pressures = (60 * BAR, p1a_bar * BAR, 5 * BAR, 40 * BAR, 3 * BAR)
     u1 = 0.0
     for k in range(50):
@@ -35,18 +44,16 @@ def lowered(rl80, joy, p1a_bar, margin):
 
 
 def follow_opening(rl80, p1a_bar, margin):
-    """The lift opening (beyond the dead zone) at which the tilt, fully open, just follows the
-    predicted boom: fed = c_b sqrt(margin) / A_b (3.3), drained = (a_to_tank / A_a) sqrt(p1a - pt)
-    (3.2), v = fed + max(0, drained - fed) / (1 - margin); the tilt's need r_ref A_1b S v (4.4),
-    its flow c_in sqrt(margin) (3.1)."""
+    """The lift opening (beyond the dead zone) at which the predicted boom needs (1 - margin) of the
+    tilt's full-opening flow: x1' = max(c_b sqrt(margin) / A_b, (a_to_tank / A_a) sqrt(p1a - pt))
+    at full opening (3.2-3.3), the tilt's need r_ref A_1b S x1' (4.4), its flow c_in sqrt(margin) (3.1)."""
     cfg, geometry, stack, supply = rl80
     lift = geometry.lift
-    fed = supply.lift.supply_to_b * math.sqrt(stack.margin) / lift.area_b
-    drained = stack.a_to_tank * math.sqrt(max(0.0, p1a_bar * BAR - stack.tank_pressure)) / lift.area_a
-    v = fed + max(0.0, drained - fed) / (1.0 - margin)
+    v_full = max(supply.lift.supply_to_b * math.sqrt(stack.margin) / lift.area_b,
+                 stack.a_to_tank * math.sqrt(max(0.0, p1a_bar * BAR - stack.tank_pressure)) / lift.area_a)
     ratio = FlowRatioFeedForward(geometry).flows(TH1, TH2, -math.radians(2.0)).ratio
     tilt = stack.supply_to_a * math.sqrt(stack.margin)
-    return tilt / (ratio * lift.area_b * v)
+    return (1.0 - margin) * tilt / (ratio * lift.area_b * v_full)
 
 
 def opening(rl80, u):
@@ -86,26 +93,56 @@ def test_an_impossible_drain_pressure_gives_no_stronger_cap(rl80, p1a_bar):
     assert opening(rl80, u) > 2.0 * follow_opening(rl80, 440.0 if p1a_bar == 440.0 else 150.0, margin)
 
 
-def test_an_empty_bucket_fed_by_the_supply_is_not_slowed_and_a_light_load_by_its_pull(rl80):
-    # 40 bar: below the pressure where the drain passes more than the supply fills (~45 bar on RL-80)
+def held_pressure_bar(rl80, payload_kg):
+    """p1a (bar) that holds the boom at (TH1, TH2) with the payload, p1b at the tests' 5 bar: the
+    static balance through the config's model (eq. 3.16 with no motion)."""
     cfg, geometry, stack, supply = rl80
-    assert abs(supply.lift.drained_speed(-1.0, 40 * BAR)) < abs(supply.lift.supply_fed_speed(-1.0))
-    assert follow_opening(rl80, 40.0, MARGIN) > 1.2  # the tilt follows the full lever with room to spare
-    # the lever gets exactly what it gets without the margin (at 2000 rpm the pump's level, 0.93)
-    assert lowered(rl80, -1.0, 40.0, MARGIN) == lowered(rl80, -1.0, 40.0, 0.0)
-    # a half load (60 bar, the drain 19 % faster than the supply) gets the margin on its pull only
-    light = opening(rl80, lowered(rl80, -1.0, 60.0, MARGIN))
-    assert light == pytest.approx(follow_opening(rl80, 60.0, MARGIN), rel=0.03)
-    # the old margin, kept on the tilt's whole flow, capped it to (1 - margin) of the bare cap
-    assert light > 1.5 * (1.0 - MARGIN) * follow_opening(rl80, 60.0, 0.0)
+    g1 = float(LoaderModel.from_config(cfg).static_pressure_torques(TH1, TH2, payload_kg)[0])
+    lift = geometry.lift
+    return (g1 / float(lift.lever(TH1)) + 5 * BAR * lift.area_b) / lift.area_a / BAR
+
+
+def test_the_margin_grows_with_the_load_and_leaves_an_empty_or_half_load_the_bare_cap(rl80):
+    cfg = rl80[0]
+    load = boom_load(rl80)
+    fs = cfg.full_scale_kg
+    for kg in (0.0, 0.5 * fs):  # empty and half: exactly what the lever gets without the margin
+        p = held_pressure_bar(rl80, kg)
+        assert lowered(rl80, -1.0, p, MARGIN, load) == lowered(rl80, -1.0, p, 0.0, load), kg
+    p_full = held_pressure_bar(rl80, fs)
+    assert 80.0 < p_full < 150.0  # RL-80's full bucket (1200 kg) at this pose: 99 bar (122 at the top of lower-fast)
+    full = opening(rl80, lowered(rl80, -1.0, p_full, MARGIN, load))
+    assert full == pytest.approx(follow_opening(rl80, p_full, MARGIN), rel=0.03)  # the margin in full
+    # three quarters of full scale: half the margin (follow_load_from 0.5)
+    p_34 = held_pressure_bar(rl80, 0.75 * fs)
+    s_34 = opening(rl80, lowered(rl80, -1.0, p_34, MARGIN, load))
+    assert s_34 == pytest.approx(follow_opening(rl80, p_34, 0.5 * MARGIN), rel=0.03)
+    assert s_34 > 1.2 * follow_opening(rl80, p_34, MARGIN)
+
+
+def test_the_boom_load_reads_the_plants_held_payload(rl80):
+    """Truth: the simulated machine (its own masses, pins and friction; sim.machine 0 is the nominal
+    one) holding the bucket still before the lowering of lower-fast: its p1a, p1b, angles."""
+    from sim.batch import BatchJob, run_job
+
+    cfg = rl80[0]
+    load = boom_load(rl80)
+    rec = ("p1a", "p1b", "theta1_true", "theta2_true", "joy_boom")
+    for name, want in (("empty", 0.0), ("half", 0.5), ("full", 1.0)):
+        r = run_job(BatchJob("RL-80", "bucket-200", "lower-fast", payload=name, record=rec))
+        k = int(np.argmax(np.abs(r.trace["joy_boom"]) > 0.05)) - 1  # the last still tick
+        tr = {c: float(r.trace[c][k]) for c in rec}
+        f = load.fraction(tr["theta1_true"], tr["theta2_true"], tr["p1a"], tr["p1b"], rl80[1].lift)
+        assert f == pytest.approx(want, abs=0.1), name
 
 
 def test_an_rpm_rise_releases_the_pump_level_and_leaves_the_follow_cap(rl80):
     """800 rpm: the pump's level binds (below the follow cap); 2000 rpm: it is released, the
     saturation level stays what the pump set, and the follow cap (the tilt valve) holds."""
     cfg, geometry, stack, supply = rl80
+    margin = 0.3  # a full bucket at 150 bar: the follow cap at 0.6 of the opening, the 800 rpm pump's level at 0.32
     lim = FlowRatioLimiter(geometry, 0.01, tuple(cfg.hydraulics.dead_zone_normalised_current), supply=supply,
-                           settings=FlowLimitSettings(follow_margin=MARGIN))
+                           settings=FlowLimitSettings(follow_margin=margin))
     pressures = (60 * BAR, 150 * BAR, 5 * BAR, 40 * BAR, 3 * BAR)
     u = []
     for k in range(300):
@@ -116,9 +153,9 @@ def test_an_rpm_rise_releases_the_pump_level_and_leaves_the_follow_cap(rl80):
             at_800 = opening(rl80, u[-1])
             sat = lim.saturation_level
             assert sat == u[-1]
-    assert at_800 < 0.8 * follow_opening(rl80, 150.0, MARGIN)  # the pump (22.9 L/min) is the tighter limit there
+    assert at_800 < 0.8 * follow_opening(rl80, 150.0, margin)  # the pump (22.9 L/min) is the tighter limit there
     assert lim.releases == 1 and not lim.short_limiting and lim.follow_limiting
     # the saturation level is the pump's (at 2000 rpm a full lever with a full bucket is still a
     # little short: pump / (lift + levelling tilt) = 0.79 of the opening), not the follow cap
     assert abs(lim.saturation_level) > abs(sat) and opening(rl80, lim.saturation_level) > 1.3 * opening(rl80, u[-1])
-    assert opening(rl80, u[-1]) == pytest.approx(follow_opening(rl80, 150.0, MARGIN), rel=0.03)
+    assert opening(rl80, u[-1]) == pytest.approx(follow_opening(rl80, 150.0, margin), rel=0.03)

@@ -60,10 +60,14 @@ def _dealer_scenario(motion: str, speed: str, angle: str) -> str:
 
 def esl_controllers() -> dict[str, Any]:
     """The firmware's side of a dealer run with ESL on: ESL's proposed law on the tilt and the
-    driver's boom lever through the flow limiter, as the standard firmware runs them."""
+    driver's boom lever through the flow limiter, as the standard firmware runs them, but with the
+    flow limiter's follow margin off (follow_margin, LIVE, docs/safety.md): the margin slows a
+    heavy load's lowering, and the payload fit was measured on lowerings at the lever's own speed."""
     from felfw.cli.esl import controller_plugins
 
-    return controller_plugins("proposed", flow_limit=True)
+    plugins = controller_plugins("proposed", flow_limit=True)
+    plugins["flow_limit"]["params"] = {"follow_margin": 0.0}
+    return plugins
 
 
 def payload_runs(test_payloads=(), full_scale_kg: float = 1.0, esl: bool = True) -> list:

@@ -156,11 +156,13 @@ class FlowLimitSettings(BaseModel):
     # predicted speed: a full load's burst overshoots that speed while it accelerates and, when the
     # cap then cuts the lift, decelerates with the tilt's filling chamber at relief. The overshoot
     # is a heavy load's, so the margin grows with the load on the boom (its holding pressure):
-    # none up to follow_load_from of full scale (0: the bare cap)
-    follow_margin: float = Field(0.0, ge=0, lt=1, description="fraction of the tilt's full-opening flow the "
+    # none up to follow_load_from of full scale (0: the bare cap). 0.65 and 0.2 from the 10-machine
+    # sweep of docs/safety.md ("The follow margin"): the smallest margin whose fleet peak p95 stays
+    # under 2 deg with room on both loaders, the RL-60's half load taking a part
+    follow_margin: float = Field(0.65, ge=0, lt=1, description="fraction of the tilt's full-opening flow the "
                                  "follow cap keeps free with a full-scale load on the boom (linearly less "
                                  "down to none at follow_load_from)", json_schema_extra=LIVE)
-    follow_load_from: float = Field(0.5, ge=0, lt=1, description="load on the boom, as a fraction of full "
+    follow_load_from: float = Field(0.2, ge=0, lt=1, description="load on the boom, as a fraction of full "
                                     "scale from the lift's holding pressure, up to which the follow cap keeps "
                                     "no margin", json_schema_extra=LIVE)
     # the tilt's load pressure rises within the first tenths of a burst: follow a rise at once,

@@ -23,8 +23,13 @@ K1 = 10.16  # 1/s: the tuning's boom-rate gain on RL-80 (below the boom mode)
 def runs():
     """Measured theta1 and p1a, the lift command and the true boom rate of two firmware runs."""
     out = {}
+    plugins = controller_plugins("proposed", flow_limit=True)
+    # the flow limiter's follow margin off: it slows a full bucket's pulses (RL-80 lower-pulsed:
+    # the observer alone 5.6 -> 4.1 deg/s RMS, the valve model 2.4 -> 2.5), and the estimator is
+    # judged on the fastest pulses a lever gives (the margin is LIVE, and 0 on the dealer's runs)
+    plugins["flow_limit"]["params"] = {"follow_margin": 0.0}
     for scenario, seconds in (("lower-pulsed", 6.0), ("lower-medium", 10.0)):
-        cfg = sim_config("RL-80", "bucket-200", scenario, payload="full", controllers=controller_plugins("proposed", flow_limit=True))
+        cfg = sim_config("RL-80", "bucket-200", scenario, payload="full", controllers=plugins)
         r = run_stepped(cfg, seconds, record=["theta1", "u1", "p1a", "theta1_dot_true"])
         model = LoaderModel.from_config(cfg)
         out[scenario] = (r, model, LiftMetering.from_config(cfg, model.lift))

@@ -23,10 +23,12 @@ LIFT = slice(300, 600)  # 3-6 s: steady lift, 1 s after the change
 KP = 8.0  # the P and PI laws' default proportional gain, 1/s
 
 
-def config(scenario, payload="empty", **esl):
+def config(scenario, payload="empty", flow=None, **esl):
     plugins = {"plant": {"params": {"scenario": scenario, "payload": payload}}}
     if esl:
         plugins["esl"] = {"params": esl}
+    if flow:
+        plugins["flow_limit"] = {"params": flow}
     return load_config("RL-80", "bucket-200", files=["sim"], overrides={"bus": {"enabled": False}, "plugins": plugins})
 
 
@@ -118,8 +120,9 @@ def test_a_pi_proportional_gain_change_steps_u2_by_what_the_gain_implies_and_no_
 
 
 def test_a_flow_limit_threshold_change_lowers_the_level_in_effect_and_does_not_reset_it():
-    # full bucket lowering fast at 2000 rpm: the limiter holds the boom at a level (-0.664) from ~1.5 s
-    cfg = config("lower-fast", payload="full")
+    # full bucket lowering fast at 2000 rpm: the limiter holds the boom at a level (-0.664) from ~1.5 s;
+    # the follow margin off, or its cap (-0.51) holds the boom below that level and the level never settles
+    cfg = config("lower-fast", payload="full", flow={"follow_margin": 0.0})
     base = stepped(cfg, 8.0)
     at = 400
     r = stepped(cfg, 8.0, plugin="flow_limit", change={"tilt_high": 0.5}, at=at)

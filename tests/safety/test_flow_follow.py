@@ -22,7 +22,7 @@ from .test_flow_force_limit import rl80  # noqa: F401  (the RL-80 config, geomet
 BAR = 1e5
 TH1, TH2 = math.radians(100.0), math.radians(20.0)
 RPM = 2000.0
-MARGIN = 0.6  # the fleets' figure (docs/safety.md); off by default until the payload calibration is re-measured
+MARGIN = 0.65  # the default, from the fleets' sweep (docs/safety.md)
 
 
 def boom_load(rl80):
@@ -68,7 +68,7 @@ def magnitude(rl80, s):
 
 def test_the_cap_binds_where_the_predicted_boom_outruns_the_tilt_and_not_below(rl80):
     margin = MARGIN
-    assert lowered(rl80, -1.0, 150.0, FlowLimitSettings().follow_margin) == lowered(rl80, -1.0, 150.0, 0.0)  # off by default
+    assert FlowLimitSettings().follow_margin == MARGIN  # on by default
     s_follow = follow_opening(rl80, 150.0, margin)  # a full bucket held at 150 bar
     assert 0.2 < s_follow < 0.9  # a real cap on a full-lever lowering, not a stop
     # the pump (2000 rpm) feeds lift and tilt beyond this opening: the tilt term is the one that binds
@@ -102,22 +102,24 @@ def held_pressure_bar(rl80, payload_kg):
     return (g1 / float(lift.lever(TH1)) + 5 * BAR * lift.area_b) / lift.area_a / BAR
 
 
-def test_the_margin_grows_with_the_load_and_leaves_an_empty_or_half_load_the_bare_cap(rl80):
+def test_the_margin_grows_with_the_load_and_leaves_an_empty_or_light_load_the_bare_cap(rl80):
     cfg = rl80[0]
     load = boom_load(rl80)
     fs = cfg.full_scale_kg
-    for kg in (0.0, 0.5 * fs):  # empty and half: exactly what the lever gets without the margin
+    start = FlowLimitSettings().follow_load_from
+    for kg in (0.0, start * fs):  # empty and up to follow_load_from: exactly what the lever gets without the margin
         p = held_pressure_bar(rl80, kg)
         assert lowered(rl80, -1.0, p, MARGIN, load) == lowered(rl80, -1.0, p, 0.0, load), kg
     p_full = held_pressure_bar(rl80, fs)
     assert 80.0 < p_full < 150.0  # RL-80's full bucket (1200 kg) at this pose: 99 bar (122 at the top of lower-fast)
     full = opening(rl80, lowered(rl80, -1.0, p_full, MARGIN, load))
     assert full == pytest.approx(follow_opening(rl80, p_full, MARGIN), rel=0.03)  # the margin in full
-    # three quarters of full scale: half the margin (follow_load_from 0.5)
-    p_34 = held_pressure_bar(rl80, 0.75 * fs)
-    s_34 = opening(rl80, lowered(rl80, -1.0, p_34, MARGIN, load))
-    assert s_34 == pytest.approx(follow_opening(rl80, p_34, 0.5 * MARGIN), rel=0.03)
-    assert s_34 > 1.2 * follow_opening(rl80, p_34, MARGIN)
+    # half way from follow_load_from to full scale: half the margin
+    mid = 0.5 * (start + 1.0)
+    p_mid = held_pressure_bar(rl80, mid * fs)
+    s_mid = opening(rl80, lowered(rl80, -1.0, p_mid, MARGIN, load))
+    assert s_mid == pytest.approx(follow_opening(rl80, p_mid, 0.5 * MARGIN), rel=0.03)
+    assert s_mid > 1.2 * follow_opening(rl80, p_mid, MARGIN)
 
 
 def test_the_boom_load_reads_the_plants_held_payload(rl80):

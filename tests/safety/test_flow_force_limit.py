@@ -64,7 +64,7 @@ def run_cap(rl80, p2a_bar):
     """The limiter's level after 0.5 s of a full-lever lowering at 2000 rpm with the tilt held at p2a."""
     cfg, geometry, stack, supply = rl80
     lim = FlowRatioLimiter(geometry, 0.01, tuple(cfg.hydraulics.dead_zone_normalised_current), supply=supply,
-                           settings=FlowLimitSettings(tilt_force_limit=True))  # off by default (flow_limit.py)
+                           settings=FlowLimitSettings(tilt_force_limit=True, follow_margin=0.0))  # the force limit alone (off by default)
     th1, th2 = math.radians(100.0), math.radians(20.0)
     pressures = (min(stack.relief_pressure, p2a_bar * BAR + stack.margin), 120 * BAR, 5 * BAR, p2a_bar * BAR, 3 * BAR)
     u1 = 0.0

@@ -59,9 +59,17 @@ def test_rpm_step_to_2000_mid_lowering_releases_the_limit_within_1_s():
 
 @pytest.mark.parametrize("scenario,payload", [("lower-fast", "empty"), ("lower-medium", "full"), ("lift-fast", "full")])
 def test_enough_flow_at_2000_rpm_leaves_the_lever_alone(scenario, payload):
-    rec = run_recorded(firmware(scenario, payload=payload), 10.0, ["u1", "joy_boom"])
-    assert np.array_equal(rec["u1"], np.clip(rec["joy_boom"], -1, 1))
-    assert rec.result.report["flow_limit"]["saturation_level"] is None
+    """The pump's shortage never limits; the follow cap (the tilt valve's capacity with the
+    margin a full bucket's lowering gets) is the only other limit, and only on that lowering."""
+    rec = run_recorded(firmware(scenario, payload=payload), 10.0, ["u1", "joy_boom", "flow_limited", "follow_capped"])
+    lever = np.clip(rec["joy_boom"], -1, 1)
+    assert not rec["flow_limited"].any() and rec.result.report["flow_limit"]["saturation_level"] is None
+    capped = rec["follow_capped"] > 0.5
+    assert np.array_equal(rec["u1"][~capped], lever[~capped])
+    if (scenario, payload) != ("lower-medium", "full"):
+        assert not capped.any()
+    else:  # RL-80's -0.65 lever with a full bucket: the cap holds it, at a bounded cost
+        assert capped.any() and (np.abs(rec["u1"][capped]) > 0.7 * np.abs(lever[capped])).all()
 
 
 def _felfw_run(tmp_path, *extra):

@@ -585,18 +585,28 @@ class FlowRatioLimiter:
         self.reset()
         self.saturation_level, self.finds, self.predictions, self.follow_caps, self.releases = keep
 
+    def _binding(self) -> str | None:
+        """Which limit holds the command below the driver's now: "follow", "short" or None."""
+        level = self.level if self.limited else 1.0
+        if self.follow < min(self._asked, level):
+            return "follow"
+        if self.limited and self.level < self._asked:
+            return "short"
+        return None
+
     @property
     def short_limiting(self) -> bool:
         """The pump's shortage holds the command below the driver's now: the level (1.-6.) binds
-        (no tighter than the follow cap), or the catch-up while it is limited."""
-        return self.limited and ((self.level < self._asked and self.level <= self.follow) or self.catchup < 1.0)
+        (no higher than the follow cap), or the catch-up with the level limited and no cap binding."""
+        b = self._binding()
+        return b == "short" or (b is None and self.limited and self.catchup < 1.0)
 
     @property
     def follow_limiting(self) -> bool:
-        """The follow cap (7.) holds the command below the driver's and below the level now (or
-        its catch-up, with no shortage limit)."""
-        level = self.level if self.limited else 1.0
-        return self.follow < min(self._asked, level) or (not self.limited and self.catchup < 1.0)
+        """The follow cap (7.) holds the command below the driver's and below the level now, or
+        the catch-up does with no shortage limit."""
+        b = self._binding()
+        return b == "follow" or (b is None and not self.limited and self.catchup < 1.0)
 
     @property
     def limiting(self) -> bool:

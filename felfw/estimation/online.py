@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from felfw.estimation.motion import RegionCriteria, at_relief, relief_limit_Pa
-from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel
+from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel, saturation_band_std_Pa, window_saturation
 from felfw.estimation.rls import ScalarRecursiveLeastSquares
 
 
@@ -157,6 +157,10 @@ class OnlinePayloadEstimator:
         self.detector = SteadyMotionDetector(dt, settings)
         self.fill_below = boom_min_rad + math.radians(settings.fill_zone_deg)
         self.relief_limit = relief_limit_Pa(relief_Pa, settings.relief_margin_bar)
+        # the transducers' range floor: saturated readings (quasi_static.window_saturation)
+        self.pressure_floor = model.terms.pressure_floor_Pa if isinstance(model, QuasiStaticModel) else None
+        self.band_std = saturation_band_std_Pa(calibration, self.pressure_floor)  # Pa per parameter, mostly zeros
+        self.has_band = bool(self.band_std.any())
         # samples per independent one, per direction: as the calibration's residuals measured it
         # (their Newey-West long-run variance), else correlation_s of samples
         fallback = max(1.0, settings.correlation_s / dt)
@@ -197,6 +201,8 @@ class OnlinePayloadEstimator:
             var += float(g @ self.cal.cov @ g)
             # a torque error b that lasts the whole run moves the least-squares m by b sum(r) / sum(r^2)
             var += (self.run_bias_used * self.sum_r / self.sum_rr) ** 2
+            if self.has_band:  # the pressure behind saturated readings (quasi_static.saturation_band_std_Pa)
+                var += float(np.sum((g * self.band_std) ** 2))
         return math.sqrt(var)
 
     def step(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch=0.0, roll=0.0, temperature=math.nan) -> OnlineState:
@@ -226,7 +232,11 @@ class OnlinePayloadEstimator:
             a1 = self.detector.centre_acceleration()
             a2 = self.detector.centre_acceleration(self.tool_speeds)
             sample = MotionSamples(th1, th2, q1a, q1b, q2a, q2b, v1, v2, a1, a2, pt, rl, temp, self.dt)
-            y, X, r = self.model.regression(sample, self.cal.directions)
+            if self.pressure_floor is None:  # an identified model, or the transducers' range unknown
+                y, X, r = self.model.regression(sample, self.cal.directions)
+            else:  # a reading at the floor is saturated where the pending window's mostly are (as offline)
+                sat = window_saturation([p[2:6] for p in self.pending], self.pressure_floor)
+                y, X, r = self.model.regression(sample, self.cal.directions, sat)
             r = float(r)
             y = float(y) - float(X @ self.cal.theta)
             sigma = self.sigma[direction]

@@ -12,6 +12,7 @@ import pytest
 from felfw.dataset import Dataset
 from felfw.estimation.offline import calibrate_dataset, error_fs_pct, estimate_run
 
+from .conftest import cavitating_tilt_dataset, machine
 from .synthetic import synthetic_run
 
 
@@ -134,3 +135,30 @@ def test_calibration_keeps_the_residual_rms_of_each_direction(rl80_bucket):
     assert min(rms.values()) ** 2 <= pooled_sq + 1e-6 and pooled_sq <= max(rms.values()) ** 2 + 1e-6
     again = type(c).from_dict(c.as_dict(), "test")
     assert again.rms_residual_by_direction_Nm == rms and again.run_bias_rms_by_direction_Nm == c.run_bias_rms_by_direction_Nm
+
+
+def test_a_saturated_tilt_pressure_is_read_as_cavitation():
+    """Loaded lifts with ESL starve the tilt's supply side, which cavitates (~-1 bar gauge); its
+    transducer, -2 bar off, saturates at the bottom of its 0-400 bar range and reads 0. Taken at
+    face value, with the offset that the unsaturated samples carry, the tilt torque is ~3 bar x
+    A2b x lever off, about 1 % FS of payload; read as cavitation, with the offset's own column,
+    the calibration (the dealer's plan) weighs it within 0.5 % FS (0.30 % FS with the pressures
+    unsaturated), and the std carries the pressure a saturated reading cannot tell (-1..+1 bar here)."""
+    from felfw.estimation.regressors import PayloadRegressors
+
+    model, _ = machine("RL-80", "bucket-200")
+    ds = cavitating_tilt_dataset()
+    assert min(np.mean(r["p2b"] <= 0.0) for r in ds.test_runs) > 0.9  # the case under test: saturated readings
+    knows_floor = PayloadRegressors(model, pressure_floor_Pa=0.0)
+    blind = PayloadRegressors(model)  # the transducers' range unknown: the saturated readings at face value
+    cal = calibrate_dataset(ds, knows_floor, only=("moment",))
+    assert "p2b_offset_Pa" in cal.methods["moment"].names
+    fixed = _errors(knows_floor, ds, cal, "moment")
+    before = _errors(blind, ds, calibrate_dataset(ds, blind, only=("moment",)), "moment")
+    print("saturated p2b: error % FS, read as cavitation", fixed.round(3), "at face value", before.round(3))
+    assert fixed.max() <= 0.5, fixed
+    assert before.max() > 3.0 * fixed.max(), (before, fixed)
+    # the band -1..+0.7 bar (offset -1.7 fitted) through dm/dp2b: 8-10 kg of std (errors 1-3 kg),
+    # where the sampling and calibration parts alone give 0.6-1.0 kg
+    stds = np.array([estimate_run(r, knows_floor, cal, "moment").std_kg for r in ds.test_runs])
+    assert 3.0 < stds.min() and stds.max() < 15.0, stds

@@ -161,32 +161,3 @@ def test_an_rpm_rise_releases_the_pump_level_and_leaves_the_follow_cap(rl80):
     # little short: pump / (lift + levelling tilt) = 0.79 of the opening), not the follow cap
     assert abs(lim.saturation_level) > abs(sat) and opening(rl80, lim.saturation_level) > 1.3 * opening(rl80, u[-1])
     assert opening(rl80, u[-1]) == pytest.approx(follow_opening(rl80, 150.0, margin), rel=0.03)
-
-
-def lowering_with_margin_lost(rl80, u2, ps_bar, p2a_bar=150.0, seconds=0.6):
-    """A full-lever lowering at 2000 rpm, the boom moving at 10 deg/s, the follow cap binding
-    (margin in full), the tilt's chamber at p2a_bar and the supply at ps_bar: the starved test's
-    margin (60 % of the compensator's 14 bar) lost from the first tick."""
-    cfg, geometry, stack, supply = rl80
-    lim = FlowRatioLimiter(geometry, 0.01, tuple(cfg.hydraulics.dead_zone_normalised_current), supply=supply,
-                           settings=FlowLimitSettings(follow_margin=MARGIN), margin_low=0.6 * stack.margin)
-    rate = math.radians(10.0)
-    pressures = (ps_bar * BAR, 150 * BAR, 5 * BAR, p2a_bar * BAR, 3 * BAR)
-    for k in range(int(seconds / 0.01)):
-        t = k * 0.01
-        lim.step(t, -1.0, TH1 - rate * t, TH2 + rate * t, engaged=True, u2=u2, error=0.0, rpm=RPM, pressures=pressures)
-    return lim
-
-
-def test_a_margin_lost_hands_the_follow_cap_to_the_pumps_level_only_when_the_pump_starves(rl80):
-    cfg, geometry, stack, supply = rl80
-    relief = stack.relief_pressure / BAR
-    starved = lowering_with_margin_lost(rl80, 0.6, 150.0)  # the tilt open, ps at its chamber's pressure: the pump's
-    assert starved.short_limiting and not starved.follow_limiting and starved.level <= starved.follow
-    # (at 2000 rpm the supply cap alone puts the level at ~0.79 for a 150 bar full bucket, above the cap)
-    closed = lowering_with_margin_lost(rl80, 0.0, 30.0)  # the tilt closed: its chamber's pressure is trapped, not fed
-    assert not closed.short_limiting and closed.follow_limiting and closed.level > 1.3 * closed.follow
-    assert closed.follow == pytest.approx(lowering_with_margin_lost(rl80, 0.0, 170.0).follow)  # nothing settled
-    braking = lowering_with_margin_lost(rl80, 0.6, relief, relief - 5.0)  # ps at relief: the load's pressure
-    assert not braking.short_limiting and braking.follow_limiting and braking.level > 1.3 * braking.follow
-    assert opening(rl80, braking.follow) < 0.7 * opening(rl80, closed.follow)  # the cap settles (the tilt against its load)

@@ -271,8 +271,7 @@ class FlowRatioLimiter:
 
     def __init__(self, geometry: LoaderGeometry, dt: float, dead_zone: tuple[float, float],
                  settings: FlowLimitSettings = FlowLimitSettings(), mitigation: bool = True,
-                 margin_low: float = 0.0, supply: PumpSupply | None = None, load: BoomLoad | None = None,
-                 tilt_dead_zone: tuple[float, float] | None = None) -> None:
+                 margin_low: float = 0.0, supply: PumpSupply | None = None, load: BoomLoad | None = None) -> None:
         bl, br = float(dead_zone[0]), float(dead_zone[1])
         if not -1.0 < bl <= 0.0 <= br < 1.0:
             raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
@@ -285,9 +284,6 @@ class FlowRatioLimiter:
         self.margin_low = float(margin_low)
         self.supply = supply
         self.load = load  # None: the follow margin in full whatever the load
-        tl, th = tilt_dead_zone if tilt_dead_zone is not None else (bl, br)
-        self.tilt_dz = {-1: -float(tl), 1: float(th)}  # the tilt section's dead-zone edge per command sign
-        self.tilt_spool = 0.0  # the tilt spool's modelled position (normalised), from u2
         self.x1_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.x2_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.lift_pressures: tuple[float, float] | None = None  # (p1a, p1b) low-passed, Pa; kept across motions
@@ -319,7 +315,6 @@ class FlowRatioLimiter:
         self.catchup = 1.0
         self.rest_since: float | None = None
         self.short_since: float | None = None
-        self.starved_since: float | None = None  # the supply starved below relief since (s)
         self._level_at_start = 1.0
         self.releasing = False  # an rpm rise is releasing the level
         self._opening_found = math.nan
@@ -374,8 +369,6 @@ class FlowRatioLimiter:
         else:
             self.r_ref = self.r_act = self.r_difference = math.nan
         self.judged = False
-        if self.supply is not None:  # the tilt spool: first order at the config's time constant (3.x)
-            self.tilt_spool += min(1.0, self.dt / self.supply.stack.spool_time_constant) * (u2 - self.tilt_spool)
         if pressures is not None:
             self._filter_lift_pressures(pressures[1], pressures[2])
             self._filter_tilt_force(pressures[3], pressures[4])
@@ -448,23 +441,10 @@ class FlowRatioLimiter:
         use = -d * u2  # the tilt command in the levelling direction
         tilt_excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
         supply_excess = -math.inf
-        at_relief = False
         if pressures is not None and self.margin_low > 0:
             ps, p1a, p1b, p2a, p2b = pressures
             fill = max(p1b, p2a) if d < 0 else max(p1a, p2b)  # lowering fills the rod sides (4.4)
             supply_excess = (self.margin_low - (ps - fill)) / self.margin_low
-            # the supply at relief: the relief valve dumps what the sections do not take, so a
-            # margin lost there is the load's pressure (a full bucket braking), not the pump's flow
-            at_relief = self.supply is not None and ps >= self.supply.stack.relief_pressure - self.margin_low
-        # the tilt's chamber counts only with its spool open: a closed tilt holds its load's
-        # pressure trapped while the load sensing drops ps to the lift's (a full bucket's p2a at
-        # 150 bar, ps at 20-50): no shortage of the pump
-        tilt_open = -d * self.tilt_spool > self.tilt_dz[-d]
-        starved = supply_excess > 0.0 and not at_relief and tilt_open
-        if not starved:
-            self.starved_since = None
-        elif self.starved_since is None:
-            self.starved_since = t
         excess = max(tilt_excess, supply_excess)
         settling = moving and not self.reducing and not self.releasing
         if settling and excess > 0.0 and self.limited and self.level <= min(magnitude, self.follow):
@@ -472,15 +452,12 @@ class FlowRatioLimiter:
             self.level = self._settled(self.level, excess, d)
             self._found(d, rpm)
         elif settling and self.follow < min(magnitude, self.level if self.limited else 1.0):
-            # the follow cap binds: a tilt asking beyond tilt_high at it, or a margin lost with the
-            # supply at relief, is the tilt valve's capacity against its load, settled in the cap's
-            # own state; a supply starved below relief is the pump's, so the level takes over from
-            # the cap and settles from there (the branch above)
-            tilt_side = max(tilt_excess, supply_excess) if at_relief else tilt_excess
-            if tilt_side > 0.0:
-                self.follow = self._settled(self.follow, tilt_side, d)
-            # a supply starved for confirm_s below relief with the tilt open hands the cap to the level
-            if starved and t - self.starved_since >= s.confirm_s - 1e-9:
+            # the follow cap binds: a tilt asking beyond tilt_high at it is the tilt valve's
+            # capacity, settled in the cap's own state; a starved supply is the pump's, so the
+            # level takes over from the cap and settles from there (the branch above)
+            if tilt_excess > 0.0:
+                self.follow = self._settled(self.follow, tilt_excess, d)
+            if supply_excess > 0.0:
                 self.level = self.follow
                 self.limited = True
                 self._found(d, rpm)

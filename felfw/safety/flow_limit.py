@@ -49,15 +49,24 @@ section in the current motion (1 = no limit).
    A pressure signal cannot show surplus flow (an open-centre compensator bypasses it at the
    same margin), so without rpm the level holds for the rest of the motion.
 6. Predict (beyond the thesis, with rpm and a PumpSupply): before any shortage shows, the level
-   is capped where the pump feeds the lift plus the levelling tilt and the tilt section, fully
-   open, passes what levelling needs at the boom's speed (4.4; a pulling load drains faster
-   than the supply fills it, so that speed comes from the meter-out orifice at the low-passed
-   piston pressure: _supply_cap). With the pressures on the bus the tilt's flow at full opening
-   is also taken no higher than the supply can push against the tilt's measured force with the
+   is capped where the pump feeds the lift plus the levelling tilt (4.4; a pulling load drains
+   faster than the supply fills it, so the boom's speed comes from the meter-out orifice at the
+   low-passed piston pressure: _supply_cap). The cap only lowers the level, like 1.-3.
+7. Follow (beyond the thesis, with a PumpSupply): the tilt section, fully open, passes a fixed
+   flow (the compensator's margin across its orifice, 3.1), so the boom is also capped where
+   that flow is what levelling needs at the boom's speed (_follow_cap). A pulling load's burst
+   overshoots the predicted speed while it accelerates (the drain, not the supply, sets it), so
+   `follow_margin` of the tilt's flow is kept free in proportion to the load on the boom (from
+   the lift's holding pressure, BoomLoad: none up to follow_load_from of full scale, all of it at
+   full scale): an empty or light load is not slowed. With the pressures on the bus the tilt's flow at full opening is
+   also taken no higher than the supply can push against the tilt's measured force with the
    compensator at relief (tilt_force_limit; PumpSupply.tilt_force_limited_flow, 3.1-3.4 with the
    cylinder's force balance): curling a full bucket, the tilt's load pressure nears relief and its
    flow falls whatever its opening. The force is p2a A2a - p2b A2b low-passed quickly up and slowly
-   down. The cap only lowers the level, like 1.-3.
+   down. This is the tilt valve's capacity, a limit of the machine and not of the pump's flow:
+   it has its own state (`follow`, not the level: no saturation level, no rpm release) and its
+   own flag (follow_limiting beside short_limiting), so the release after an rpm rise is judged
+   on the pump's shortage alone. It only lowers within a motion.
 
 No limit cycle: the level only moves down on a measured shortage (1.-3.: the tilt fully open
 and falling short, asking for more than tilt_high, or starved of the compensator's margin) and
@@ -143,13 +152,19 @@ class FlowLimitSettings(BaseModel):
     # 440 bar, still valid until the watchdog's verdict) made it slow every lowering
     tilt_force_limit: bool = Field(False, description="the supply cap also keeps the boom where the tilt, against "
                                    "its measured force and the supply at relief, follows (3.1-3.4)")
-    # the supply cap's tilt term (6.) sets the boom where the tilt, fully open, passes exactly what
-    # levelling needs: a full load's burst overshoots that speed while it accelerates and, when the
-    # level then cuts the lift, decelerates with the tilt's filling chamber at relief; this keeps
-    # the predicted boom speed below the tilt's by a margin (0: the bare cap)
-    follow_margin: float = Field(0.0, ge=0, lt=1, description="fraction of the tilt's full-opening flow the "
-                                 "supply cap keeps free: the boom is capped where levelling needs at most "
-                                 "(1 - follow_margin) of it", json_schema_extra=LIVE)
+    # the follow cap (7.) sets the boom where the tilt, fully open, passes what levelling needs at the
+    # predicted speed: a full load's burst overshoots that speed while it accelerates and, when the
+    # cap then cuts the lift, decelerates with the tilt's filling chamber at relief. The overshoot
+    # is a heavy load's, so the margin grows with the load on the boom (its holding pressure):
+    # none up to follow_load_from of full scale (0: the bare cap). 0.65 and 0.2 from the 10-machine
+    # sweep of docs/safety.md ("The follow margin"): the smallest margin whose fleet peak p95 stays
+    # under 2 deg with room on both loaders, the RL-60's half load taking a part
+    follow_margin: float = Field(0.65, ge=0, lt=1, description="fraction of the tilt's full-opening flow the "
+                                 "follow cap keeps free with a full-scale load on the boom (linearly less "
+                                 "down to none at follow_load_from)", json_schema_extra=LIVE)
+    follow_load_from: float = Field(0.2, ge=0, lt=1, description="load on the boom, as a fraction of full "
+                                    "scale from the lift's holding pressure, up to which the follow cap keeps "
+                                    "no margin", json_schema_extra=LIVE)
     # the tilt's load pressure rises within the first tenths of a burst: follow a rise at once,
     # a fall slowly (the cap errs towards the tilt's force limit, never past it)
     tilt_force_rise_s: float = Field(0.03, gt=0, le=10, description="low-pass of a rising tilt force the "
@@ -228,6 +243,25 @@ class PumpSupply:
         return self.stack.pump_flow(rpm)
 
 
+@dataclass(frozen=True)
+class BoomLoad:
+    """The load on the boom as a fraction of full scale, from the lift's chamber pressures: at
+    rest the lift cylinders hold the boom's gravity torque, (p1a A_a - p1b A_b) h1' = G1 (the
+    static part of eq. 3.16 through h1), and G1 grows linearly with the payload (a point mass in
+    the implement), so the held force between the empty and the full-scale G1 of the config's
+    model places the load. Level ground assumed (a slope changes G1 by its cosine); SI units."""
+
+    model: object  # felfw.model.LoaderModel: static_pressure_torques(theta1, theta2, payload_kg) -> (G1, G2) N m
+    full_scale_kg: float
+
+    def fraction(self, theta1: float, theta2: float, p1a: float, p1b: float, lift) -> float:
+        """0 for the empty implement, 1 at full scale (not clipped); lift: the lift CylinderGeometry."""
+        g_empty = float(self.model.static_pressure_torques(theta1, theta2, 0.0)[0])
+        g_full = float(self.model.static_pressure_torques(theta1, theta2, self.full_scale_kg)[0])
+        held = (p1a * lift.area_a - p1b * lift.area_b) * float(lift.lever(theta1))  # N m
+        return (held - g_empty) / (g_full - g_empty)
+
+
 class FlowRatioLimiter:
     """The driver's boom command -> the lift command u1 under flow limitation.
 
@@ -237,7 +271,7 @@ class FlowRatioLimiter:
 
     def __init__(self, geometry: LoaderGeometry, dt: float, dead_zone: tuple[float, float],
                  settings: FlowLimitSettings = FlowLimitSettings(), mitigation: bool = True,
-                 margin_low: float = 0.0, supply: PumpSupply | None = None) -> None:
+                 margin_low: float = 0.0, supply: PumpSupply | None = None, load: BoomLoad | None = None) -> None:
         bl, br = float(dead_zone[0]), float(dead_zone[1])
         if not -1.0 < bl <= 0.0 <= br < 1.0:
             raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
@@ -249,6 +283,7 @@ class FlowRatioLimiter:
         self.mitigation = bool(mitigation)
         self.margin_low = float(margin_low)
         self.supply = supply
+        self.load = load  # None: the follow margin in full whatever the load
         self.x1_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.x2_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.lift_pressures: tuple[float, float] | None = None  # (p1a, p1b) low-passed, Pa; kept across motions
@@ -258,6 +293,7 @@ class FlowRatioLimiter:
         self.saturation_level: float | None = None  # the last level found, signed as u1 (kept across motions)
         self.finds = 0
         self.predictions = 0  # motions whose level the supply estimate set before a shortage showed
+        self.follow_caps = 0  # motions the follow cap (7.) held below the driver's lever
         self.releases = 0
 
     def retune(self, settings: FlowLimitSettings, margin_low: float) -> None:
@@ -274,6 +310,7 @@ class FlowRatioLimiter:
         self.direction = 0
         self.level = 1.0
         self.limited = False
+        self.follow = 1.0  # the follow cap (7.): the tilt valve's capacity, kept apart from the level
         self.reducing = False
         self.catchup = 1.0
         self.rest_since: float | None = None
@@ -351,9 +388,13 @@ class FlowRatioLimiter:
         magnitude = abs(joy)
         self._asked = magnitude
         levelling = not overriding
-        if self.mitigation and levelling and self.supply is not None and rpm is not None and rpm > 0 \
-                and theta1 is not None and theta2 is not None and not self.releasing:
-            self._supply_cap(theta1, theta2, d, magnitude, rpm, pressures is not None)
+        if self.mitigation and levelling and self.supply is not None and theta1 is not None and theta2 is not None:
+            ratio = self.ff.flows(theta1, theta2, d * s.min_boom_rate).ratio
+            if ratio == ratio and ratio > 0.0:
+                p_drain = self._drain_pressure(d, pressures is not None)
+                if rpm is not None and rpm > 0 and not self.releasing:
+                    self._supply_cap(ratio, d, magnitude, rpm, p_drain)
+                self._follow_cap(ratio, theta1, theta2, d, magnitude, p_drain, pressures is not None)
         moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
         pinned = -d * u2 >= s.tilt_open  # the tilt at full opening in the levelling direction
         self.judged = judged = moving and pinned
@@ -368,7 +409,7 @@ class FlowRatioLimiter:
         if short and not self.reducing and t - self.short_since >= s.confirm_s - 1e-9:
             self.reducing = True
             self.limited = True
-            self.level = min(self.level, magnitude)
+            self.level = min(self.level, magnitude, self.follow)  # from the command the boom gets now
             self._level_at_start = self.level
             self.releasing = False  # a shortage at the new rpm: find its level
         if self.reducing:
@@ -386,7 +427,7 @@ class FlowRatioLimiter:
         elif self.limited:
             self._rescale(rpm, magnitude, d)
         target = 1.0
-        if self.limited and levelling and lag == lag:
+        if (self.limited or self.follow < magnitude) and levelling and lag == lag:
             target = min(1.0, max(0.0, 1.0 - (lag - s.catchup_start) / s.catchup_span))
         # quick attack, slow release: the boom slows within ~1/catchup_attack s (no jerk on the load)
         # and speeds up again gradually, so the catch-up loop (boom rate -> ESL error -> boom rate)
@@ -395,23 +436,40 @@ class FlowRatioLimiter:
             self.catchup = max(target, self.catchup - s.catchup_attack * self.dt)
         else:
             self.catchup = min(target, self.catchup + s.catchup_release * self.dt)
-        allowed = min(magnitude, self.level)
+        allowed = min(magnitude, self.level, self.follow)
         applied = self._magnitude(self._opening(allowed, d) * self.catchup, d) if allowed > self.dz[d] else allowed
         use = -d * u2  # the tilt command in the levelling direction
-        excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
+        tilt_excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
+        supply_excess = -math.inf
         if pressures is not None and self.margin_low > 0:
             ps, p1a, p1b, p2a, p2b = pressures
             fill = max(p1b, p2a) if d < 0 else max(p1a, p2b)  # lowering fills the rod sides (4.4)
-            excess = max(excess, (self.margin_low - (ps - fill)) / self.margin_low)
-        if moving and excess > 0.0 and self.limited and not self.reducing and not self.releasing \
-                and self.level <= magnitude:
+            supply_excess = (self.margin_low - (ps - fill)) / self.margin_low
+        excess = max(tilt_excess, supply_excess)
+        settling = moving and not self.reducing and not self.releasing
+        if settling and excess > 0.0 and self.limited and self.level <= min(magnitude, self.follow):
             # the flow still limits ESL at this level (3. in the module text): settle
-            opening = self._opening(self.level, d) * (1.0 - s.settle_rate * min(1.0, excess) * self.dt)
-            self.level = max(self._magnitude(s.floor_opening, d), self._magnitude(opening, d))
+            self.level = self._settled(self.level, excess, d)
             self._found(d, rpm)
-        if not self.mitigation or (self.level >= magnitude and self.catchup >= 1.0) or magnitude <= self.dz[d]:
+        elif settling and self.follow < min(magnitude, self.level if self.limited else 1.0):
+            # the follow cap binds: a tilt asking beyond tilt_high at it is the tilt valve's
+            # capacity, settled in the cap's own state; a starved supply is the pump's, so the
+            # level takes over from the cap and settles from there (the branch above)
+            if tilt_excess > 0.0:
+                self.follow = self._settled(self.follow, tilt_excess, d)
+            if supply_excess > 0.0:
+                self.level = self.follow
+                self.limited = True
+                self._found(d, rpm)
+        if not self.mitigation or (min(self.level, self.follow) >= magnitude and self.catchup >= 1.0) \
+                or magnitude <= self.dz[d]:
             return joy  # exactly the lever (no round trip through the opening)
         return d * applied
+
+    def _settled(self, level: float, excess: float, d: int) -> float:
+        """The level's opening decayed for one tick at settle_rate x the excess (0..1)."""
+        opening = self._opening(level, d) * (1.0 - self.s.settle_rate * min(1.0, excess) * self.dt)
+        return max(self._magnitude(self.s.floor_opening, d), self._magnitude(opening, d))
 
     def _filter_lift_pressures(self, p1a: float, p1b: float) -> None:
         if self.lift_pressures is None:
@@ -431,38 +489,30 @@ class FlowRatioLimiter:
             old = getattr(self, name)
             setattr(self, name, old + (rise if f > old else fall) * (f - old))
 
-    def _supply_cap(self, theta1: float, theta2: float, d: int, magnitude: float, rpm: float,
-                    pressures_fresh: bool) -> None:
-        """Keep the lift opening S where the pump feeds the lift and the levelling tilt together,
-        and where the tilt section, fully open, passes what levelling needs (4.4):
+    def _drain_pressure(self, d: int, pressures_fresh: bool) -> float | None:
+        """Pa: the low-passed pressure of the lift's draining chamber (lowering drains the piston
+        side), None when not measured or out of what oil can have (a transducer stuck out of
+        range: the supply-fed speed, a weaker cap, never a stronger one)."""
+        if not pressures_fresh or self.lift_pressures is None:
+            return None
+        p = self.lift_pressures[0 if d < 0 else 1]
+        return p if 0.0 <= p <= self.supply.stack.relief_pressure * RELIEF_SLACK else None
 
-            S q1_full + r_ref A_fill S v_full <= q_pump      and      r_ref A_fill S v_full <= q2_full
+    def _supply_cap(self, ratio: float, d: int, magnitude: float, rpm: float, p_drain: float | None) -> None:
+        """Keep the lift opening S where the pump feeds the lift and the levelling tilt together (4.4):
+
+            S q1_full + r_ref A_fill S v_full <= q_pump
 
         q1_full is the lift's compensated supply flow at full opening; v_full its cylinder speed
         at full opening, which a pulling load raises above q1_full / A_fill (see
         PumpSupply.full_opening_speed): the tilt must follow the boom's speed, not the lift's
         inflow. No headroom here: a lever that the pump can follow passes untouched, and a
-        shortage the estimate misses is still found (and given its headroom) by the ratio test."""
-        ratio = self.ff.flows(theta1, theta2, d * self.s.min_boom_rate).ratio
-        if not ratio == ratio or ratio <= 0.0:
-            return
+        shortage the estimate misses is still found (and given its headroom) by the ratio test.
+        This is the pump's shortage: it sets the level, which an rpm rise releases (5.)."""
         sup = self.supply
         area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a  # lowering fills the rod side (4.4)
-        p = None
-        if pressures_fresh and self.lift_pressures is not None:
-            p = self.lift_pressures[0 if d < 0 else 1]  # the draining chamber: lowering drains the piston side
-            if not 0.0 <= p <= sup.stack.relief_pressure * RELIEF_SLACK:
-                p = None  # a transducer stuck out of range: the supply-fed speed (a weaker cap, never a stronger one)
-        tilt_need = ratio * area_fill * sup.full_opening_speed(d, p)  # m^3/s at S = 1
-        tilt_flow = sup.tilt_full_opening_flow(d)
-        if d < 0 and p is not None:
-            # lowering only (a pulling load overshoots the predicted speed; lifting is fed, at most
-            # the pump's), and only on a measured drain: a stuck or missing p1a leaves the bare cap
-            tilt_flow *= 1.0 - self.s.follow_margin
-        force = self.tilt_force_in if d < 0 else self.tilt_force_out
-        if self.s.tilt_force_limit and pressures_fresh and force == force:  # the tilt's force limit: the supply stops at relief
-            tilt_flow = min(tilt_flow, sup.tilt_force_limited_flow(d, force, self.tilt.area_a, self.tilt.area_b))
-        opening = min(sup.pump_flow(rpm) / (sup.full_opening_flow(d) + tilt_need), tilt_flow / tilt_need)
+        tilt_need = ratio * area_fill * sup.full_opening_speed(d, p_drain)  # m^3/s at S = 1
+        opening = sup.pump_flow(rpm) / (sup.full_opening_flow(d) + tilt_need)
         cap = self._magnitude(max(opening, self.s.floor_opening), d)
         if cap < min(magnitude, self.level):
             if not self.limited:
@@ -470,6 +520,42 @@ class FlowRatioLimiter:
             self.level = cap
             self.limited = True
             self._found(d, rpm)
+
+    def _follow_cap(self, ratio: float, theta1: float, theta2: float, d: int, magnitude: float, p_drain: float | None,
+                    pressures_fresh: bool) -> None:
+        """The follow cap (7.): keep S where the tilt section, fully open, passes what levelling
+        needs at the boom's speed (4.4),
+
+            r_ref A_fill S v_full <= (1 - follow_margin w) q2_full,
+
+        w = clip((f - follow_load_from) / (1 - follow_load_from), 0, 1), f the load on the boom
+        as a fraction of full scale (BoomLoad, from the low-passed p1a, p1b; lowering only, and
+        only on a measured drain): an empty or light load keeps the bare cap. q2_full is the
+        tilt valve's capacity at the compensator's margin (and, with tilt_force_limit, against
+        its measured force with the supply at relief): a fixed limit of the machine, not of the
+        pump's flow, so it has its own state, is not the saturation level and no rpm rise
+        releases it. It only lowers within a motion, like the level."""
+        sup = self.supply
+        area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a
+        tilt_flow = sup.tilt_full_opening_flow(d)
+        if d < 0 and p_drain is not None:
+            # lowering only (lifting is fed, at most the pump's), on a measured drain, and growing
+            # with the load: the overshoot is a heavy load's
+            weight = 1.0
+            if self.load is not None:
+                p1a, p1b = self.lift_pressures
+                f = self.load.fraction(theta1, theta2, p1a, p1b, self.lift)
+                weight = min(1.0, max(0.0, (f - self.s.follow_load_from) / (1.0 - self.s.follow_load_from)))
+            tilt_flow *= 1.0 - self.s.follow_margin * weight
+        force = self.tilt_force_in if d < 0 else self.tilt_force_out
+        if self.s.tilt_force_limit and pressures_fresh and force == force:  # the tilt's force limit: the supply stops at relief
+            tilt_flow = min(tilt_flow, sup.tilt_force_limited_flow(d, force, self.tilt.area_a, self.tilt.area_b))
+        speed = sup.full_opening_speed(d, p_drain)
+        cap = self._magnitude(max(tilt_flow / (ratio * area_fill * speed), self.s.floor_opening), d)
+        if cap < min(magnitude, self.follow):
+            if self.follow >= magnitude:
+                self.follow_caps += 1
+            self.follow = cap
 
     def _found(self, d: int, rpm: float | None) -> None:
         """The level is the saturation level for the pump flow at this rpm."""
@@ -495,14 +581,37 @@ class FlowRatioLimiter:
             self.level = min(self.level, self._magnitude(self._opening_found * ratio, d))
 
     def _forget(self) -> None:
-        keep = self.saturation_level, self.finds, self.predictions, self.releases
+        keep = self.saturation_level, self.finds, self.predictions, self.follow_caps, self.releases
         self.reset()
-        self.saturation_level, self.finds, self.predictions, self.releases = keep
+        self.saturation_level, self.finds, self.predictions, self.follow_caps, self.releases = keep
+
+    def _binding(self) -> str | None:
+        """Which limit holds the command below the driver's now: "follow", "short" or None."""
+        level = self.level if self.limited else 1.0
+        if self.follow < min(self._asked, level):
+            return "follow"
+        if self.limited and self.level < self._asked:
+            return "short"
+        return None
+
+    @property
+    def short_limiting(self) -> bool:
+        """The pump's shortage holds the command below the driver's now: the level (1.-6.) binds
+        (no higher than the follow cap), or the catch-up with the level limited and no cap binding."""
+        b = self._binding()
+        return b == "short" or (b is None and self.limited and self.catchup < 1.0)
+
+    @property
+    def follow_limiting(self) -> bool:
+        """The follow cap (7.) holds the command below the driver's and below the level now, or
+        the catch-up does with no shortage limit."""
+        b = self._binding()
+        return b == "follow" or (b is None and not self.limited and self.catchup < 1.0)
 
     @property
     def limiting(self) -> bool:
-        """The level or the catch-up holds the command below the driver's now."""
-        return self.limited and (self.level < self._asked or self.catchup < 1.0)
+        """Anything holds the command below the driver's now."""
+        return self.short_limiting or self.follow_limiting
 
 
-__all__ = ["FlowLimitSettings", "FlowRatioLimiter", "PumpSupply"]
+__all__ = ["BoomLoad", "FlowLimitSettings", "FlowRatioLimiter", "PumpSupply"]

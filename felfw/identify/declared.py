@@ -16,7 +16,7 @@ runs the direction the payload tool would weigh in. Everything here is in SI uni
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -151,6 +151,9 @@ class RunPart:
     stops: np.ndarray = None  # type: ignore[assignment]
     medians: dict = None  # type: ignore[assignment]  # pressure -> window medians of the measured pressure
     instruments: dict = None  # type: ignore[assignment]  # pressure -> window values of its instrument
+    # design.build's rows and columns of this run, per corrections state: the nested check
+    # repeats the selection once per fold on the same runs (felfw.identify.nested)
+    memo: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.starts is None:

@@ -135,15 +135,26 @@ def build(model: DeclaredModel, parts: list[RunPart], corrections: dict[str, tup
     columns of every candidate (a correction's sensitivity needs the declared parameters theta)."""
     ys, Xs, rs, ms, runs = [], [], [], [], []
     cols: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {c.key: [] for c in candidates}
+    state = (id(model), tuple((k, p.tobytes()) for k, (_, p) in corrections.items()))
+    at = None if theta is None else np.asarray(theta, dtype=float).tobytes()
     for i, part in enumerate(parts):
-        full = corrected(part, corrections)
-        ws, inst = signals(part, full)
-        y, X, r = model.regression(ws, inst)
+        rows = part.memo.get(state)
+        if rows is None:  # a run's rows depend only on the model and the corrections applied to it
+            full = corrected(part, corrections)
+            ws, inst = signals(part, full)
+            rows = part.memo[state] = (full, inst, model.regression(ws, inst))
+        full, inst, (y, X, r) = rows
         ys.append(y), Xs.append(X), rs.append(r)
         ms.append(np.full(len(part), np.nan if part.payload_kg is None else part.payload_kg))
         runs.append(np.full(len(part), i))
         for c in candidates:
-            cols[c.key].append(columns(model, part, full, inst, c, corrections, theta))
+            # a correction's sensitivity also depends on the declared parameters theta; a held
+            # family shares its family's key but not its columns
+            key = (state, c.key, type(c).__name__, getattr(c, "keep", None), at if isinstance(c, Correction) else None)
+            got = part.memo.get(key)
+            if got is None:
+                got = part.memo[key] = columns(model, part, full, inst, c, corrections, theta)
+            cols[c.key].append(got)
     return Block(np.concatenate(ys), np.concatenate(Xs), np.concatenate(rs), np.concatenate(ms), np.concatenate(runs),
                  {f: (np.concatenate([z for z, _ in v]), np.concatenate([w for _, w in v])) for f, v in cols.items()})
 

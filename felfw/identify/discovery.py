@@ -114,12 +114,14 @@ def _dedupe(C: np.ndarray) -> list[int]:
     return kept
 
 
-def lasso_path(A: np.ndarray, y: np.ndarray, penalties: np.ndarray) -> np.ndarray:
+def lasso_path(A: np.ndarray, y: np.ndarray, penalties: np.ndarray, gram_max: float | None = None) -> np.ndarray:
     """Coefficients (len(penalties) x k) of min (1/2n)|y - A b|^2 + lam |b|_1 along the path
-    (FISTA, each penalty warm-started from the previous one)."""
+    (FISTA, each penalty warm-started from the previous one). gram_max: an upper bound of the
+    largest eigenvalue of A'A (FISTA's step needs a bound, not the value; the rows of a fold are
+    a subset of the rows of all runs, whose Gram bounds the fold's)."""
     n, k = A.shape
     AtA = A.T @ A / n
-    L = float(np.linalg.eigvalsh(AtA)[-1]) or 1.0
+    L = (float(np.linalg.eigvalsh(AtA)[-1]) if gram_max is None else gram_max / n) or 1.0
     G = AtA / L
     h = A.T @ y / (n * L)
     b = np.zeros(k)
@@ -167,9 +169,10 @@ def propose(model: DeclaredModel, calibration: list[RunPart], current: Fit, full
     # grouped cross-validation of the path: each calibration run held out in turn
     runs = np.unique(blk.run)
     sse = np.zeros((len(runs), len(penalties)))
+    gram_max = float(np.linalg.eigvalsh(As.T @ As)[-1])  # bounds every fold's: A_f'A_f <= A'A
     for i, g in enumerate(runs):
         test = blk.run == g
-        path = lasso_path(As[~test], e[~test], penalties)
+        path = lasso_path(As[~test], e[~test], penalties, gram_max)
         sse[i] = np.sum((e[test][:, None] - As[test] @ path.T) ** 2, axis=0)
     cv = sse.sum(axis=0)
     best = int(np.argmin(cv))

@@ -27,7 +27,7 @@ from felfw.estimation.offline import (
 )
 from felfw.estimation.regressors import PayloadRegressors
 from felfw.identify.declared import DeclaredModel, ModelSpec, RunPart, prepare_runs
-from felfw.identify.design import Fit, hac_lags
+from felfw.identify.design import Fit, fit, hac_lags
 from felfw.identify.diagnostics import diagnose, window_directions
 from felfw.identify.discovery import MAX_DISCOVERED, propose
 from felfw.identify.estimate import model_of
@@ -42,7 +42,8 @@ from felfw.identify.floor import (
     window_signals,
 )
 from felfw.identify.library import FAMILIES, Limits, _Held, by_family, library
-from felfw.identify.selection import COLLINEAR_CONDITION, Selection, Selector, backward, forward_select, violations
+from felfw.identify.nested import NestedCheck, label, nested_check
+from felfw.identify.selection import COLLINEAR_CONDITION, Selection, Selector, Step, backward, forward_select, violations
 
 # Fewer calibration windows than this per parameter cannot rank anything.
 MIN_WINDOWS_PER_PARAMETER = 5
@@ -125,6 +126,8 @@ class Identification:
     held_out_before: HeldOut | None = None
     held_out_after: HeldOut | None = None
     follows_held_out: list[dict] = field(default_factory=list)
+    found: list = field(default_factory=list)  # what the selection on all calibration runs chose (beyond forced)
+    nested: NestedCheck | None = None  # the nested cross-validation of that choice: what passed is added (deployed)
 
     @property
     def before(self) -> Fit:
@@ -144,6 +147,16 @@ class Identification:
     def selected(self) -> list[str]:
         """Families added; a discovered term by its formula."""
         return [c.name if c.family == "discovered" else c.family for c in self.added]
+
+    @property
+    def deployed(self) -> dict:
+        """Whether the model file carries anything beyond the baseline, and why (the nested gate)."""
+        if self.added:
+            return {"deployed": True, "why": self.nested.why if self.nested else "deployed without the nested check (nest=False)"}
+        if not self.found:
+            return {"deployed": False, "why": "nothing found: the deployed model is the baseline"}
+        return {"deployed": False, "why": f"found {', '.join(label(c) for c in self.found)}, but {self.nested.why}: "
+                                          "the deployed model is the baseline"}
 
     @property
     def after_model(self) -> str:
@@ -219,6 +232,10 @@ class Identification:
             "baseline": baseline,
             "candidates": self.candidates(),
             "selected": list(self.selected),
+            "found": [label(c) for c in self.found],
+            "deployed": self.deployed["deployed"],
+            "deployed_why": self.deployed["why"],
+            "nested": self.nested.as_dict() if self.nested else None,
             "added": [{"family": c.family, "name": c.name, "parameters": [p for p in _params(self.after) if p["name"] in c.params],
                        **({"held_at_zero": list(c.held), "held_why": c.why} if isinstance(c, _Held) else {})}
                       for c in self.added],
@@ -242,6 +259,8 @@ class Identification:
         """The -o file: the augmented model and where it came from."""
         doc = self.augmented.as_dict()
         doc["identified"] = {"dataset": dataset, "verdict": self.verdict, "added": list(self.selected),
+                             "found": [label(c) for c in self.found], "deployed": self.deployed["deployed"],
+                             "deployed_why": self.deployed["why"],
                              "residual_rms_Nm": round(self.after.rms_Nm, 2), "floor_rms_Nm": round(self.floor.rms(len(self.after.names)), 2),
                              "max_test_error_fs_pct": self.summary("after").get("max_error_fs_pct")}
         return doc
@@ -273,11 +292,47 @@ def _declared_bounds(model: DeclaredModel, limits: Limits) -> dict:
     return {b.parameter: b for c in library() for b in c.bounds(model, limits)}
 
 
+
+def select(model: DeclaredModel, cal: list[RunPart], lib: list, forced: list, lags: int, limits: Limits, full_scale_kg: float,
+           discover: bool, floor: NoiseFloor | None = None) -> tuple[Selection, NoiseFloor, list[dict]]:
+    """The whole choice on calibration runs cal: the library's forward selection, discovery while
+    the residual stays above the floor (measured on cal unless given), the backward step. Run
+    on all calibration runs for the model, and on each fold's for the nested check of the choice
+    (felfw.identify.nested)."""
+    sel = forward_select(model, cal, lib, forced, lags, limits)
+    floor = floor or measure_floor(sel.baseline.block.X, sel.baseline.block.target, cal)
+    discovery: list[dict] = []
+    if discover:
+        placebo = next(c for c in lib if c.family == "none")
+        selector = Selector(model, cal, lags, limits)
+        final = sel.final
+        for _ in range(MAX_DISCOVERED):
+            if floor.at_floor(final.residual, len(final.names)):
+                break
+            proposed, info = propose(model, cal, final, full_scale_kg)
+            discovery.append(info)
+            if not proposed:
+                break
+            final2, steps = selector.run(final, proposed, placebo, info["alpha"], "discovery", max_added=1)
+            sel.steps += steps
+            info["kept"] = [c.name for c in final2.effects[len(final.effects):]]
+            if final2 is final:
+                break
+            final = final2
+        sel.final = final
+    alphas = {st.chosen: next(x.alpha for x in st.ranking if x.key == st.chosen) for st in sel.steps if st.chosen}
+    sel.final, back = backward(model, cal, sel.final, len(forced), alphas, lags)
+    sel.steps += back
+    return sel, floor, discovery
+
 def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = None, firmware: FirmwareModel | None = None,
              limits: Limits = Limits(), criteria: RegionCriteria = RegionCriteria(), discover: bool = True,
-             exclude: tuple[str, ...] = ()) -> Identification:
+             exclude: tuple[str, ...] = (), nest: bool = True) -> Identification:
     """Identify what the declared model misses in a data set (see the module docstring).
-    exclude: library families withheld (what the tool says of an effect its library lacks)."""
+    exclude: library families withheld (what the tool says of an effect its library lacks).
+    nest: the nested cross-validation of the choice gates what is deployed (felfw.identify.nested);
+    without it every effect the selection on all runs finds is deployed (the tests of the
+    selection itself)."""
     firmware = firmware or FirmwareModel()
     spec = ModelSpec.parse(model_text or firmware.method, FAMILIES)
     samples = {r.file: blinded_samples(r, criteria) for r in ds.runs}
@@ -313,32 +368,23 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     if unknown:
         raise DataError(f"exclude: unknown family {unknown[0]!r}")
     lib = [c for c in library() if c.family not in exclude]
-    sel = forward_select(model, cal, lib, forced, lags, limits)
+    sel, floor, discovery = select(model, cal, lib, forced, lags, limits, terms.full_scale_kg, discover)
     for fam in exclude:
         sel.unavailable[fam] = "withheld from the library"
-    floor = measure_floor(sel.baseline.block.X, sel.baseline.block.target, cal)
-    discovery: list[dict] = []
-    if discover:
-        placebo = next(c for c in lib if c.family == "none")
-        selector = Selector(model, cal, lags, limits)
-        final = sel.final
-        for _ in range(MAX_DISCOVERED):
-            if floor.at_floor(final.residual, len(final.names)):
-                break
-            proposed, info = propose(model, cal, final, terms.full_scale_kg)
-            discovery.append(info)
-            if not proposed:
-                break
-            final2, steps = selector.run(final, proposed, placebo, info["alpha"], "discovery", max_added=1)
-            sel.steps += steps
-            info["kept"] = [c.name for c in final2.effects[len(final.effects):]]
-            if final2 is final:
-                break
-            final = final2
-        sel.final = final
-    alphas = {st.chosen: next(x.alpha for x in st.ranking if x.key == st.chosen) for st in sel.steps if st.chosen}
-    sel.final, back = backward(model, cal, sel.final, len(forced), alphas, lags)
-    sel.steps += back
+    found = list(sel.final.effects[len(forced):])
+    nested = None
+    if nest and found:
+        nested = nested_check(model, cal, sel.final, len(forced), floor,
+                              lambda parts: select(model, parts, lib, forced, lags, limits, terms.full_scale_kg, discover, floor)[0], lags)
+        if len(nested.deployed) < len(found):
+            out = [c for c in found if c not in nested.deployed]
+            sel.steps.append(Step([e.key for e in sel.final.effects], [], None,
+                                  "not deployed (nested cross-validation of the choice): " + nested.why, stage="nested",
+                                  removed=", ".join(c.key for c in out)))
+            sel.final = fit(model, cal, list(forced) + nested.deployed, lags) if nested.deployed else sel.baseline
+            notes.append(f"found on all calibration runs: {', '.join(label(c) for c in found)}; "
+                         + (f"deployed: {', '.join(label(c) for c in nested.deployed)}" if nested.deployed else
+                            "nothing deployed, the model is the baseline") + f" ({nested.why})")
     for s in sel.first_ranking[:1]:
         if s.not_distinguishable_from and s.significant:
             notes.append(f"{s.family} is not distinguishable on this data from {', '.join(s.not_distinguishable_from)}: they "
@@ -376,7 +422,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     ident = Identification(ds.loader, ds.implement, terms.full_scale_kg, spec, model, cal, tests, sel, floor, firmware, how,
                            augmented, runs, diag_before, diag_after, discovery, violations(sel.baseline, bounds),
                            violations(sel.final, bounds), notes, held_before, held_after,
-                           follows(held_after.residual, direction, sig, lags))
+                           follows(held_after.residual, direction, sig, lags), found, nested)
     if ident.added and ident.ratio(ident.after) <= FLOOR_RATIO and not held_after.at_floor:
         lead = f", most of all {ident.follows_held_out[0]['signal']}" if ident.follows_held_out else ""
         notes.append(f"partly explained: at the floor on the runs it was fitted to ({ident.ratio(ident.after):.2f}), but on each "

@@ -140,6 +140,20 @@ def markdown(r: dict) -> str:
                   f"{v['by']} outside {v['bound']} ({v['why']})."]
     for h in r["held"]:
         lines += ["", f"Held at zero ({h['family']}): {', '.join(h['held_at_zero'])}: {h['why']}."]
+    lines += ["", f"Found on all calibration runs: {', '.join(r['found']) or 'nothing'}. Deployed: "
+              f"{', '.join(r['selected']) or 'nothing (the baseline)'} ({r['deployed_why']})."]
+    nested = r.get("nested")
+    if nested:
+        o = nested["overall"]
+        lines += ["", f"## The choice, each calibration run held out ({nested['folds']} folds)", "",
+                  f"Held-out torque RMS {o['held_out_rms_baseline_Nm']} -> {o['held_out_rms_selected_Nm']} N m, blind weighing RMS "
+                  f"{o['weighing_rms_baseline_kg']} -> {o['weighing_rms_selected_kg']} kg (the baseline -> each fold's own choice).", "",
+                  "| effect | folds chosen | held-out SSE without -> with [N m^2] | noise share | weighing RMS without -> with [kg] | deployed | why |",
+                  "|---|---|---|---|---|---|---|"]
+        for e in nested["effects"]:
+            lines.append(f"| {e['effect']} | {e['folds_chosen']}/{e['folds']} | {e['held_out_sse_without_Nm2']} -> {e['held_out_sse_with_Nm2']} "
+                         f"| {e['noise_share_Nm2']} | {e['weighing_rms_without_kg']} -> {e['weighing_rms_with_kg']} "
+                         f"| {'yes' if e['deployed'] else 'no'} | {e['why']} |")
     lines += ["", f"Selected: {', '.join(r['selected']) or 'nothing'}", "",
               "## Candidates against the declared model", "",
               "| rank | family | score (partial F) | ERR | p (HAC F-test) | held-out (median over runs) | condition | selected | not distinguishable from |",
@@ -227,6 +241,7 @@ def identify_cmd(
     typer.echo(f"before: {b['model']}")  # model names are long: whole lines, not table cells
     typer.echo(f"after:  {a['model']}")
     typer.echo(f"verdict: {out['verdict']}")
+    typer.echo(f"found: {', '.join(out['found']) or 'nothing'}; deployed: {'yes' if out['deployed'] else 'no'} ({out['deployed_why']})")
     con.print(table(f"felfw identify {ds.loader} + {ds.implement} (FS {out['full_scale_kg']:g} kg)",
                     ["name", "residual RMS N m", "max error % FS", "rms error % FS"],
                     [["before", b["residual_rms_Nm"], b.get("max_error_fs_pct"), b.get("rms_error_fs_pct")],
@@ -276,9 +291,11 @@ def sil_cmd(folder: Optional[Path], machine: Optional[int], effects: Optional[st
     m, e = out["machine"], out["effect"]
     typer.echo(f"machine: {m['loader']} + {m['implement']}" + (f", fleet machine {m['fleet_machine']}" if m["fleet_machine"] else ""))
     typer.echo(f"hidden effect: {e['name']} ({e['what']})")
-    typer.echo(f"found: {', '.join(out['model']['selected']) or 'nothing'} (verdict: {out['model']['verdict']})")
+    typer.echo(f"found: {', '.join(out['model']['found']) or 'nothing'}; deployed: {', '.join(out['model']['selected']) or 'nothing'} "
+               f"(verdict: {out['model']['verdict']})")
+    typer.echo(f"deployed: {'yes' if out['deployed'] else 'no'} ({out['deployed_why']})")
     rows = [[label, out[label]["model"], out[label]["max_error_fs_pct"], out[label]["rms_error_fs_pct"],
-             f"{out[label]['trusted_lifts']} of {len(out[label]['per_run'])}"] for label in ("before", "after")]
+             f"{out[label]['trusted_lifts']} of {len(out[label]['per_run'])}"] for label in ("before", "after", "after_firmware")]
     console().print(table("payload.rls online error on the test lifts", ["", "model", "max % FS", "rms % FS", "trusted lifts"], rows))
     for n in out["notes"]:
         typer.echo(f"note: {n}")

@@ -428,6 +428,12 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
         notes.append(f"partly explained: at the floor on the runs it was fitted to ({ident.ratio(ident.after):.2f}), but on each "
                      f"calibration run predicted from the others the residual is {held_after.ratio:.2f} x what the floor's noise "
                      f"leaves there (above {HELD_OUT_RATIO:g}){lead}: what was added does not carry over to runs it has not seen")
+    if ident.added and nested is not None and not nested.choice_holds:
+        o = nested.overall
+        notes.append(f"the choice made without each calibration run in turn does not beat the baseline on the run it did not see "
+                     f"(held-out torque RMS {o['held_out_rms_baseline_Nm']} -> {o['held_out_rms_selected_Nm']} N m, blind weighing "
+                     f"RMS {o['weighing_rms_baseline_kg']} -> {o['weighing_rms_selected_kg']} kg): some folds choose otherwise; what "
+                     "is deployed passed with and without it in every fold's choice (nested.effects)")
     if ident.verdict in ("unexplained", "partly explained") and "why" not in ident.unexplained():
         u = ident.unexplained()
         lead = f", most of all {u['follows'][0]}" if u["follows"] else ""

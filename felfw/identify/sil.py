@@ -179,6 +179,7 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
     from felfw.estimation.offline import calibrate_dataset
     from felfw.estimation.regressors import PayloadRegressors
     from felfw.identify.library import Limits
+    from felfw.identify.nested import label
     from felfw.identify.pipeline import FirmwareModel, identify
     from sim.batch import dealer_calibration
     from sim.recorder import RunSpec, record_runs, standard_runs, write_machine_truth
@@ -227,9 +228,17 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
         ident = identify(ds, terms, None, firmware, limits, discover=plan.discover, exclude=(ONLINE_UNSUPPORTED,))
     doc = ident.model_document(str(out / "dataset"))
     model_file = write_model(out / "model.yaml", doc)
-    layer, left_out = calibration_layer(doc, dealer)
+    deployed = ident.deployed
+    if deployed["deployed"]:
+        layer, left_out = calibration_layer(doc, dealer)
+        firmware_after = (IDENTIFIED, model_file)
+    else:
+        # nothing passed the nested check of the choice: the firmware keeps its own model and calibration
+        layer, left_out = {}, {}
+        firmware_after = (plan.method, firmware_cal)
+        plan.notes.append(f"not deployed: {deployed['why']}; payload.rls keeps method {plan.method} with {firmware_cal.name}")
     deploy = {"plugins": {"payload": {"type": "payload.rls",
-                                      "params": {"method": IDENTIFIED, "calibration_file": str(model_file)}}}}
+                                      "params": {"method": firmware_after[0], "calibration_file": str(firmware_after[1])}}}}
     if layer:
         deploy["calibration"] = layer
     deploy_file = out / "deploy.yaml"
@@ -242,7 +251,15 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
                           + ", ".join(f"{k} = {v:.4g}" for k, v in left_out.items()))
 
     say("after: the firmware weighs fresh test lifts with the deployed model")
-    _, after = _weigh(plan, tests(plan.seed + 200), _firmware("payload", model_file, IDENTIFIED), plan.seed + 200, dealer, fs)
+    _, after = _weigh(plan, tests(plan.seed + 200), _firmware("payload", firmware_after[1], firmware_after[0]), plan.seed + 200,
+                      dealer, fs)
+    if deployed["deployed"]:
+        # the firmware's own model on the same fresh lifts: before and after differ in their lifts
+        # (other seeds, their own payload COG draws), this one only in the model
+        say("the firmware's own model on the same fresh lifts")
+        _, same = _weigh(plan, tests(plan.seed + 200), _firmware("payload", firmware_cal, plan.method), plan.seed + 200, dealer, fs)
+    else:
+        same = after  # the same model on the same lifts
     if after["untrusted_lifts"]:
         plan.notes.append(f"after: payload.rls trusted {after['trusted_lifts']} of {len(after['per_run'])} test lifts; the others "
                           "are not scored (per_run: last_estimate_kg, last_std_kg against trust_bound_std_kg: the deployed "
@@ -254,10 +271,15 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
         "effect": {"name": plan.effect, "what": what, "sensors": sensors,
                    **({"fleet": f"machine {plan.machine} of sim.machine's fleet"} if plan.machine else {})},
         "before": {"model": f"{plan.method} (payload.rls)", **before},
-        "after": {"model": f"identified (payload.rls, {r['after']['model']})", **after},
+        "after": {"model": (f"identified (payload.rls, {r['after']['model']})" if deployed["deployed"]
+                            else f"{plan.method} (payload.rls, the firmware's own: nothing deployed)"), **after},
+        "after_firmware": {"model": f"{plan.method} (payload.rls) on the after lifts", **same},
+        "deployed": deployed["deployed"],
+        "deployed_why": deployed["why"],
         "improvement_factor": (round(before["max_error_fs_pct"] / after["max_error_fs_pct"], 2)
                                if before["max_error_fs_pct"] and after["max_error_fs_pct"] else None),
-        "model": {"verdict": r["verdict"], "selected": r["selected"], "found": list(found.selected), "added": r["added"], "unexplained": r["unexplained"],
+        "model": {"verdict": r["verdict"], "selected": r["selected"], "found": r["found"], "found_before_delay": [label(c) for c in found.found],
+                  "nested": r["nested"], "added": r["added"], "unexplained": r["unexplained"],
                   "held_out": r["after"]["held_out"], "out_of_bounds": r["after"]["out_of_bounds"], "set_aside": r["out_of_bounds"],
                   "held": r["held"], "calibration_layer": layer, "not_in_calibration_layer": left_out,
                   "offline": {"before_max_error_fs_pct": r["baseline"].get("max_error_fs_pct"),

@@ -192,6 +192,10 @@ class Fit:
     def rms_Nm(self) -> float:
         return float(np.sqrt(np.mean(self.residual**2)))
 
+    def design(self) -> np.ndarray:
+        """The regression matrix at the converged corrections: declared columns and effects'."""
+        return np.column_stack([self.block.X] + [self.block.effect(c.key) for c in self.effects])
+
     def parameters(self) -> list[dict]:
         sd = np.sqrt(np.clip(np.diag(self.cov), 0.0, None))
         return [{"name": n, "value": float(v), "std": float(s)} for n, v, s in zip(self.names, self.values, sd)]

@@ -83,7 +83,7 @@ def predict(model: DeclaredModel, train: Fit, part: RunPart) -> Prediction:
     A = np.column_stack(cols)
     e = blk.target - A @ b
     # |P|_F^2 for the regularised least squares of design.scaled_lstsq on train's rows
-    As, scale = unit_rms(_design(train))
+    As, scale = unit_rms(train.design())
     n, k = As.shape
     M = np.linalg.inv(As.T @ As + CALIBRATION_RIDGE * n * np.eye(k))
     At = A / scale
@@ -94,10 +94,6 @@ def predict(model: DeclaredModel, train: Fit, part: RunPart) -> Prediction:
     r = blk.r + W @ b
     m_hat = float(r @ y) / float(r @ r)
     return Prediction(float(e @ e), spread, m_hat - float(part.payload_kg), len(e))
-
-
-def _design(f: Fit) -> np.ndarray:
-    return np.column_stack([f.block.X] + [f.block.effect(c.key) for c in f.effects])
 
 
 @dataclass

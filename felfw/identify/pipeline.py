@@ -266,11 +266,6 @@ class Identification:
         return doc
 
 
-def _design(f: Fit) -> np.ndarray:
-    """The fit's regression matrix at its converged corrections: declared columns and effects'."""
-    return np.column_stack([f.block.X] + [f.block.effect(c.key) for c in f.effects])
-
-
 def _params(f: Fit) -> list[dict]:
     return [{"name": p["name"], "value": float(f"{p['value']:.6g}"), "std": float(f"{p['std']:.3g}")} for p in f.parameters()]
 
@@ -418,7 +413,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     diag_after = diagnose(model, cal, sel.final.residual, sel.final.block.run, sig)
     diag_after["follows"] = follows(sel.final.residual, direction, sig, lags)
     bounds = _declared_bounds(model, limits)
-    held_before, held_after = (held_out(_design(f), f.block.target, f.block.run, floor) for f in (sel.baseline, sel.final))
+    held_before, held_after = (held_out(f.design(), f.block.target, f.block.run, floor) for f in (sel.baseline, sel.final))
     ident = Identification(ds.loader, ds.implement, terms.full_scale_kg, spec, model, cal, tests, sel, floor, firmware, how,
                            augmented, runs, diag_before, diag_after, discovery, violations(sel.baseline, bounds),
                            violations(sel.final, bounds), notes, held_before, held_after,

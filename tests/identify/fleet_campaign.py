@@ -44,7 +44,7 @@ def table(runs: dict[int, dict], loader: str) -> str:
     verdicts: dict[str, int] = {}
     for k, r in sorted(runs.items()):
         m = r["model"]
-        same = r.get("after_firmware", r["after"])
+        same = r.get("after_firmware") or {"max_error_fs_pct": None}  # absent before the nested check (main 7f71896)
         nested = (m.get("nested") or {}).get("overall") or {}
         off = m["offline"]
         cols["before"].append(r["before"]["max_error_fs_pct"])

@@ -28,6 +28,9 @@ on runs it did not see (each figure pooled over the folds):
   weighing   the pooled squared blind-weighing error over the folds with e is not larger than
              without it (the model weighs; a term that fits torque and weighs worse is not one);
 
+and the set of the effects so passing, fitted without each run, must beat the baseline on that
+run on both figures (torque beyond the noise share, weighing not worse): what the firmware
+weighs with never weighs the held-out calibration runs worse than its own model does.
 Nothing passing: the deployed model is the baseline, the firmware's own model, and the JSON
 says why (the verdict is the deployed model's). The choice procedure as a whole (each fold's
 own choice against the declared model on the run it did not see: the nested held-out error) is
@@ -209,8 +212,33 @@ def nested_check(model: DeclaredModel, cal: list[RunPart], found: Fit, forced: i
                               "deployed": ok, "why": why})
         if ok:
             keep.append(c)
+    if keep:
+        # the set that would be deployed, as a whole, against the baseline on each run it was not
+        # fitted to: what the firmware weighs with must not weigh worse than its own model
+        names = sorted(label(c) for c in keep)
+        preds = [f.selected if sorted(f.chosen) == names else
+                 predict(model, fit(model, [p for i, p in enumerate(cal) if i != g], found.effects[:forced] + keep, lags), cal[g])
+                 for g, f in enumerate(folds)]
+        dep = Figures.of(preds)
+        d_torque, d_weigh, d_share = compare(dep, base, sigma)
+        check.overall.update({"deployed_set": [label(c) for c in keep], "held_out_sse_deployed_set_Nm2": _g(dep.sse),
+                              "noise_share_deployed_set_Nm2": _g(d_share),
+                              "weighing_rms_deployed_set_kg": _g(math.sqrt(dep.weighing_sq_kg2 / n)),
+                              "deployed_set_torque_better": d_torque, "deployed_set_weighing_not_worse": d_weigh})
+        if not (d_torque and d_weigh):
+            for e in check.effects:
+                if e["deployed"]:
+                    e["deployed"] = False
+                    e["why"] = "passes alone, but the set it would be deployed in does not beat the baseline held out"
+            check.why = ("the effects that pass alone (" + ", ".join(names) + "), fitted without each calibration run, do not beat "
+                         "the baseline on it: " + "; ".join(x for x, bad in (
+                             ("held-out torque error not lower by more than the noise share", not d_torque),
+                             ("held-out runs weigh worse", not d_weigh)) if bad))
+            keep = []
     if not effects:
         check.why = "nothing was found on all calibration runs"
+    elif check.why:
+        pass
     elif not keep:
         check.why = "no effect found passes held out: " + "; ".join(f"{e['effect']}: {e['why']}" for e in check.effects)
     else:

@@ -42,6 +42,10 @@ def test_a_term_that_carries_over_is_chosen_in_most_folds_and_deployed(identifie
     assert e["held_out_sse_with_Nm2"] < 0.5 * e["held_out_sse_without_Nm2"], e
     assert e["weighing_rms_with_kg"] < e["weighing_rms_without_kg"], e
     assert len(n["per_fold"]) == e["folds"] == out["calibration"]["runs"]
+    # the deployed set, fitted without each run, beats the baseline on it: torque and weighing
+    o = n["overall"]
+    assert o["deployed_set"] == [formula] and o["deployed_set_torque_better"] and o["deployed_set_weighing_not_worse"], o
+    assert o["weighing_rms_deployed_set_kg"] < 0.5 * o["weighing_rms_baseline_kg"], o
 
 
 def test_nothing_found_means_no_nested_check(identified):

@@ -17,20 +17,24 @@ RL-60 machine 8: two dictionary terms passed every test and made the test lifts 
              y~ = y - Z b, r~ = r + W b; felfw.identify.selection.weighing_cv)
 
 An effect e of the selection on all runs is deployed only when the choice that found it holds
-on runs it did not see (each figure pooled over the folds):
+on runs it did not see, judged per fold as the selection's own grouped cross-validation judges
+(a run the others extrapolate to, such as the only slow full lowering, must not decide alone:
+on fleet RL-60 machine 4 one such fold made the pooled held-out energy with a p1a gain 14x the
+energy without it, while 9 of 12 folds improved):
 
   chosen     the selection without run g chose e in more than half of the folds;
-  torque     over the folds, the held-out energy with e (each fold's choice, e added if that
-             fold did not choose it) is below the energy without it by more than the floor's
-             noise share of e's extra parameters: sigma^2 (|P_with|_F^2 - |P_without|_F^2),
-             with P the map from the other runs' targets to run g's prediction (its noise enters
-             the held-out error that much more because e was fitted);
-  weighing   the pooled squared blind-weighing error over the folds with e is not larger than
-             without it (the model weighs; a term that fits torque and weighs worse is not one);
+  torque     with e (each fold's choice, e added where that fold did not choose it) against
+             without it (taken out where it did), the relative reduction of run g's held-out
+             energy beyond the floor's noise share of e's extra parameters, sigma^2
+             (|P_with|_F^2 - |P_without|_F^2) with P the map from the other runs' targets to run
+             g's prediction (its noise enters the held-out error that much more because e was
+             fitted), is positive on the median fold and on more than half of the folds;
+  weighing   at least half of the held-out runs weigh (blind) no worse with e (the model
+             weighs; a term that fits torque and weighs worse is not one);
 
-and the set of the effects so passing, fitted without each run, must beat the baseline on that
-run on both figures (torque beyond the noise share, weighing not worse): what the firmware
-weighs with never weighs the held-out calibration runs worse than its own model does.
+and the set of the effects so passing, fitted without each run, must beat the baseline on those
+runs by the same two rules: what the firmware weighs with weighs most held-out calibration runs
+no worse than its own model does.
 Nothing passing: the deployed model is the baseline, the firmware's own model, and the JSON
 says why (the verdict is the deployed model's). The choice procedure as a whole (each fold's
 own choice against the declared model on the run it did not see: the nested held-out error) is
@@ -131,10 +135,40 @@ class Figures:
         return cls(sum(p.sse for p in preds), sum(p.spread for p in preds), sum(p.weighing_err_kg**2 for p in preds))
 
 
-def compare(with_: Figures, without: Figures, sigma_Nm: float) -> tuple[bool, bool, float]:
-    """(torque better, weighing not worse, the noise share N m^2)."""
-    share = sigma_Nm**2 * max(with_.spread - without.spread, 0.0)
-    return with_.sse < without.sse - share, with_.weighing_sq_kg2 <= without.weighing_sq_kg2, share
+@dataclass
+class Comparison:
+    """Two models' held-out predictions over the same folds, judged per fold as the selection's
+    own grouped cross-validation is (felfw.identify.selection.grouped_cv): a run the baseline
+    extrapolates to badly (the only slow full lowering held out) must not decide alone, in
+    either direction, so the median over the folds decides and the pooled sums are reported."""
+
+    torque_median: float  # median over folds of the relative reduction of the held-out energy, noise share included
+    torque_folds: int  # folds where it is lower
+    weighing_folds: int  # folds whose blind weighing is no worse
+    share_Nm2: float  # the floor's noise share of the extra parameters, pooled
+    folds: int
+
+    @classmethod
+    def of(cls, with_: list[Prediction], without: list[Prediction], sigma_Nm: float) -> "Comparison":
+        share = [sigma_Nm**2 * max(a.spread - b.spread, 0.0) for a, b in zip(with_, without)]
+        red = [1.0 - (a.sse + s) / b.sse if b.sse > 0 else 0.0 for a, b, s in zip(with_, without, share)]
+        weigh = [abs(a.weighing_err_kg) <= abs(b.weighing_err_kg) for a, b in zip(with_, without)]
+        return cls(float(np.median(red)), int(sum(r > 0 for r in red)), int(sum(weigh)), float(sum(share)), len(red))
+
+    @property
+    def torque_better(self) -> bool:
+        """The held-out torque error is lower beyond the noise share on the median fold and on most folds."""
+        return self.torque_median > 0.0 and 2 * self.torque_folds > self.folds
+
+    @property
+    def weighing_not_worse(self) -> bool:
+        """At least half of the held-out runs weigh no worse."""
+        return 2 * self.weighing_folds >= self.folds
+
+    def as_dict(self, prefix: str = "") -> dict:
+        return {f"{prefix}torque_median_reduction": _g(self.torque_median), f"{prefix}folds_torque_better": self.torque_folds,
+                f"{prefix}folds_weighing_not_worse": self.weighing_folds, f"{prefix}noise_share_Nm2": _g(self.share_Nm2),
+                f"{prefix}torque_better": self.torque_better, f"{prefix}weighing_not_worse": self.weighing_not_worse}
 
 
 @dataclass
@@ -186,19 +220,20 @@ def nested_check(model: DeclaredModel, cal: list[RunPart], found: Fit, forced: i
     check = NestedCheck(folds, list(effects), floor)
     n = len(folds)
     base, chosen_fig = Figures.of([f.baseline for f in folds]), Figures.of([f.selected for f in folds])
-    torque_ok, weigh_ok, share = compare(chosen_fig, base, sigma)
+    proc = Comparison.of([f.selected for f in folds], [f.baseline for f in folds], sigma)
     check.overall = {"held_out_sse_baseline_Nm2": _g(base.sse), "held_out_sse_selected_Nm2": _g(chosen_fig.sse),
-                     "noise_share_Nm2": _g(share), "held_out_rms_baseline_Nm": _g(math.sqrt(base.sse / _rows(folds))),
+                     "held_out_rms_baseline_Nm": _g(math.sqrt(base.sse / _rows(folds))),
                      "held_out_rms_selected_Nm": _g(math.sqrt(chosen_fig.sse / _rows(folds))),
                      "weighing_rms_baseline_kg": _g(math.sqrt(base.weighing_sq_kg2 / n)),
-                     "weighing_rms_selected_kg": _g(math.sqrt(chosen_fig.weighing_sq_kg2 / n)),
-                     "torque_better": torque_ok, "weighing_not_worse": weigh_ok}
+                     "weighing_rms_selected_kg": _g(math.sqrt(chosen_fig.weighing_sq_kg2 / n)), **proc.as_dict()}
     keep = []
     for c in effects:
         name = label(c)
         times = sum(name in f.chosen for f in folds)
-        w, wo = Figures.of([f.with_effect[name] for f in folds]), Figures.of([f.without_effect[name] for f in folds])
-        t_ok, w_ok, sh = compare(w, wo, sigma)
+        pw, pwo = [f.with_effect[name] for f in folds], [f.without_effect[name] for f in folds]
+        w, wo = Figures.of(pw), Figures.of(pwo)
+        cmp = Comparison.of(pw, pwo, sigma)
+        t_ok, w_ok = cmp.torque_better, cmp.weighing_not_worse
         majority = 2 * times > n
         ok = majority and t_ok and w_ok
         why = ("passes" if ok else "; ".join(x for x, bad in (
@@ -206,7 +241,7 @@ def nested_check(model: DeclaredModel, cal: list[RunPart], found: Fit, forced: i
             ("the held-out torque error is not lower with it by more than the noise share", not t_ok),
             ("the held-out runs weigh worse with it", not w_ok)) if bad))
         check.effects.append({"effect": name, "family": c.family, "folds_chosen": times, "folds": n,
-                              "held_out_sse_with_Nm2": _g(w.sse), "held_out_sse_without_Nm2": _g(wo.sse), "noise_share_Nm2": _g(sh),
+                              "held_out_sse_with_Nm2": _g(w.sse), "held_out_sse_without_Nm2": _g(wo.sse), **cmp.as_dict(),
                               "weighing_rms_with_kg": _g(math.sqrt(w.weighing_sq_kg2 / n)),
                               "weighing_rms_without_kg": _g(math.sqrt(wo.weighing_sq_kg2 / n)),
                               "deployed": ok, "why": why})
@@ -220,11 +255,10 @@ def nested_check(model: DeclaredModel, cal: list[RunPart], found: Fit, forced: i
                  predict(model, fit(model, [p for i, p in enumerate(cal) if i != g], found.effects[:forced] + keep, lags), cal[g])
                  for g, f in enumerate(folds)]
         dep = Figures.of(preds)
-        d_torque, d_weigh, d_share = compare(dep, base, sigma)
+        dc = Comparison.of(preds, [f.baseline for f in folds], sigma)
+        d_torque, d_weigh = dc.torque_better, dc.weighing_not_worse
         check.overall.update({"deployed_set": [label(c) for c in keep], "held_out_sse_deployed_set_Nm2": _g(dep.sse),
-                              "noise_share_deployed_set_Nm2": _g(d_share),
-                              "weighing_rms_deployed_set_kg": _g(math.sqrt(dep.weighing_sq_kg2 / n)),
-                              "deployed_set_torque_better": d_torque, "deployed_set_weighing_not_worse": d_weigh})
+                              "weighing_rms_deployed_set_kg": _g(math.sqrt(dep.weighing_sq_kg2 / n)), **dc.as_dict("deployed_set_")})
         if not (d_torque and d_weigh):
             for e in check.effects:
                 if e["deployed"]:

@@ -287,7 +287,6 @@ def _declared_bounds(model: DeclaredModel, limits: Limits) -> dict:
     return {b.parameter: b for c in library() for b in c.bounds(model, limits)}
 
 
-
 def select(model: DeclaredModel, cal: list[RunPart], lib: list, forced: list, lags: int, limits: Limits, full_scale_kg: float,
            discover: bool, floor: NoiseFloor | None = None) -> tuple[Selection, NoiseFloor, list[dict]]:
     """The whole choice on calibration runs cal: the library's forward selection, discovery while
@@ -320,14 +319,14 @@ def select(model: DeclaredModel, cal: list[RunPart], lib: list, forced: list, la
     sel.steps += back
     return sel, floor, discovery
 
+
 def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = None, firmware: FirmwareModel | None = None,
              limits: Limits = Limits(), criteria: RegionCriteria = RegionCriteria(), discover: bool = True,
              exclude: tuple[str, ...] = (), nest: bool = True) -> Identification:
     """Identify what the declared model misses in a data set (see the module docstring).
     exclude: library families withheld (what the tool says of an effect its library lacks).
     nest: the nested cross-validation of the choice gates what is deployed (felfw.identify.nested);
-    without it every effect the selection on all runs finds is deployed (the tests of the
-    selection itself)."""
+    without it every effect the selection on all runs finds is deployed (as before the check)."""
     firmware = firmware or FirmwareModel()
     spec = ModelSpec.parse(model_text or firmware.method, FAMILIES)
     samples = {r.file: blinded_samples(r, criteria) for r in ds.runs}

@@ -95,16 +95,21 @@ def test_rl60_what_the_gain_first_took_is_taken_out_once_its_own_term_is_in(rl60
 @pytest.mark.slow
 @pytest.mark.parametrize("loader", ["RL-80", "RL-60"])
 def test_fleet_machines_get_a_true_verdict_and_nothing_out_of_bounds(tmp_path, loader):
-    """Issue 15's fleet acceptance, the parts that hold (docs/identify.md, "The fleet"): on fleet
-    machines 1..3 (every spread at once) nothing added is out of its bounds, and "explained"
-    only where the residual is at the floor in sample and on held-out runs. The third part,
-    after <= 0.5 % FS at p95, is not met and not asserted here (measured in the docs)."""
+    """Issue 15's fleet acceptance (docs/identify.md, "The fleet"): on fleet machines 1..3
+    (every spread at once) nothing added is out of its bounds, "explained" only where the
+    residual is at the floor in sample and on held-out runs, and only what passed the nested
+    check of the choice is deployed (else the firmware keeps its own model). The p95 over 8
+    machines is measured in the docs (python -m tests.identify.fleet_campaign), not here."""
     from felfw.identify.floor import FLOOR_RATIO
     from felfw.identify.sil import SilPlan, run_sil
 
     for k in (1, 2, 3):
         out = run_sil(SilPlan(loader=loader, machine=k, effect="none", method="moment"), tmp_path / f"m{k}")
         m = out["model"]
+        if out["deployed"]:
+            assert all(2 * e["folds_chosen"] > e["folds"] for e in m["nested"]["effects"] if e["deployed"]), m["nested"]
+        else:
+            assert not m["added"] and out["after"]["model"].startswith("moment"), out["after"]["model"]
         added = {p["name"] for a in m["added"] for p in a["parameters"]}
         assert not [v for v in m["out_of_bounds"] if v["parameter"] in added], (k, m["out_of_bounds"])
         if m["verdict"] == "explained":

@@ -29,6 +29,8 @@ def test_terms_each_fold_chooses_differently_are_not_deployed(identified):
     # the deployed model is the baseline: every run weighs as before
     assert all(r["estimate_after_kg"] == r["estimate_before_kg"] for r in out["runs"])
     assert [s for s in out["steps"] if s["stage"] == "nested"]  # the step that took them out
+    doc = ident.model_document("payload-spread")  # what -o writes: the baseline, and why
+    assert doc["effects"] == [] and doc["identified"]["deployed"] is False and doc["identified"]["found"] == out["found"]
 
 
 @pytest.mark.parametrize("effect, formula", [("port-loss", "v1*|v1|*lever1"), ("stribeck", "sign(v1)*sqrt(|v1|)*lever1")])

@@ -34,6 +34,7 @@ from felfw.errors import DataError
 from felfw.estimation.friction import friction_columns, oil_viscosity_ratio
 from felfw.estimation.identified_terms import BASE, Term
 from felfw.estimation.quasi_static import (
+    CHAMBERS,
     HAC_WINDOW_S,
     LiftCalibration,
     MotionSamples,
@@ -246,7 +247,10 @@ class IdentifiedModel:
         self.declared_text = declared_text or method
         self.loader, self.implement = loader, implement
         self.directions = sorted(int(d) for d in directions)
-        self.qs = QuasiStaticModel(terms, method, viscous, inertia, viscosity_ref_degC)
+        # a payload calibration keeps a saturated chamber's transducer offset where its runs
+        # determine it (quasi_static.calibrate, "p1b_offset_Pa"): the model has its column then
+        floor = tuple(c for c in CHAMBERS if f"{c}_offset_Pa" in declared)
+        self.qs = QuasiStaticModel(terms, method, viscous, inertia, viscosity_ref_degC, floor_offsets=floor)
         every = self.qs.column_names(self.directions)
         unknown = [n for n in declared if n not in every]
         if unknown:

@@ -179,3 +179,32 @@ def test_sensor_corrections_applied_upstream_give_the_same_weighing(identified_f
     data = dict(run.data, p1a=run.data["p1a"] / (1.0 + gains["p1a_gain_error"]), p1b=run.data["p1b"] / (1.0 + gains["p1b_gain_error"]))
     fixed = estimate_run(replace(run, data=data), terms, found.without_sensor_corrections(), "identified")
     assert math.isclose(fixed.estimate_kg, raw.estimate_kg, rel_tol=0.0, abs_tol=0.002 * terms.full_scale_kg), (fixed, raw, gains)
+
+
+def test_a_calibration_with_a_saturated_chambers_offset_is_the_model_it_was_made_with():
+    """A payload calibration may keep a saturated chamber's transducer offset (p1b_offset_Pa,
+    felfw.estimation.quasi_static.calibrate); as an identified model with nothing added (the
+    baseline identify --sil deploys when nothing passes) it has that column and weighs as the
+    calibration's own model: y, X, r equal where p1b reads at the floor and where it reads."""
+    from felfw.estimation.quasi_static import LiftCalibration, QuasiStaticModel, MotionSamples
+
+    terms = PayloadRegressors.from_config(load_config("RL-60", "bucket-200"))
+    floor = 2.0e5  # Pa: the transducers' range bottom
+    terms.pressure_floor_Pa = floor
+    qs = QuasiStaticModel(terms, "moment", floor_offsets=("p1b",))
+    names = qs.column_names([1, -1])
+    assert "p1b_offset_Pa" in names
+    rng = np.random.default_rng(3)
+    theta = rng.normal(0.0, 1.0, len(names))
+    cal = LiftCalibration("moment", names, theta, np.eye(len(names)) * 1e-4, [1, -1], 300.0, 1000, stribeck=qs.stribeck)
+    model = IdentifiedModel.from_calibration(terms, "RL-60", "bucket-200", cal)
+    n = 80
+    s = MotionSamples(np.linspace(0.8, 2.0, n), np.full(n, 0.3), np.full(n, 120e5), np.where(np.arange(n) < 40, floor, 8e5),
+                      np.full(n, 40e5), np.full(n, 20e5), np.full(n, 0.1), np.zeros(n), np.zeros(n), np.zeros(n),
+                      np.zeros(n), np.zeros(n), np.full(n, 40.0), 0.01)
+    own = QuasiStaticModel.for_calibration(terms, cal).regression(s, cal.directions)
+    mine = model.regression(s)
+    for a, b in zip(own, mine):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-9)
+    sat_col = mine[1][:, names.index("p1b_offset_Pa")]
+    assert np.all(sat_col[:20] != 0.0) and np.all(sat_col[45:] == 0.0)  # the column lives where p1b is saturated

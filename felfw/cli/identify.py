@@ -17,6 +17,18 @@ from felfw.errors import DataError, UserError
 from felfw.estimation.methods import IDENTIFIED
 
 
+def one_blas_thread() -> None:
+    """Identification works on small matrices (~230 columns): OpenBLAS's threads gain nothing
+    there and spin against every other user of a shared machine (the nested check's 14-run
+    discovery set: wall 31.8 s with its threads at load 12, 13.4 s with one; docs/identify.md
+    "Timing"). Only before numpy is loaded, and never over the user's own setting."""
+    import os
+    import sys
+
+    if "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def load_input(paths: list[Path], tests: list[Path], loader: Optional[str], implement: Optional[str]):
     """A data set folder (or its dataset.json), or MCAP logs: each log one run, calibration for
     the positional logs (their known payload from the log's constant payload_kg truth), test
@@ -201,6 +213,7 @@ def identify_cmd(
 ) -> None:
     """Fit the declared model on the calibration runs, trace its residual to the effect it
     lacks, add what the data support, and weigh every run before and after."""
+    one_blas_thread()
     if sil:
         if dataset or test or config:
             raise UserError("--sil simulates its own runs and firmware: give no data set, --test or -c")

@@ -95,4 +95,8 @@ def test_firmware_is_ready_feeds_the_watchdog_and_tools_only_read(tmp_path, rout
     pings = messages.count("WATCHDOG=1")
     calls = report["plugins"]["watchdog"]["calls"]
     assert pings == calls and calls >= 30  # one ping per 10 Hz update over ~6 s of loop
+    between = report["watchdog"].pop("pings_between_ticks")
     assert report["watchdog"] == {"enabled": True, "watchdog_s": 1.0, "sent": pings + 2, "errors": 0}
+    # on the wall clock an update's ping goes out while the loop waits for its next deadline (not
+    # in the tick): all but tick 0's, and any the loop had no spare time for
+    assert calls - 3 <= between <= calls - 1

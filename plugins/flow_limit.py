@@ -103,8 +103,7 @@ class FlowLimit(Plugin):
             from felfw.errors import ConfigError
 
             raise ConfigError(f"plugins.{self.name}.params: {exc}") from None
-        self.pressures = [self.io[n] for n in PRESSURES]
-        self.out = (self.r_ref, self.r_act, self.r_difference)
+        self.pressures = tuple(self.io[n] for n in PRESSURES)
 
     def activate(self):
         self.limiter.reset()
@@ -121,16 +120,18 @@ class FlowLimit(Plugin):
         error = (self.gamma.value - self.gamma_ref.value) if engaged and self.gamma.fresh else math.nan
         overriding = self.joy_tool.fresh and abs(self.joy_tool.value) > p.tool_deadband
         rpm = self.rpm.value if self.rpm.fresh else None
-        pressures = tuple(s.value for s in self.pressures) if all(s.fresh for s in self.pressures) else None
+        ps, p1a, p1b, p2a, p2b = self.pressures  # unrolled: this runs every tick
+        pressures = (ps.value, p1a.value, p1b.value, p2a.value, p2b.value) \
+            if ps.fresh and p1a.fresh and p1b.fresh and p2a.fresh and p2b.fresh else None
         u1 = lim.step(t, self.joy_boom.value, th1.value if angles else None, th2.value if angles else None,
                       engaged=engaged, overriding=overriding, u2=self.u2.value, error=error, rpm=rpm, pressures=pressures)
         self.u1.set(u1, t)
-        for sig, v in zip(self.out, (lim.r_ref, lim.r_act, lim.r_difference), strict=True):
+        for sig, v in ((self.r_ref, lim.r_ref), (self.r_act, lim.r_act), (self.r_difference, lim.r_difference)):
             if v == v:
                 sig.set(v, t)
             else:
                 sig.invalidate(t)
-        short, follow = p.mitigation and lim.short_limiting, p.mitigation and lim.follow_limiting
+        short, follow = lim.limits() if p.mitigation else (False, False)
         self.flow_limited.set(float(short), t)
         self.follow_capped.set(float(follow), t)
         self.limited_ticks += short or follow

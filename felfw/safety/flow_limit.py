@@ -90,6 +90,7 @@ from felfw.control.differentiators import HighGainObserver
 from felfw.control.feedforward import FlowRatioFeedForward
 from felfw.control.lift_metering import LiftMetering
 from felfw.control.operating_point import Metering, ValveStack, section_point
+from felfw.model.dynamics import gravity_components
 from felfw.model.geometry import LoaderGeometry
 
 DEG = math.pi / 180.0
@@ -254,10 +255,18 @@ class BoomLoad:
     model: object  # felfw.model.LoaderModel: static_pressure_torques(theta1, theta2, payload_kg) -> (G1, G2) N m
     full_scale_kg: float
 
+    def __post_init__(self) -> None:
+        # what static_pressure_torques looks up every call, once (level ground: pitch = roll = 0);
+        # gravity_in with these is the same arithmetic, bit for bit
+        dyn = self.model.dynamics
+        object.__setattr__(self, "_gravity", (dyn.gravity_in, dyn.tool_mass(0.0), dyn.tool_mass(self.full_scale_kg),
+                                              *gravity_components(0.0, 0.0)))
+
     def fraction(self, theta1: float, theta2: float, p1a: float, p1b: float, lift) -> float:
         """0 for the empty implement, 1 at full scale (not clipped); lift: the lift CylinderGeometry."""
-        g_empty = float(self.model.static_pressure_torques(theta1, theta2, 0.0)[0])
-        g_full = float(self.model.static_pressure_torques(theta1, theta2, self.full_scale_kg)[0])
+        gravity_in, empty, full, gz, gx = self._gravity
+        g_empty = float(gravity_in(theta1, theta2, empty, gz, gx)[0])
+        g_full = float(gravity_in(theta1, theta2, full, gz, gx)[0])
         held = (p1a * lift.area_a - p1b * lift.area_b) * float(lift.lever(theta1))  # N m
         return (held - g_empty) / (g_full - g_empty)
 
@@ -392,9 +401,10 @@ class FlowRatioLimiter:
             ratio = self.ff.flows(theta1, theta2, d * s.min_boom_rate).ratio
             if ratio == ratio and ratio > 0.0:
                 p_drain = self._drain_pressure(d, pressures is not None)
+                speed = self.supply.full_opening_speed(d, p_drain)  # both caps' v_full
                 if rpm is not None and rpm > 0 and not self.releasing:
-                    self._supply_cap(ratio, d, magnitude, rpm, p_drain)
-                self._follow_cap(ratio, theta1, theta2, d, magnitude, p_drain, pressures is not None)
+                    self._supply_cap(ratio, d, magnitude, rpm, speed)
+                self._follow_cap(ratio, theta1, theta2, d, magnitude, p_drain, speed, pressures is not None)
         moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
         pinned = -d * u2 >= s.tilt_open  # the tilt at full opening in the levelling direction
         self.judged = judged = moving and pinned
@@ -485,9 +495,10 @@ class FlowRatioLimiter:
             self.tilt_force_in, self.tilt_force_out = f_in, -f_in
             return
         rise, fall = min(1.0, self.dt / self.s.tilt_force_rise_s), min(1.0, self.dt / self.s.drain_tau_s)
-        for name, f in (("tilt_force_in", f_in), ("tilt_force_out", -f_in)):
-            old = getattr(self, name)
-            setattr(self, name, old + (rise if f > old else fall) * (f - old))
+        old = self.tilt_force_in
+        self.tilt_force_in = old + (rise if f_in > old else fall) * (f_in - old)
+        f_out, old = -f_in, self.tilt_force_out
+        self.tilt_force_out = old + (rise if f_out > old else fall) * (f_out - old)
 
     def _drain_pressure(self, d: int, pressures_fresh: bool) -> float | None:
         """Pa: the low-passed pressure of the lift's draining chamber (lowering drains the piston
@@ -498,7 +509,7 @@ class FlowRatioLimiter:
         p = self.lift_pressures[0 if d < 0 else 1]
         return p if 0.0 <= p <= self.supply.stack.relief_pressure * RELIEF_SLACK else None
 
-    def _supply_cap(self, ratio: float, d: int, magnitude: float, rpm: float, p_drain: float | None) -> None:
+    def _supply_cap(self, ratio: float, d: int, magnitude: float, rpm: float, speed: float) -> None:
         """Keep the lift opening S where the pump feeds the lift and the levelling tilt together (4.4):
 
             S q1_full + r_ref A_fill S v_full <= q_pump
@@ -511,7 +522,7 @@ class FlowRatioLimiter:
         This is the pump's shortage: it sets the level, which an rpm rise releases (5.)."""
         sup = self.supply
         area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a  # lowering fills the rod side (4.4)
-        tilt_need = ratio * area_fill * sup.full_opening_speed(d, p_drain)  # m^3/s at S = 1
+        tilt_need = ratio * area_fill * speed  # m^3/s at S = 1; speed: full_opening_speed(d, p_drain)
         opening = sup.pump_flow(rpm) / (sup.full_opening_flow(d) + tilt_need)
         cap = self._magnitude(max(opening, self.s.floor_opening), d)
         if cap < min(magnitude, self.level):
@@ -522,7 +533,7 @@ class FlowRatioLimiter:
             self._found(d, rpm)
 
     def _follow_cap(self, ratio: float, theta1: float, theta2: float, d: int, magnitude: float, p_drain: float | None,
-                    pressures_fresh: bool) -> None:
+                    speed: float, pressures_fresh: bool) -> None:
         """The follow cap (7.): keep S where the tilt section, fully open, passes what levelling
         needs at the boom's speed (4.4),
 
@@ -550,7 +561,6 @@ class FlowRatioLimiter:
         force = self.tilt_force_in if d < 0 else self.tilt_force_out
         if self.s.tilt_force_limit and pressures_fresh and force == force:  # the tilt's force limit: the supply stops at relief
             tilt_flow = min(tilt_flow, sup.tilt_force_limited_flow(d, force, self.tilt.area_a, self.tilt.area_b))
-        speed = sup.full_opening_speed(d, p_drain)
         cap = self._magnitude(max(tilt_flow / (ratio * area_fill * speed), self.s.floor_opening), d)
         if cap < min(magnitude, self.follow):
             if self.follow >= magnitude:
@@ -594,19 +604,23 @@ class FlowRatioLimiter:
             return "short"
         return None
 
+    def limits(self) -> tuple[bool, bool]:
+        """(short_limiting, follow_limiting) with one look at which limit binds."""
+        b = self._binding()
+        catching_up = b is None and self.catchup < 1.0
+        return b == "short" or (catching_up and self.limited), b == "follow" or (catching_up and not self.limited)
+
     @property
     def short_limiting(self) -> bool:
         """The pump's shortage holds the command below the driver's now: the level (1.-6.) binds
         (no higher than the follow cap), or the catch-up with the level limited and no cap binding."""
-        b = self._binding()
-        return b == "short" or (b is None and self.limited and self.catchup < 1.0)
+        return self.limits()[0]
 
     @property
     def follow_limiting(self) -> bool:
         """The follow cap (7.) holds the command below the driver's and below the level now, or
         the catch-up does with no shortage limit."""
-        b = self._binding()
-        return b == "follow" or (b is None and not self.limited and self.catchup < 1.0)
+        return self.limits()[1]
 
     @property
     def limiting(self) -> bool:

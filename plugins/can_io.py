@@ -149,6 +149,15 @@ class CanSensors(Plugin):
                     self.calib[f"x{i}"] = (getattr(cal, f"x{i}_gain"), getattr(cal, f"x{i}_offset_m"))
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
         self._prefetch = getattr(self.bus, "prefetch", None) or (lambda: None)
+        # the frames decode would only count as `ignored` (the DBC's for other nodes, ignore_ids),
+        # dropped where the bus delivers them if it can (zenoh_can.reject_ids): the valves' frame,
+        # heard in-process every tick, is then never decoded; the report still counts them
+        reject = getattr(self.bus, "reject_ids", None)
+        self._rejecting = self.bus if reject is not None else None  # kept past close for the report
+        if reject is not None:
+            decoded = {f.frame_id for f in self.db.frames_for(FELFW_NODE)}
+            reject((set(self.db.by_id) | set(p.ignore_ids)) - decoded)
+        self._rejected_at_start = 0
         self.error_frames = 0
         self.max_drained = 0
 
@@ -157,8 +166,12 @@ class CanSensors(Plugin):
                               watch=tuple(self.params.signals))
         self.states = [(self.out[name], self.rx.signals[name], *self.calib[name]) for name in self.params.signals]
         self.faults = FaultHold(self.ctx, self.params.fault_hold_s)
+        self._rejected_at_start = self._rejected()
         for sig in self.out.values():
             sig.invalidate(self._now())
+
+    def _rejected(self) -> int:
+        return self._rejecting.rx_rejected if getattr(self, "_rejecting", None) is not None else 0
 
     def _now(self) -> float:
         return self.ctx.faults.t
@@ -201,6 +214,8 @@ class CanSensors(Plugin):
 
     def report(self):
         rep = self.rx.counts.as_dict() if hasattr(self, "rx") else {}
+        if "ignored" in rep:  # with those the bus rejected before decoding (configure)
+            rep["ignored"] += self._rejected() - self._rejected_at_start
         rep.update(error_frames=getattr(self, "error_frames", 0), max_frames_per_tick=getattr(self, "max_drained", 0),
                    timed_out=sorted(self.rx.timed_out()) if hasattr(self, "rx") else [])
         return rep

@@ -50,6 +50,13 @@ every SEND_DRAIN_S, and not while a driver prefetches: a look per send let other
 between the frames of one burst (the bench's feeder sends six a tick, with ~50 bus samples a
 tick arriving as callbacks), which spread the burst over the receiver's sampling instant.
 
+A bus can reject standard data frames by id when they are delivered (`reject_ids`, counted in
+`rx_rejected`), before a message is built: the sensors' bus of the firmware hears the valves'
+frame in-process every tick and would decode it only to count it as another node's. Unlike
+python-can's `can_filters` (an accept list, tested in `recv`, where a filtered frame ends a
+zero-timeout poll), a rejected frame never enters the queue, as with a controller's acceptance
+filter; error and remote frames always pass.
+
 The receive queue is a `queue.SimpleQueue` (a put and a get ~0.1 µs, against ~1.9 µs for a
 `queue.Queue`), its bound checked by its size, and `recv` with a zero timeout (a driver draining
 its frames each tick) skips BusABC.recv's clock reads and the queue's Empty exception. A blocking
@@ -76,7 +83,9 @@ from felfw.bus.session import MatchFlag, wait_for
 from felfw.errors import ConfigError
 
 FRAME_HEADER = struct.Struct("<dIBB")
+FRAME_ID = struct.Struct("<I")  # the arbitration id, at offset 8 of the header
 FLAG_EXTENDED, FLAG_REMOTE, FLAG_ERROR, FLAG_FD, FLAG_BRS, FLAG_ESI = 1, 2, 4, 8, 16, 32
+NOT_STANDARD_DATA = FLAG_EXTENDED | FLAG_REMOTE | FLAG_ERROR  # frames reject_ids never drops
 ENCODING_SCHEMA = "felfw/can/v1"
 CAN_BUS_LOG = logging.getLogger("can.bus")  # where BusABC.recv logs each received frame
 # unsent frames a channel holds before send waits (socketcan's default txqueuelen is 10): small,
@@ -342,6 +351,8 @@ class ZenohCanBus(can.BusABC):
         self.channel_info = f"Zenoh CAN channel {self.key}"
         self.receive_own_messages = bool(receive_own_messages)
         self.rx_overruns = 0
+        self.rx_rejected = 0  # frames reject_ids dropped at delivery
+        self._reject: frozenset[int] = frozenset()
         self._rx: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
         self._rx_size = rx_queue_size
         options = {"mode": mode, "listen": _as_list(listen), "connect": _as_list(connect),
@@ -363,7 +374,16 @@ class ZenohCanBus(can.BusABC):
         """Times the channel's ring from other processes was found full (frames may have been lost)."""
         return self._channel.ring_full
 
+    def reject_ids(self, ids) -> None:
+        """Drop standard data frames with these arbitration ids when they are delivered (from now
+        on; an empty set: none), before a message is built or the queue's bound is counted."""
+        self._reject = frozenset(int(i) for i in ids)
+
     def _deliver_payload(self, payload: bytes) -> None:
+        if self._reject and len(payload) >= FRAME_HEADER.size and not payload[12] & NOT_STANDARD_DATA \
+                and FRAME_ID.unpack_from(payload, 8)[0] in self._reject:
+            self.rx_rejected += 1
+            return
         if self._rx.qsize() >= self._rx_size:  # full: no message is built for a frame that is dropped
             self.rx_overruns += is_frame(payload)
             return

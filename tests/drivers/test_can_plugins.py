@@ -228,3 +228,26 @@ def test_neutral_at_process_exit_over_zenoh(tmp_path):
         bus.shutdown()
     assert (0.5, -0.3) in values  # it did drive the valves
     assert values[-1] == (0.0, 0.0)  # and its last word was neutral
+
+
+def test_on_zenoh_the_valves_frame_heard_in_process_is_rejected_before_decoding_and_still_counted():
+    """The sensors' and the valves' buses share a Zenoh channel in one process: the valve frame
+    reaches the sensors' bus every tick and is dropped where it is delivered (reject_ids), never
+    decoded, and the sensors' report still counts each one as another node's frame."""
+    bus = {"interface": "zenoh", "channel": "can0", "bus_options": {"machine": f"rej-{uuid.uuid4().hex[:8]}"}}
+    cfg = load_config("RL-80", "bucket-200", overrides={"bus": {"enabled": False}, "plugins": {
+        "sensors": {"type": "can.sensors", "params": bus},
+        "manual": {"type": "core.manual"},
+        "valves": {"type": "can.valves", "params": bus}}})
+    sched = Scheduler(cfg)
+    sched.start()
+    try:
+        for k in range(20):
+            sched.step(k)
+        sensors, valves = sched.slots["sensors"].plugin, sched.slots["valves"].plugin
+        sent = valves.report()["frames_sent"]
+        assert sent >= 20
+        assert sensors.rx.counts.ignored == 0 and sensors.bus.rx_rejected == sent
+        assert sensors.report()["ignored"] == sent
+    finally:
+        sched.stop()

@@ -283,3 +283,26 @@ def test_cross_process_sensor_frames_arrive_complete_in_order_and_checked():
         if proc.is_alive():
             proc.kill()
     assert proc.exitcode == 0
+
+
+def test_rejected_ids_are_dropped_at_delivery_and_the_poll_goes_on():
+    """reject_ids drops standard data frames before they are queued (unlike can_filters, a rejected
+    frame does not end a zero-timeout poll), counts them, and lets error and extended frames pass."""
+    a = can.Bus(interface="zenoh", channel="t9", machine="unit")
+    b = can.Bus(interface="zenoh", channel="t9", machine="unit")
+    try:
+        b.reject_ids({0x201})
+        for msg in (can.Message(arbitration_id=0x201, data=b"\x01", is_extended_id=False),
+                    can.Message(arbitration_id=0x101, data=b"\x02", is_extended_id=False),
+                    can.Message(arbitration_id=0x201, data=b"\x03", is_extended_id=True),
+                    can.Message(arbitration_id=0x201, data=b"\x04", is_extended_id=False, is_error_frame=True)):
+            a.send(msg)
+        got = [b.recv(0.0) for _ in range(4)]
+        assert [(m.arbitration_id, bytes(m.data)) for m in got[:3]] == [(0x101, b"\x02"), (0x201, b"\x03"), (0x201, b"\x04")]
+        assert got[1].is_extended_id and got[2].is_error_frame and got[3] is None
+        assert b.rx_rejected == 1
+        b.reject_ids(())
+        a.send(can.Message(arbitration_id=0x201, data=b"\x05", is_extended_id=False))
+        assert b.recv(0.0).arbitration_id == 0x201 and b.rx_rejected == 1
+    finally:
+        a.shutdown(), b.shutdown()

@@ -78,8 +78,12 @@ def _id_crc_state(frame_id: int) -> int:
 
 def frame_checksum(frame_id: int, data: bytes | bytearray, checksum_byte: int) -> int:
     """CRC-8 J1850 of the id's two low bytes and every data byte but the checksum's (docs/can.md)."""
+    return _checksum_after_id(_id_crc_state(frame_id), data, checksum_byte)
+
+
+def _checksum_after_id(crc: int, data: bytes | bytearray, checksum_byte: int) -> int:
+    """frame_checksum from the id's CRC state (a constant of the frame, kept by the transmitter)."""
     table = _CRC8_J1850
-    crc = _id_crc_state(frame_id)
     for b in data[:checksum_byte]:
         crc = table[crc ^ b]
     for b in data[checksum_byte + 1:]:
@@ -143,9 +147,12 @@ class FrameLayout:
         # the per-field constants of the hot loops, as plain tuples
         self._decode = tuple((f.big_endian, f.shift, (1 << f.length) - 1, (1 << (f.length - 1)) if f.signed else 0,
                               f.float_format, f.length // 8, f.scale, f.offset, f.identity) for f in fields)
-        self._encode = tuple((f, f.big_endian, f.shift, (1 << f.length) - 1,
+        # the conversion as a code (_to_raw's branches: 0 identity, 1 integer scaling, 2 linear)
+        self._encode = tuple((f.name, f.length, f.big_endian, f.shift, (1 << f.length) - 1,
                               -(1 << (f.length - 1)) if f.signed else 0,
-                              (1 << (f.length - 1)) - 1 if f.signed else (1 << f.length) - 1) for f in fields)
+                              (1 << (f.length - 1)) - 1 if f.signed else (1 << f.length) - 1,
+                              0 if f.identity else (1 if f.integer_scaling else 2), f.scale, f.offset, f.float_format)
+                             for f in fields)
 
     def decode(self, data: bytes | bytearray) -> list[float | int]:
         """Physical values in the DBC's units, in the order of `names`; data has `length` bytes."""
@@ -165,14 +172,25 @@ class FrameLayout:
         """The frame's bytes from physical values in the order of `names` (unused bits 0).
         A value whose raw number does not fit its bits raises ValueError."""
         little = big = 0
-        for (f, big_endian, shift, mask, lo, hi), value in zip(self._encode, values):
-            raw = self._to_raw(f, value)
-            if f.float_format is not None:
-                raw = int.from_bytes(struct.pack(f.float_format, raw), "big")
-            elif lo <= raw <= hi:
-                raw &= mask  # two's complement
+        for (name, length, big_endian, shift, mask, lo, hi, conversion, scale, offset, float_format), value \
+                in zip(self._encode, values):
+            # cantools' numeric_scaled_to_raw, conversion by conversion (round half to even)
+            if conversion == 0:
+                raw = value
+            elif conversion == 1:
+                raw = value - offset
+                quotient, remainder = divmod(raw, scale)
+                raw = quotient if remainder == 0 else raw / scale  # exact where the scale divides
             else:
-                raise ValueError(f"{f.name} = {value!r}: raw {raw} does not fit {f.length} bits")
+                raw = (value - offset) / scale
+            if float_format is not None:
+                raw = int.from_bytes(struct.pack(float_format, raw), "big")
+            else:
+                raw = round(raw)
+                if lo <= raw <= hi:
+                    raw &= mask  # two's complement
+                else:
+                    raise ValueError(f"{name} = {value!r}: raw {raw} does not fit {length} bits")
             if big_endian:
                 big |= raw << shift
             else:
@@ -180,19 +198,6 @@ class FrameLayout:
         if not self._any_big:
             return little.to_bytes(self.length, "little")
         return (big | int.from_bytes(little.to_bytes(self.length, "little"), "big")).to_bytes(self.length, "big")
-
-    @staticmethod
-    def _to_raw(f: FieldLayout, value: float | int) -> float | int:
-        """cantools' numeric_scaled_to_raw, conversion by conversion (round half to even)."""
-        if f.identity:
-            raw = value
-        elif f.integer_scaling:
-            raw = value - f.offset
-            quotient, remainder = divmod(raw, f.scale)
-            raw = quotient if remainder == 0 else raw / f.scale  # exact where the scale divides
-        else:
-            raw = (value - f.offset) / f.scale
-        return raw if f.float_format is not None else round(raw)
 
 
 @dataclass(frozen=True)
@@ -412,36 +417,41 @@ class CanTransmitter:
         self.db = db
         self.frames = {f.name: f for f in (db.frames_from(node) if node else db.by_id.values())}
         self._counter: dict[int, int] = {}
-        # per frame: which of (its signals..., the counter, the checksum) each layout field takes
-        self._order = {}
+        # per frame, what encode looks up: the signals' (name, range, unit), which of (its signals...,
+        # the counter, the checksum) each layout field takes, and the checksum's id state
+        self._plans = {}
         for f in self.frames.values():
             names = [s.name for s in f.signals] + [COUNTER_SIGNAL, CHECKSUM_SIGNAL]
-            self._order[f.name] = tuple(names.index(n) for n in f.layout.names)
+            self._plans[f.name] = (f, tuple((s.name, s.minimum_si, s.maximum_si, s.to_si) for s in f.signals),
+                                   tuple(names.index(n) for n in f.layout.names), f.layout.encode,
+                                   _id_crc_state(f.frame_id) if f.checksum_byte is not None else None)
 
     def encode(self, frame_name: str, values_si: dict[str, float], clamp: bool = False) -> tuple[int, bytes]:
         """(frame id, data). Values are SI; out of the DBC range they raise ValueError unless clamped
         (clamp=True models a sensor whose output saturates)."""
-        spec = self.frames.get(frame_name)
-        if spec is None:
+        plan = self._plans.get(frame_name)
+        if plan is None:
             raise ConfigError(f"{self.db.path}: this node does not send frame {frame_name!r}")
+        spec, signals, order, layout_encode, id_crc = plan
         phys: list[float | int] = []
-        for sig in spec.signals:
-            if sig.name not in values_si:
-                raise ValueError(f"{frame_name}: no value for {sig.name}")
-            v = float(values_si[sig.name])
+        for name, lo, hi, to_si in signals:
+            if name not in values_si:
+                raise ValueError(f"{frame_name}: no value for {name}")
+            v = float(values_si[name])
             if not math.isfinite(v):
-                raise ValueError(f"{frame_name}: {sig.name} = {v}")
+                raise ValueError(f"{frame_name}: {name} = {v}")
             if clamp:
-                v = min(max(v, sig.minimum_si), sig.maximum_si)
-            elif not (sig.minimum_si <= v <= sig.maximum_si):
-                raise ValueError(f"{frame_name}: {sig.name} = {v:.6g} outside [{sig.minimum_si:.6g}, {sig.maximum_si:.6g}]")
-            phys.append(v / sig.to_si)
+                v = min(max(v, lo), hi)
+            elif not (lo <= v <= hi):
+                raise ValueError(f"{frame_name}: {name} = {v:.6g} outside [{lo:.6g}, {hi:.6g}]")
+            phys.append(v / to_si)
         c = 0
         if spec.has_counter:
             c = (self._counter.get(spec.frame_id, -1) + 1) % COUNTER_MODULO
             self._counter[spec.frame_id] = c
         phys += (c, 0)  # the counter, and the checksum as 0 until it is computed over the frame
-        data = bytearray(spec.layout.encode([phys[i] for i in self._order[frame_name]]))
-        if spec.checksum_byte is not None:
-            data[spec.checksum_byte] = frame_checksum(spec.frame_id, data, spec.checksum_byte)
-        return spec.frame_id, bytes(data)
+        data = layout_encode([phys[i] for i in order])
+        if id_crc is None:
+            return spec.frame_id, data
+        at = spec.checksum_byte
+        return spec.frame_id, data[:at] + bytes((_checksum_after_id(id_crc, data, at),)) + data[at + 1:]

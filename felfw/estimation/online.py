@@ -130,52 +130,8 @@ class OnlineState:
     resets: int
 
 
-class WeighedGroup:
-    """The running weighted least squares of one group of updates (the scalar RLS and the sums
-    the std propagates the calibration's uncertainty through)."""
-
-    def __init__(self, forgetting: float, full_scale_kg: float, n_params: int) -> None:
-        self.rls = ScalarRecursiveLeastSquares(forgetting, p0=full_scale_kg**2, p_max=full_scale_kg**2)
-        self.n_params = n_params
-        self.reset()
-
-    def reset(self) -> None:
-        self.rls.reset()
-        self.var_e = 1.0
-        self.updates = 0
-        self.sum_rX = np.zeros(self.n_params)
-        self.sum_rr = 0.0
-        self.sum_r = 0.0
-
-    def update(self, r: float, X: np.ndarray, phi: float, yn: float, forgetting: float, alpha: float) -> bool:
-        innovation = yn - phi * self.rls.x
-        if not self.rls.update(phi, yn):
-            return False
-        self.sum_rX = forgetting * self.sum_rX + r * X
-        self.sum_rr = forgetting * self.sum_rr + r * r
-        self.sum_r = forgetting * self.sum_r + r
-        self.updates += 1
-        if self.updates > 1:  # the first innovation is the whole payload
-            self.var_e += alpha * (min(innovation * innovation, 9.0 * self.var_e) - self.var_e)
-        return True
-
-    def gradient(self) -> np.ndarray:
-        """dm/dtheta_cal of this group's estimate."""
-        return -self.sum_rX / self.sum_rr
-
-
 class OnlinePayloadEstimator:
-    """One calibrated method, updated per sample. Pure: no I/O, no clock of its own.
-
-    Samples where a chamber reading is saturated and the calibration has that chamber's
-    saturated-offset column (quasi_static.saturated_offset_columns) are weighed apart: the
-    pressure behind such a reading is known only within a band (saturation_band_std_Pa), and its
-    error lasts as long as the chamber stays saturated, so averaging them does not remove it.
-    The two groups' estimates are combined by their variances, the saturated one's with its band
-    (generalised least squares with that error common to the group): a lift that saturates only
-    part of the time is weighed mostly from the readings it has, one that saturates throughout
-    from the saturated ones, with the band in its std.
-    """
+    """One calibrated method, updated per sample. Pure: no I/O, no clock of its own."""
 
     def __init__(
         self,
@@ -197,10 +153,7 @@ class OnlinePayloadEstimator:
         self.sigma = {d: max(calibration.direction_rms_Nm(d), 1.0) for d in (1, -1)}
         fs = model.terms.full_scale_kg
         self.full_scale_kg = fs
-        k = len(calibration.theta)
-        self.read = WeighedGroup(settings.forgetting, fs, k)  # every pressure read (or saturated without a column)
-        self.banded = WeighedGroup(settings.forgetting, fs, k)  # a saturated reading behind a saturated-offset column
-        self.rls = self.read.rls
+        self.rls = ScalarRecursiveLeastSquares(settings.forgetting, p0=fs * fs, p_max=fs * fs)
         self.detector = SteadyMotionDetector(dt, settings)
         self.fill_below = boom_min_rad + math.radians(settings.fill_zone_deg)
         self.relief_limit = relief_limit_Pa(relief_Pa, settings.relief_margin_bar)
@@ -208,7 +161,6 @@ class OnlinePayloadEstimator:
         self.pressure_floor = model.terms.pressure_floor_Pa if isinstance(model, QuasiStaticModel) else None
         self.band_std = saturation_band_std_Pa(calibration, self.pressure_floor)  # Pa per parameter, mostly zeros
         self.has_band = bool(self.band_std.any())
-        self.band_columns = [int(j) for j in np.flatnonzero(self.band_std)]
         # samples per independent one, per direction: as the calibration's residuals measured it
         # (their Newey-West long-run variance), else correlation_s of samples
         fallback = max(1.0, settings.correlation_s / dt)
@@ -224,55 +176,33 @@ class OnlinePayloadEstimator:
 
     def reset(self) -> None:
         """A new fill: forget the payload."""
-        self.read.reset()
-        self.banded.reset()
+        self.rls.reset()
         self.detector.reset()
         self.tool_speeds: deque[float] = deque(maxlen=self.detector.n)  # theta2_dot, as the detector's window
         self.pending: deque[tuple] = deque(maxlen=self.delay + 1)
+        self.var_e = 1.0
         self.steady_updates = 0
-        self.estimate_now = math.nan
+        self.sum_rX = np.zeros(len(self.cal.theta))
+        self.sum_rr = 0.0
         self.n_corr_used = 1.0  # the largest of the directions weighed since the reset
         self.run_bias_used = 0.0  # ... and of their run-to-run model error, N m
+        self.sum_r = 0.0
         self.gamma_weighed: float | None = None
         self.in_fill_zone = False
         self.resets += 1
         self._std_now = self._std()  # it changes only here and with an update: not recomputed per tick
 
     def _std(self) -> float:
-        """The estimate's std (kg); sets estimate_now, the groups' combination."""
         if self.steady_updates == 0:
-            self.estimate_now = math.nan
             return self.full_scale_kg
-        groups = [g for g in (self.read, self.banded) if g.updates]
-        if len(groups) == 1:
-            return self._std_of(groups[0])
-        # each group's own error: its noise, and for the banded one the band, which lasts as
-        # long as the chamber is saturated (in the group's every sample alike)
-        own = [g.rls.p * g.var_e * self.n_corr_used for g in groups]
-        own[1] += self._band_var(groups[1].gradient())
-        inv = [1.0 / v for v in own]
-        w = [i / sum(inv) for i in inv]
-        self.estimate_now = sum(wi * g.rls.x for wi, g in zip(w, groups))
-        var = sum(wi * wi * v for wi, v in zip(w, own))
-        # what the groups have in common: the calibration's parameters and its run-to-run error
-        g = sum(wi * gr.gradient() for wi, gr in zip(w, groups))
-        var += float(g @ self.cal.cov @ g)
-        var += (self.run_bias_used * sum(wi * gr.sum_r / gr.sum_rr for wi, gr in zip(w, groups))) ** 2
-        return math.sqrt(var)
-
-    def _band_var(self, g: np.ndarray) -> float:
-        """kg^2: the pressure behind saturated readings (quasi_static.saturation_band_std_Pa)."""
-        return float(np.sum((g * self.band_std) ** 2)) if self.has_band else 0.0
-
-    def _std_of(self, group: WeighedGroup) -> float:
-        self.estimate_now = group.rls.x
-        var = group.rls.p * group.var_e * self.n_corr_used
-        if group.sum_rr > 0:
-            g = group.gradient()
+        var = self.rls.p * self.var_e * self.n_corr_used
+        if self.sum_rr > 0:
+            g = -self.sum_rX / self.sum_rr
             var += float(g @ self.cal.cov @ g)
             # a torque error b that lasts the whole run moves the least-squares m by b sum(r) / sum(r^2)
-            var += (self.run_bias_used * group.sum_r / group.sum_rr) ** 2
-            var += self._band_var(g)
+            var += (self.run_bias_used * self.sum_r / self.sum_rr) ** 2
+            if self.has_band:  # the pressure behind saturated readings (quasi_static.saturation_band_std_Pa)
+                var += float(np.sum((g * self.band_std) ** 2))
         return math.sqrt(var)
 
     def step(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch=0.0, roll=0.0, temperature=math.nan) -> OnlineState:
@@ -310,12 +240,18 @@ class OnlinePayloadEstimator:
             r = float(r)
             y = float(y) - float(X @ self.cal.theta)
             sigma = self.sigma[direction]
-            banded = self.has_band and any(X[j] != 0.0 for j in self.band_columns)
-            group = self.banded if banded else self.read
-            if group.update(r, X, r / sigma, y / sigma, self.s.forgetting, self._alpha):
+            phi, yn = r / sigma, y / sigma
+            innovation = yn - phi * self.rls.x
+            if self.rls.update(phi, yn):
+                lam = self.s.forgetting
+                self.sum_rX = lam * self.sum_rX + r * X
+                self.sum_rr = lam * self.sum_rr + r * r
                 self.steady_updates += 1
                 self.n_corr_used = max(self.n_corr_used, self.n_corr[direction])
                 self.run_bias_used = max(self.run_bias_used, self.run_bias[direction])
+                self.sum_r = lam * self.sum_r + r
+                if self.steady_updates > 1:  # the first innovation is the whole payload
+                    self.var_e += self._alpha * (min(innovation * innovation, 9.0 * self.var_e) - self.var_e)
                 self.gamma_weighed = gamma if self.gamma_weighed is None else max(self.gamma_weighed, gamma)
                 self._std_now = self._std()
         return self._state(direction)
@@ -327,7 +263,7 @@ class OnlinePayloadEstimator:
             and std <= self.s.max_std_fs_pct * self.full_scale_kg / 100.0
             and not self.in_fill_zone
         )
-        m = self.estimate_now if self.steady_updates else math.nan
+        m = self.rls.x if self.steady_updates else math.nan
         return OnlineState(m, std, bool(valid), direction, self.resets)
 
 

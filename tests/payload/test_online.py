@@ -220,3 +220,40 @@ def test_online_reads_a_saturated_tilt_pressure_as_offline_does():
         assert abs(last - offline) <= 0.003 * fs, (run.file, last, offline)
         assert abs(last - run.payload_kg) <= 0.006 * fs, (run.file, last)
         assert std >= 3.0, (run.file, std)
+
+
+def test_online_std_carries_the_pressure_behind_a_saturated_reading():
+    """A saturated reading says only that the chamber is below the transducer's floor less its
+    offset: the calibration of tests/payload/conftest.cavitating_tilt_dataset fits the p2b
+    offset column on a cavitating chamber (-0.97 bar), and test lifts whose p2b holds 0 bar
+    instead (a transducer 2 bar low saturates there too, 100 % of the samples at the floor)
+    read 6-14 kg low (RL-80 fleet machine 2's SIL slow lift, docs/payload.md: 8 kg at 0.6 bar
+    behind the floor). The online std holds it: the band (quasi_static.saturation_band_std_Pa)
+    is most of it, the error within 2 std, and none of these lifts is trusted (std > 0.5 % FS);
+    without the band the std is 2.0-2.3 kg and the errors 3-7 times it."""
+    from felfw.estimation.offline import calibrate_dataset
+    from felfw.estimation.regressors import PayloadRegressors
+
+    from .conftest import TEST_PLAN, cavitating_tilt_dataset, machine
+    from .synthetic import synthetic_run
+
+    model, _ = machine("RL-80", "bucket-200")
+    regs = PayloadRegressors(model, pressure_floor_Pa=0.0)
+    cal = calibrate_dataset(cavitating_tilt_dataset(), regs, only=("moment",)).methods["moment"]
+    fs = regs.full_scale_kg
+    errors = []
+    for i, (f, v, g) in enumerate(TEST_PLAN[:3]):
+        run = synthetic_run(model, f"behind-{i}.csv", "test", round(f * fs), speed_deg_s=v, gamma_deg=g, seed=900 + i,
+                            offsets_bar=(1.0, -0.5, 1.0, -2.0), tilt_b_bar=0.0, pressure_floor_bar=0.0)
+        assert np.mean(run.data["p2b"] <= 0.0) > 0.99  # saturated throughout, not cavitating
+        est = OnlinePayloadEstimator(QuasiStaticModel.for_calibration(regs, cal), cal, 0.01, regs.model.boom_range[0])
+        tr = replay(est, run.blinded().data)
+        g_cal = -est.sum_rX / est.sum_rr
+        band = math.sqrt(float(np.sum((g_cal * est.band_std) ** 2)))
+        err, std = tr.estimate_kg[-1] - run.payload_kg, tr.std_kg[-1]
+        print(f"{run.file}: error {err:.1f} kg, std {std:.2f} (band {band:.2f})")
+        assert abs(err) <= 2.0 * std, (run.file, err, std)
+        assert band >= 0.9 * std, (run.file, band, std)
+        assert not tr.valid[-1]
+        errors.append(abs(err))
+    assert max(errors) > 0.005 * fs  # the case under test: the saturated band matters (> 0.5 % FS)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from itertools import islice
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -234,8 +234,10 @@ class OnlinePayloadEstimator:
             sample = MotionSamples(th1, th2, q1a, q1b, q2a, q2b, v1, v2, a1, a2, pt, rl, temp, self.dt)
             if self.pressure_floor is None:  # an identified model, or the transducers' range unknown
                 y, X, r = self.model.regression(sample, self.cal.directions)
-            else:  # a reading at the floor is saturated where the pending window's mostly are (as offline)
-                sat = window_saturation([p[2:6] for p in self.pending], self.pressure_floor)
+            else:  # a reading at the floor is saturated where the pending window's are, else clipped (as offline)
+                sat, clipped = window_saturation([p[2:6] for p in self.pending], self.pressure_floor)
+                if clipped:
+                    sample = replace(sample, **clipped)
                 y, X, r = self.model.regression(sample, self.cal.directions, sat)
             r = float(r)
             y = float(y) - float(X @ self.cal.theta)

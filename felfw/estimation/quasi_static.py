@@ -38,6 +38,8 @@ residuals of a pressure signal sampled at 100 Hz are far from white.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
+from statistics import NormalDist
 from dataclasses import dataclass, field, fields, replace
 from typing import Sequence
 
@@ -75,11 +77,14 @@ STRIBECK_MIN_INDEPENDENCE = 0.25
 CAVITATION_PRESSURE_PA = -1.0e5
 # a reading within this of the range's bottom is saturated (Pa; a saturated output is the floor exactly)
 SATURATION_TOLERANCE_PA = 1.0
-# Offline, a reading at the floor counts as saturated where at least this share of the readings
-# in a window of this length around it are (a run's samples are consecutive). Online, one sample
-# at a time, every reading at the floor counts.
+# A reading at the floor counts as saturated where at least this share of the readings in a window
+# of this length around it are (offline; online the pending window, quasi_static.window_saturation).
+# Below it the floor readings are a chamber near the floor clipped by the transducer's noise: a
+# mean reading 2 noise stds under the floor still leaves 2.3 % of the readings above it, so 97 %.
 SATURATION_WINDOW_S = 0.3
-SATURATION_MIN_SHARE = 0.9
+SATURATION_MIN_SHARE = 0.97
+# the cylinder transducers' noise (loaders.json sensors.cylinder_pressures.noise_std_bar), Pa
+READING_NOISE_PA = 0.5e5
 CHAMBERS = ("p1a", "p1b", "p2a", "p2b")
 # A chamber's saturated-offset column (QuasiStaticModel.floor_offsets) is fitted only when the
 # calibration separates it from the other columns by this much (_independence), as the Stribeck column
@@ -250,7 +255,11 @@ class QuasiStaticModel:
         saturated: which chamber readings are saturated (window_saturation, online), else
         saturation(s) decides."""
         t = self.terms
-        floor = saturated if saturated is not None else saturation(s, t.pressure_floor_Pa)
+        if saturated is None:  # offline: saturated and clipped readings from the run's windows
+            floor = saturation(s, t.pressure_floor_Pa)
+            s = unclip(s, t.pressure_floor_Pa)
+        else:  # online: the caller's (window_saturation, which gives the clipped readings too)
+            floor = saturated
         if floor:
             s = replace(s, **{c: read_pressure(getattr(s, c), sat) for c, sat in floor.items()})
         phi = t.gravity_columns(s.theta1, s.theta2, s.pitch, s.roll)
@@ -357,19 +366,68 @@ def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
     return sat if any(m.any() for m in sat.values()) else None
 
 
-def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None) -> dict | None:
-    """Online: saturation() of window[0], the sample weighed, whose window holds its chamber
-    readings (p1a, p1b, p2a, p2b, Pa) and those of the samples after it: a reading at the floor
-    is saturated where SATURATION_MIN_SHARE of the window's are, as offline. {} when none is."""
+@lru_cache(maxsize=256)
+def clipped_reading_Pa(share_at_floor: float, floor_Pa: float) -> float:
+    """What a reading clipped at the floor stands for where a share of its window is: the mean
+    of a normal reading (std READING_NOISE_PA) below the floor, E[x | x < floor], its mean put
+    where that share of it lies below the floor (mu = floor - s z0, Phi(z0) = share): floor -
+    s (z0 + phi(z0) / share). At face value (the floor) it reads high: by 0.4 bar at half the
+    readings clipped, 0.8 at 95 %. Gauge Pa."""
+    z0 = _NORMAL.inv_cdf(min(max(share_at_floor, 1e-6), 1.0 - 1e-6))
+    return floor_Pa - READING_NOISE_PA * (z0 + _NORMAL.pdf(z0) / share_at_floor)
+
+
+_NORMAL = NormalDist()
+
+
+def unclip(s: MotionSamples, floor_Pa: float | None) -> MotionSamples:
+    """Offline: every reading at the floor where less than SATURATION_MIN_SHARE of its 0.3 s
+    window is (not saturated: a chamber near the floor, clipped by noise) as clipped_reading_Pa
+    of its window's share."""
+    if floor_Pa is None or np.ndim(s.p1a) == 0:
+        return s
+    half = max(1, int(round(SATURATION_WINDOW_S / 2.0 / s.dt_s)))
+    n = len(s.p1a)
+    i = np.arange(n)
+    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, n)  # fewer at the ends
+    new = {}
+    for c in CHAMBERS:
+        p = np.asarray(getattr(s, c), dtype=float)
+        at = np.abs(p - floor_Pa) <= SATURATION_TOLERANCE_PA
+        if not at.any():
+            continue
+        count = np.concatenate(([0], np.cumsum(at)))
+        share = (count[hi] - count[lo]) / (hi - lo)
+        clipped = at & (share < SATURATION_MIN_SHARE)
+        if clipped.any():
+            q = p.copy()
+            q[clipped] = [clipped_reading_Pa(float(v), floor_Pa) for v in share[clipped]]
+            new[c] = q
+    return replace(s, **new) if new else s
+
+
+def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None) -> tuple[dict, dict]:
+    """Online, for window[0], the sample weighed, whose window holds its chamber readings (p1a,
+    p1b, p2a, p2b, Pa) and those of the samples after it: ({chamber: saturated}, {chamber: the
+    clipped reading's stand-in}), as offline: a reading at the floor is saturated where
+    SATURATION_MIN_SHARE of the window's are, else clipped (clipped_reading_Pa). ({}, {}) when
+    no chamber is at the floor."""
     if floor_Pa is None:
-        return {}
+        return {}, {}
     first = window[0]
     at = [abs(p - floor_Pa) <= SATURATION_TOLERANCE_PA for p in first]
     if not any(at):  # the usual case: no chamber at the floor, nothing more to look at
-        return {}
-    need = SATURATION_MIN_SHARE * len(window)
-    return {c: at[j] and sum(abs(w[j] - floor_Pa) <= SATURATION_TOLERANCE_PA for w in window) >= need
-            for j, c in enumerate(CHAMBERS)}
+        return {}, {}
+    sat, clipped = {}, {}
+    for j, c in enumerate(CHAMBERS):
+        if not at[j]:
+            continue
+        share = sum(abs(w[j] - floor_Pa) <= SATURATION_TOLERANCE_PA for w in window) / len(window)
+        if share >= SATURATION_MIN_SHARE:
+            sat[c] = True
+        else:
+            clipped[c] = clipped_reading_Pa(share, floor_Pa)
+    return sat, clipped
 
 
 def saturation_band_std_Pa(cal: "LiftCalibration", floor_Pa: float | None) -> np.ndarray:

@@ -180,6 +180,11 @@ class OnlinePayloadEstimator:
         self.detector.reset()
         self.tool_speeds: deque[float] = deque(maxlen=self.detector.n)  # theta2_dot, as the detector's window
         self.pending: deque[tuple] = deque(maxlen=self.delay + 1)
+        # the chamber readings of the samples before pending[0]: with pending, the 0.3 s window
+        # centred on the sample weighed, as offline (quasi_static.saturation): a chamber whose
+        # readings sit at the floor 92 % of the time fills a window of 16 with them by chance
+        # 26 % of the time, one of 31 7 %
+        self.weighed_pressures: deque[tuple] = deque(maxlen=self.delay)
         self.var_e = 1.0
         self.steady_updates = 0
         self.sum_rX = np.zeros(len(self.cal.theta))
@@ -220,6 +225,8 @@ class OnlinePayloadEstimator:
         # pending) and settle_s after it: the steady motion starts again
         direction = self.detector.update(theta1_dot, not at_relief(theta1_dot, p1a, p1b, self.relief_limit))
         self.tool_speeds.append(theta2_dot)
+        if len(self.pending) == self.pending.maxlen:
+            self.weighed_pressures.append(self.pending[0][2:6])
         self.pending.append((theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, temperature, gamma))
         if direction and len(self.pending) > self.delay and (direction in self.cal.directions or self.model.method == "paper-c"):
             th1, th2, q1a, q1b, q2a, q2b, v1, v2, pt, rl, temp, gamma = self.pending[0]
@@ -235,7 +242,7 @@ class OnlinePayloadEstimator:
             if self.pressure_floor is None:  # an identified model, or the transducers' range unknown
                 y, X, r = self.model.regression(sample, self.cal.directions)
             else:  # a reading at the floor is saturated where the pending window's are, else clipped (as offline)
-                sat, clipped = window_saturation([p[2:6] for p in self.pending], self.pressure_floor)
+                sat, clipped = window_saturation([p[2:6] for p in self.pending], self.pressure_floor, self.weighed_pressures)
                 if clipped:
                     sample = replace(sample, **clipped)
                 y, X, r = self.model.regression(sample, self.cal.directions, sat)

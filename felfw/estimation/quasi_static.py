@@ -406,12 +406,13 @@ def unclip(s: MotionSamples, floor_Pa: float | None) -> MotionSamples:
     return replace(s, **new) if new else s
 
 
-def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None) -> tuple[dict, dict]:
+def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None,
+                      before: Sequence[Sequence[float]] = ()) -> tuple[dict, dict]:
     """Online, for window[0], the sample weighed, whose window holds its chamber readings (p1a,
-    p1b, p2a, p2b, Pa) and those of the samples after it: ({chamber: saturated}, {chamber: the
-    clipped reading's stand-in}), as offline: a reading at the floor is saturated where
-    SATURATION_MIN_SHARE of the window's are, else clipped (clipped_reading_Pa). ({}, {}) when
-    no chamber is at the floor."""
+    p1b, p2a, p2b, Pa) and those of the samples after it, and before those of the samples
+    before it: ({chamber: saturated}, {chamber: the clipped reading's stand-in}), as offline: a
+    reading at the floor is saturated where SATURATION_MIN_SHARE of the readings are, else
+    clipped (clipped_reading_Pa). ({}, {}) when no chamber is at the floor."""
     if floor_Pa is None:
         return {}, {}
     first = window[0]
@@ -422,7 +423,9 @@ def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None)
     for j, c in enumerate(CHAMBERS):
         if not at[j]:
             continue
-        share = sum(abs(w[j] - floor_Pa) <= SATURATION_TOLERANCE_PA for w in window) / len(window)
+        at_floor = sum(abs(w[j] - floor_Pa) <= SATURATION_TOLERANCE_PA for w in window)
+        at_floor += sum(abs(w[j] - floor_Pa) <= SATURATION_TOLERANCE_PA for w in before)
+        share = at_floor / (len(window) + len(before))
         if share >= SATURATION_MIN_SHARE:
             sat[c] = True
         else:

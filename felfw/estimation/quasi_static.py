@@ -249,15 +249,20 @@ class QuasiStaticModel:
         """A method's model with every optional column calibrate() may keep."""
         return cls(terms, method, floor_offsets=CHAMBERS)
 
-    def regression(self, s: MotionSamples, directions: Sequence[int], saturated: dict | None = None):
+    def regression(self, s: MotionSamples, directions: Sequence[int], saturated: dict | None = None,
+                   clipped: bool = False):
         """(y, X, r) with y = X theta_cal + m r + e: y the measured torque minus the empty
         tool's gravity (N m), X the calibrated columns, r the payload regressor (N m/kg).
         saturated: which chamber readings are saturated (window_saturation, online), else
-        saturation(s) decides."""
+        saturation(s) decides. clipped: s are a run's consecutive readings, whose clipped ones
+        stand for their window's mean below the floor (unclip; calibrate and estimate; online
+        the caller's window_saturation does it): not window means or instrumented pressures
+        (felfw.identify), which no transducer's noise clips."""
         t = self.terms
         if saturated is None:  # offline: saturated and clipped readings from the run's windows
             floor = saturation(s, t.pressure_floor_Pa)
-            s = unclip(s, t.pressure_floor_Pa)
+            if clipped:
+                s = unclip(s, t.pressure_floor_Pa)
         else:  # online: the caller's (window_saturation, which gives the clipped readings too)
             floor = saturated
         if floor:
@@ -514,7 +519,7 @@ def calibrate(
         model.temperature_ref_degC = float(np.mean(temps))
     ys, Xs, motion_dirs = [], [], []
     for s, m, ds in zip(motions, payloads_kg, directions):
-        y, X, r = model.regression(s, dirs)
+        y, X, r = model.regression(s, dirs, clipped=True)
         ys.append(y - m * r)
         Xs.append(X)
         motion_dirs.append(np.full(len(y), int(ds[0]) if len(set(ds)) == 1 else 0))
@@ -590,7 +595,7 @@ def estimate(model: QuasiStaticModel, s: MotionSamples, cal: LiftCalibration, di
         raise DataError(
             f"method {model.method}: the calibration holds no {motion} runs, so its friction cannot be applied to {motion}"
         )
-    y, X, r = model.regression(s, cal.directions)
+    y, X, r = model.regression(s, cal.directions, clipped=True)
     if X.shape[1] != len(cal.theta):
         raise DataError(f"calibration has {len(cal.theta)} parameters, method {model.method} needs {X.shape[1]}")
     y = y - X @ cal.theta

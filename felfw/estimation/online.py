@@ -159,6 +159,7 @@ class OnlinePayloadEstimator:
         self.relief_limit = relief_limit_Pa(relief_Pa, settings.relief_margin_bar)
         # the transducers' range floor: saturated readings (quasi_static.window_saturation)
         self.pressure_floor = model.terms.pressure_floor_Pa if isinstance(model, QuasiStaticModel) else None
+        self.pressure_noise = model.terms.pressure_noise_Pa if isinstance(model, QuasiStaticModel) else None
         self.band_std = saturation_band_std_Pa(calibration, self.pressure_floor)  # Pa per parameter, mostly zeros
         self.has_band = bool(self.band_std.any())
         # samples per independent one, per direction: as the calibration's residuals measured it
@@ -242,7 +243,8 @@ class OnlinePayloadEstimator:
             if self.pressure_floor is None:  # an identified model, or the transducers' range unknown
                 y, X, r = self.model.regression(sample, self.cal.directions)
             else:  # a reading at the floor is saturated where the pending window's are, else clipped (as offline)
-                sat, clipped = window_saturation([p[2:6] for p in self.pending], self.pressure_floor, self.weighed_pressures)
+                sat, clipped = window_saturation([p[2:6] for p in self.pending], self.pressure_floor, self.weighed_pressures,
+                                                 self.pressure_noise)
                 if clipped:
                     sample = replace(sample, **clipped)
                 y, X, r = self.model.regression(sample, self.cal.directions, sat)

@@ -83,7 +83,8 @@ SATURATION_TOLERANCE_PA = 1.0
 # mean reading 2 noise stds under the floor still leaves 2.3 % of the readings above it, so 97 %.
 SATURATION_WINDOW_S = 0.3
 SATURATION_MIN_SHARE = 0.97
-# the cylinder transducers' noise (loaders.json sensors.cylinder_pressures.noise_std_bar), Pa
+# the reference cylinder transducers' noise (loaders.json sensors.cylinder_pressures.noise_std_bar),
+# Pa: for callers without a config; PayloadRegressors.from_config takes the machine's own
 READING_NOISE_PA = 0.5e5
 CHAMBERS = ("p1a", "p1b", "p2a", "p2b")
 # A chamber's saturated-offset column (QuasiStaticModel.floor_offsets) is fitted only when the
@@ -262,7 +263,7 @@ class QuasiStaticModel:
         if saturated is None:  # offline: saturated and clipped readings from the run's windows
             floor = saturation(s, t.pressure_floor_Pa)
             if clipped:
-                s = unclip(s, t.pressure_floor_Pa)
+                s = unclip(s, t.pressure_floor_Pa, t.pressure_noise_Pa)
         else:  # online: the caller's (window_saturation, which gives the clipped readings too)
             floor = saturated
         if floor:
@@ -372,20 +373,21 @@ def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
 
 
 @lru_cache(maxsize=256)
-def clipped_reading_Pa(share_at_floor: float, floor_Pa: float) -> float:
+def clipped_reading_Pa(share_at_floor: float, floor_Pa: float, noise_Pa: float | None = None) -> float:
     """What a reading clipped at the floor stands for where a share of its window is: the mean
-    of a normal reading (std READING_NOISE_PA) below the floor, E[x | x < floor], its mean put
+    of a normal reading (std noise_Pa, the transducer's; None: READING_NOISE_PA) below the floor, E[x | x < floor], its mean put
     where that share of it lies below the floor (mu = floor - s z0, Phi(z0) = share): floor -
     s (z0 + phi(z0) / share). At face value (the floor) it reads high: by 0.4 bar at half the
     readings clipped, 0.8 at 95 %. Gauge Pa."""
     z0 = _NORMAL.inv_cdf(min(max(share_at_floor, 1e-6), 1.0 - 1e-6))
-    return floor_Pa - READING_NOISE_PA * (z0 + _NORMAL.pdf(z0) / share_at_floor)
+    noise = READING_NOISE_PA if noise_Pa is None else noise_Pa
+    return floor_Pa - noise * (z0 + _NORMAL.pdf(z0) / share_at_floor)
 
 
 _NORMAL = NormalDist()
 
 
-def unclip(s: MotionSamples, floor_Pa: float | None) -> MotionSamples:
+def unclip(s: MotionSamples, floor_Pa: float | None, noise_Pa: float | None = None) -> MotionSamples:
     """Offline: every reading at the floor where less than SATURATION_MIN_SHARE of its 0.3 s
     window is (not saturated: a chamber near the floor, clipped by noise) as clipped_reading_Pa
     of its window's share."""
@@ -406,13 +408,13 @@ def unclip(s: MotionSamples, floor_Pa: float | None) -> MotionSamples:
         clipped = at & (share < SATURATION_MIN_SHARE)
         if clipped.any():
             q = p.copy()
-            q[clipped] = [clipped_reading_Pa(float(v), floor_Pa) for v in share[clipped]]
+            q[clipped] = [clipped_reading_Pa(float(v), floor_Pa, noise_Pa) for v in share[clipped]]
             new[c] = q
     return replace(s, **new) if new else s
 
 
 def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None,
-                      before: Sequence[Sequence[float]] = ()) -> tuple[dict, dict]:
+                      before: Sequence[Sequence[float]] = (), noise_Pa: float | None = None) -> tuple[dict, dict]:
     """Online, for window[0], the sample weighed, whose window holds its chamber readings (p1a,
     p1b, p2a, p2b, Pa) and those of the samples after it, and before those of the samples
     before it: ({chamber: saturated}, {chamber: the clipped reading's stand-in}), as offline: a
@@ -434,7 +436,7 @@ def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None,
         if share >= SATURATION_MIN_SHARE:
             sat[c] = True
         else:
-            clipped[c] = clipped_reading_Pa(share, floor_Pa)
+            clipped[c] = clipped_reading_Pa(share, floor_Pa, noise_Pa)
     return sat, clipped
 
 

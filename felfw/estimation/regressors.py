@@ -18,7 +18,7 @@ class PayloadRegressors:
     mass at the implement's payload_cog_m (loaders.md "Centres of gravity")."""
 
     def __init__(self, model: LoaderModel, relief_pressure_Pa: float | None = None,
-                 pressure_floor_Pa: float | None = None) -> None:
+                 pressure_floor_Pa: float | None = None, pressure_noise_Pa: float | None = None) -> None:
         self.model = model
         # the relief valve's setting (the config's hydraulics.relief_pressure_bar), Pa: samples
         # at relief are kept out of the steady ones (felfw.estimation.motion.at_relief); None: not known
@@ -26,6 +26,9 @@ class PayloadRegressors:
         # the bottom of the cylinder pressure transducers' range (sensors.cylinder_pressures.range_bar),
         # Pa: a reading there is saturated (felfw.estimation.quasi_static.read_pressure); None: not known
         self.pressure_floor_Pa = pressure_floor_Pa
+        # their noise (sensors.cylinder_pressures.noise_std_bar), Pa: what a clipped reading at the
+        # floor stands for (quasi_static.clipped_reading_Pa); None: the reference transducers' 0.5 bar
+        self.pressure_noise_Pa = pressure_noise_Pa
         imp = model.implement
         self.lift = model.lift
         self.tilt = model.tilt
@@ -41,8 +44,9 @@ class PayloadRegressors:
 
     @classmethod
     def from_config(cls, cfg) -> "PayloadRegressors":
+        pressures = cfg.sensors.cylinder_pressures
         return cls(LoaderModel.from_config(cfg), float(cfg.hydraulics.relief_pressure_bar) * 1e5,
-                   float(cfg.sensors.cylinder_pressures.range_bar[0]) * 1e5)
+                   float(pressures.range_bar[0]) * 1e5, float(pressures.noise_std_bar) * 1e5)
 
     # -- cylinders -------------------------------------------------------------------------
     def lift_lever_arm(self, theta1):

@@ -52,3 +52,25 @@ def test_online_reads_a_clipped_reading_as_offline_does():
     sat, clipped = window_saturation(full[half:], 0.0, full[:half])
     assert sat == {"p2b": True} and not clipped
     assert clipped_reading_Pa(0.5, 0.0) == pytest.approx(-0.5e5 * 0.7979, rel=1e-3)  # -s phi(0) / 0.5
+
+
+def test_the_machines_own_transducer_noise_is_what_a_clipped_reading_stands_for():
+    """A transducer twice as noisy as the reference's (1 bar, the config's noise_std_bar): its
+    chamber 0.5 bar under the floor, unclipped with its own noise, keeps its mean within 0.1 bar;
+    with the reference's 0.5 bar it would read ~0.4 bar high. The config's figure reaches the
+    estimator (PayloadRegressors.from_config)."""
+    from felfw.config import load_config
+    from felfw.estimation.regressors import PayloadRegressors
+
+    rng = np.random.default_rng(5)
+    n = 3000
+    reading = np.maximum(-0.5e5 + rng.normal(0.0, 1.0e5, n), 0.0)
+    z = np.zeros(n)
+    s = MotionSamples(z + 1.0, z, z + 5e6, z + 3e5, z + 2e6, reading, z, z, z, z, z, z, z, 0.01)
+    own = float(np.mean(unclip(s, 0.0, 1.0e5).p2b)) / 1e5
+    reference = float(np.mean(unclip(s, 0.0).p2b)) / 1e5
+    assert abs(own + 0.5) < 0.1
+    assert reference - own > 0.25
+    cfg = load_config(loader="RL-80", implement="bucket-200")
+    assert PayloadRegressors.from_config(cfg).pressure_noise_Pa == pytest.approx(
+        cfg.sensors.cylinder_pressures.noise_std_bar * 1e5)

@@ -324,12 +324,14 @@ class IdentifiedModel:
                 s = e.physics.correct(s, t, v[sl])
         return s
 
-    def equation(self, s: MotionSamples, values: np.ndarray | None = None):
+    def equation(self, s: MotionSamples, values: np.ndarray | None = None, saturated: dict | None = None):
         """(y, X, r) on corrected samples: y - X theta = m r + e with theta the linear
         parameters (the declared ones and those of the effects without a payload part); an
-        effect that scales with the payload is applied at its values, its Z to y, its W to r."""
+        effect that scales with the payload is applied at its values, its Z to y, its W to r.
+        saturated: the chambers whose readings are saturated (online: the estimator's window test,
+        quasi_static.window_saturation), else the declared model's own test on s."""
         v = self.values if values is None else values
-        y, X, r = self.qs.regression(s, self.directions)
+        y, X, r = self.qs.regression(s, self.directions, saturated)
         cols = [X[:, self._keep]]
         y, r = np.array(y, dtype=float), np.array(r, dtype=float)
         for e, sl in self._slices():
@@ -351,8 +353,9 @@ class IdentifiedModel:
         return idx
 
     # -- online: the interface OnlinePayloadEstimator uses ----------------------------------
-    def regression(self, s: MotionSamples, directions=None):
-        """(y, X, r) of one sample or of arrays, corrections without a history applied."""
+    def regression(self, s: MotionSamples, directions=None, saturated: dict | None = None):
+        """(y, X, r) of one sample or of arrays, corrections without a history applied;
+        saturated as in equation()."""
         scalar = np.ndim(s.theta1) == 0
         if scalar:
             s = MotionSamples(*(np.atleast_1d(np.asarray(getattr(s, f), dtype=float)) for f in (
@@ -360,7 +363,9 @@ class IdentifiedModel:
                 "pitch", "roll", "temperature")), dt_s=s.dt_s)
         if any(e.family == "time_delay" and self._applies(e) for e, _ in self.corrections()):
             raise ValueError("the model corrects a channel delay: apply it upstream (without_sensor_corrections())")
-        y, X, r = self.equation(self.corrected(s))
+        if scalar and saturated:
+            saturated = {c: np.atleast_1d(v) for c, v in saturated.items()}
+        y, X, r = self.equation(self.corrected(s), saturated=saturated)
         return (float(y[0]), X[0], float(r[0])) if scalar else (y, X, r)
 
     @property

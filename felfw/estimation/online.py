@@ -158,8 +158,11 @@ class OnlinePayloadEstimator:
         self.fill_below = boom_min_rad + math.radians(settings.fill_zone_deg)
         self.relief_limit = relief_limit_Pa(relief_Pa, settings.relief_margin_bar)
         # the transducers' range floor: saturated readings (quasi_static.window_saturation)
-        self.pressure_floor = model.terms.pressure_floor_Pa if isinstance(model, QuasiStaticModel) else None
-        self.pressure_noise = model.terms.pressure_noise_Pa if isinstance(model, QuasiStaticModel) else None
+        # (the declared model's and an identified one's alike: both read the chambers through
+        # QuasiStaticModel.regression, whose own test on one sample would call every reading at the
+        # floor saturated, a clipped chamber near it too)
+        self.pressure_floor = getattr(model.terms, "pressure_floor_Pa", None)
+        self.pressure_noise = getattr(model.terms, "pressure_noise_Pa", None)
         self.band_std = saturation_band_std_Pa(calibration, self.pressure_floor)  # Pa per parameter, mostly zeros
         self.has_band = bool(self.band_std.any())
         # samples per independent one, per direction: as the calibration's residuals measured it
@@ -240,7 +243,7 @@ class OnlinePayloadEstimator:
             a1 = self.detector.centre_acceleration()
             a2 = self.detector.centre_acceleration(self.tool_speeds)
             sample = MotionSamples(th1, th2, q1a, q1b, q2a, q2b, v1, v2, a1, a2, pt, rl, temp, self.dt)
-            if self.pressure_floor is None:  # an identified model, or the transducers' range unknown
+            if self.pressure_floor is None:  # the transducers' range unknown
                 y, X, r = self.model.regression(sample, self.cal.directions)
             else:  # a reading at the floor is saturated where the pending window's are, else clipped (as offline)
                 sat, clipped = window_saturation([p[2:6] for p in self.pending], self.pressure_floor, self.weighed_pressures,

@@ -257,3 +257,36 @@ def test_online_std_carries_the_pressure_behind_a_saturated_reading():
         assert not tr.valid[-1]
         errors.append(abs(err))
     assert max(errors) > 0.005 * fs  # the case under test: the saturated band matters (> 0.5 % FS)
+
+
+def test_an_identified_model_reads_a_clipped_chamber_online_as_the_declared_one_does():
+    """A p2b 0.3 bar above the floor behind 0.5 bar of noise (~27 % of its readings clipped at
+    0, not saturated): online, the firmware's calibration loaded as an identified model with
+    nothing added (IdentifiedModel.from_calibration) weighs every sample as the declared model
+    does, to 1e-9 kg. Before, it tested saturation on the one sample it weighed, so each clipped
+    reading counted as cavitation plus the calibrated offset (RL-80 fleet machine 2's SIL:
+    0.745 % FS deployed against the firmware's 0.292 with a term fitted to make up for it)."""
+    from felfw.estimation.identified import IdentifiedModel
+    from felfw.estimation.offline import calibrate_dataset
+    from felfw.estimation.regressors import PayloadRegressors
+
+    from .conftest import cavitating_tilt_dataset, machine
+
+    model, _ = machine("RL-80", "bucket-200")
+    regs = PayloadRegressors(model, pressure_floor_Pa=0.0)
+    ds = cavitating_tilt_dataset()
+    cal = calibrate_dataset(ds, regs, only=("moment",)).methods["moment"]
+    run = ds.test_runs[-1]
+    data = dict(run.blinded().data)
+    rng = np.random.default_rng(11)
+    data["p2b"] = np.maximum(0.3e5 + rng.normal(0.0, 0.5e5, len(data["t"])), 0.0)
+    clipped = float(np.mean(data["p2b"] == 0.0))
+    assert 0.15 < clipped < 0.4  # the case under test: clipped, far from the 97 % of saturation
+    declared = replay(OnlinePayloadEstimator(QuasiStaticModel.for_calibration(regs, cal), cal, 0.01,
+                                             regs.model.boom_range[0]), data)
+    ident = IdentifiedModel.from_calibration(regs, "RL-80", "bucket-200", cal)
+    identified = replay(OnlinePayloadEstimator(ident, cal, 0.01, regs.model.boom_range[0]), data)
+    both = np.isfinite(declared.estimate_kg)
+    assert both.sum() > 100
+    assert np.array_equal(both, np.isfinite(identified.estimate_kg))
+    assert np.max(np.abs(declared.estimate_kg[both] - identified.estimate_kg[both])) < 1e-9

@@ -21,7 +21,7 @@ from pydantic import Field
 
 from felfw.bus import keys
 from felfw.bus.encoding import decode_json, decode_signal, encode_json, zenoh_encoding
-from felfw.bus.session import wait_for
+from felfw.bus.session import undeclare_quietly, wait_for
 from felfw.errors import ConfigError
 from felfw.plugin import Phase, Plugin, PluginParams
 from plugins.sim_plant import VALVE_COMMAND, PlantSignals
@@ -139,12 +139,7 @@ class SimRemote(Plugin):
         return {"undecodable_hw": getattr(self, "undecodable_hw", 0), "undecodable_truth": getattr(self, "undecodable_truth", 0)}
 
     def close(self):
-        for sub in (getattr(self, "sub", None), getattr(self, "truth_sub", None)):
-            if sub is not None:
-                try:
-                    sub.undeclare()
-                except Exception:
-                    pass
+        undeclare_quietly(getattr(self, "sub", None), getattr(self, "truth_sub", None))
 
 
 class SimRemoteCmd(Plugin):
@@ -184,8 +179,4 @@ class SimRemoteCmd(Plugin):
                 pass
 
     def close(self):
-        if getattr(self, "pub", None) is not None:
-            try:
-                self.pub.undeclare()
-            except Exception:
-                pass
+        undeclare_quietly(getattr(self, "pub", None))

@@ -42,6 +42,19 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def undeclare_quietly(*entities) -> None:
+    """Undeclare Zenoh publishers, subscribers, queryables and tokens at close, skipping None:
+    at close nothing may raise (the session may be gone already, and the valves' neutral and the
+    other entities' undeclaring must still run)."""
+    for entity in entities:
+        if entity is None:
+            continue
+        try:
+            entity.undeclare()
+        except Exception:
+            pass
+
+
 def wait_for(pred, timeout: float = 10.0, step: float = 0.02) -> bool:
     """Poll pred() until it is true or timeout (s) passes: for discovery and matching, where the
     deadline only bounds a hang."""
@@ -123,10 +136,7 @@ class MatchFlag:
         self.matched = status.matching
 
     def close(self) -> None:
-        try:
-            self.listener.undeclare()
-        except Exception:  # at close: nothing may raise
-            pass
+        undeclare_quietly(self.listener)
 
 
 class Publication(MatchFlag):
@@ -346,14 +356,6 @@ class FirmwareBus:
             self._putter.join(PUT_THREAD_JOIN_S)
         for flag in self._entries + self._stats_heard:
             flag.close()
-        for tok in self._tokens.values():
-            try:
-                tok.undeclare()
-            except Exception:
-                pass
+        undeclare_quietly(*self._tokens.values())
         self._tokens.clear()
-        for q in (self._param_q, self._meta_q):
-            try:
-                q.undeclare()
-            except Exception:
-                pass
+        undeclare_quietly(self._param_q, self._meta_q)

@@ -79,7 +79,7 @@ from typing import Any
 import can
 
 from felfw.bus.keys import can_key
-from felfw.bus.session import MatchFlag, wait_for
+from felfw.bus.session import MatchFlag, undeclare_quietly, wait_for
 from felfw.errors import ConfigError
 
 FRAME_HEADER = struct.Struct("<dIBB")
@@ -220,11 +220,7 @@ class _Channel:
 
     def close(self) -> None:
         self.tx.close()
-        for ent in (self.subscriber, self.publisher):
-            try:
-                ent.undeclare()
-            except Exception:
-                pass
+        undeclare_quietly(self.subscriber, self.publisher)
 
 
 class _SharedSession:

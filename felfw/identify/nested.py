@@ -271,10 +271,9 @@ def nested_check(model: DeclaredModel, cal: list[RunPart], found: Fit, forced: i
             keep = []
     if not effects:
         check.why = "nothing was found on all calibration runs"
-    elif check.why:
-        pass
-    elif not keep:
-        check.why = "no effect found passes held out: " + "; ".join(f"{e['effect']}: {e['why']}" for e in check.effects)
+    elif not keep:  # none passes alone, or the set check above refused them and said why
+        check.why = check.why or "no effect found passes held out: " + "; ".join(
+            f"{e['effect']}: {e['why']}" for e in check.effects)
     else:
         check.deployed = keep
         check.why = ("every effect found passes held out" if len(keep) == len(effects) else

@@ -359,17 +359,23 @@ def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
     at_floor = {c: np.abs(np.asarray(getattr(s, c)) - floor_Pa) <= SATURATION_TOLERANCE_PA for c in CHAMBERS}
     # persistently: a chamber whose reading sits 2 noise stds (0.5 bar, loaders.json) above the
     # floor clips 2 % of its samples by noise alone, and those are readings, not cavitation
-    half = max(1, int(round(SATURATION_WINDOW_S / 2.0 / s.dt_s)))
-    n = len(s.p1a)
-    i = np.arange(n)
-    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, n)  # fewer at the ends
-
-    def persistent(m):
-        at = np.concatenate(([0], np.cumsum(m)))
-        return m & (at[hi] - at[lo] >= SATURATION_MIN_SHARE * (hi - lo))
-
-    sat = {c: persistent(m) for c, m in at_floor.items()}
+    sat = {}
+    for c, m in at_floor.items():
+        count, length = _window_counts(m, s.dt_s)
+        sat[c] = m & (count >= SATURATION_MIN_SHARE * length)
     return sat if any(m.any() for m in sat.values()) else None
+
+
+def _window_counts(at: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each sample of a run, how many readings of its centred SATURATION_WINDOW_S window are
+    at the floor (at: bool per sample), and how many readings the window holds (fewer at the
+    ends)."""
+    half = max(1, int(round(SATURATION_WINDOW_S / 2.0 / dt_s)))
+    n = len(at)
+    i = np.arange(n)
+    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, n)
+    cumulative = np.concatenate(([0], np.cumsum(at)))
+    return cumulative[hi] - cumulative[lo], hi - lo
 
 
 @lru_cache(maxsize=256)
@@ -393,18 +399,14 @@ def unclip(s: MotionSamples, floor_Pa: float | None, noise_Pa: float | None = No
     of its window's share."""
     if floor_Pa is None or np.ndim(s.p1a) == 0:
         return s
-    half = max(1, int(round(SATURATION_WINDOW_S / 2.0 / s.dt_s)))
-    n = len(s.p1a)
-    i = np.arange(n)
-    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, n)  # fewer at the ends
     new = {}
     for c in CHAMBERS:
         p = np.asarray(getattr(s, c), dtype=float)
         at = np.abs(p - floor_Pa) <= SATURATION_TOLERANCE_PA
         if not at.any():
             continue
-        count = np.concatenate(([0], np.cumsum(at)))
-        share = (count[hi] - count[lo]) / (hi - lo)
+        count, length = _window_counts(at, s.dt_s)
+        share = count / length
         clipped = at & (share < SATURATION_MIN_SHARE)
         if clipped.any():
             q = p.copy()

@@ -10,6 +10,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
+from felfw.control.boom_damping import OilSpringDamping
 from felfw.control.boom_rate import ValveFlowBoomRate
 from felfw.control.esl_metrics import STEADY_SETTLE_S, SteadyErrorTracker
 from felfw.control.feedforward import FlowRatioFeedForward
@@ -184,6 +185,10 @@ class EslController(Plugin):
                                               "along its slope while the lift drives, its spool settled (the tilt's "
                                               "answer lag; felfw.control.boom_rate) [s]; 0: not (off by default: "
                                               "docs/esl.md, the boom's rocking)")
+        boom_damping_gain: float = Field(2.0, ge=-5, le=5, description="active damping of the boom's oil-spring "
+                                         "mode: tilt rate per boom rate of chamber a's oil spring from the measured "
+                                         "p1a (felfw.control.boom_damping, eq. D1); 0: off")
+        boom_damping_lag_s: float = Field(0.03, gt=0, le=1, description="first-order lag of that tilt rate [s]")
         rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples: the pump flow is unknown [s]")
         tuning_bound_deg: float = Field(0.25, gt=0, le=10, description="ultimate bound the automatic tuning aims at [deg]; "
                                         "it takes the smallest bound the machine can guarantee")
@@ -281,6 +286,8 @@ class EslController(Plugin):
         self.stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
         self.metering = LiftMetering.from_stack(self.stack, model.lift).calibrated(cfg.calibration)
         self.boom_rate = self._boom_rate(p.boom_rate_k1 or tuning.limits["boom_rate_k1"], dt)
+        self.damping = OilSpringDamping(p.boom_damping_gain, p.boom_damping_lag_s, dt, model.boom_range) \
+            if p.boom_damping_gain else None
         self.valve = valve
         self.tilt_supply = TiltSupplySpeed(self.stack.tilt_calibrated(cfg.calibration), model.tilt.area_a,
                                            model.tilt.area_b, (valve.speed_in, valve.speed_out), dt) if p.valve.supply_scaling else None
@@ -429,10 +436,15 @@ class EslController(Plugin):
             else:  # a pressure the scale cannot trust: the tuned speeds, never a scale left from before the fault
                 self.tilt_supply.reset()
                 self.valve.scale_in = self.valve.scale_out = 1.0
+        damping_rate = 0.0
         if inputs_ok:
             self.theta1_dot = self.boom_rate.update(self.theta1.value, *self._valve_inputs(t))
+            if self.damping is not None:
+                damping_rate = self.damping.update(self.theta1.value, self.boom_rate.spring_rate)
         else:
             self.boom_rate.reset()
+            if self.damping is not None:
+                self.damping.reset()
         safe = flag_up(self.safety_esl_ok)
         if not safe or self._unsafe:
             if not self._unsafe and (esl.engaged or enabled):
@@ -455,7 +467,7 @@ class EslController(Plugin):
             if enabled and not esl.engaged and not esl.faulted:
                 self._pick_row(t)
             u2 = esl.step(self.gamma.value, self.theta1.value, self.theta2.value, self.theta1_dot, enabled, joy,
-                          lift_driven=self.boom_rate.driving)
+                          lift_driven=self.boom_rate.driving, damping_rate=damping_rate)
             if p.end_stop_guard and esl.engaged and not esl.overriding:  # ESL's own command: never into a stop
                 x2 = self.x2.value if self.x2.fresh else None
                 u2 = self.end_stop.limit(u2, self.theta2.value, x2)

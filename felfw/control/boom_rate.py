@@ -121,13 +121,17 @@ class ValveFlowBoomRate:
         self._u1 = 0.0  # the last lift command
         self._rate_now = math.nan  # rad/s: the last rate before the slope lead
         self.accel = 0.0  # rad/s^2: its slope, low-passed
+        self.spring_rate = 0.0  # rad/s: the boom rate chamber a's oil spring takes (3.5), spool open or shut
 
     def update(self, theta1: float, u1: float | None, p1a: float | None, q_pump: float = math.inf) -> float:
         """The newest boom angle theta1 (rad), the lift command u1 the spool followed since the
         last tick (normalised current, None when unknown), the piston pressure p1a (Pa, None
         when not measured) and the pump flow (m^3/s, inf when the engine speed is unknown):
-        the boom rate (lead_s ahead), rad/s."""
+        the boom rate (lead_s ahead), rad/s. Beside it, spring_rate: the part of the boom's rate
+        that chamber a's oil spring takes at the measured p1a's rate (eq. 3.5), whether the spool
+        is open or not (felfw.control.boom_damping)."""
         spring = self._oil_spring(theta1, p1a)
+        self.spring_rate = spring / self.lever(theta1)
         if u1 is None or not u1 == u1:
             w = ahead = 0.0
             self.spool = 0.0

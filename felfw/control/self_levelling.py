@@ -153,9 +153,12 @@ class SelfLevelling:
         return 0.0
 
     def step(self, gamma: float, theta1: float, theta2: float, theta1_dot: float, enabled: bool, joy_tool: float,
-             lift_driven: bool = False) -> float:
+             lift_driven: bool = False, damping_rate: float = 0.0) -> float:
         """One control period; returns the tilt current u2 (normalised, + = tilt in). lift_driven:
-        the lift valve is open (its model passes flow), so the boom is never still for the hold."""
+        the lift valve is open (its model passes flow), so the boom is never still for the hold.
+        damping_rate: a tilt rate (rad/s) added to the law's demand that no law owns (the boom
+        mode's damping, felfw.control.boom_damping): the laws' anti-windup tracks their own part
+        of what was applied, their observers the whole delivered rate."""
         joy = min(1.0, max(-1.0, joy_tool))
         if not enabled:
             self.engaged = False
@@ -187,17 +190,20 @@ class SelfLevelling:
             demand = demands[self.active]
         g_in, g_out = self.valve.rate_gains(theta2)
         self._update_hold(gamma, motion, lift_driven)
+        own = 0.0  # rad/s: the part of the applied rate that is not the laws' (damping_rate)
         if self.overriding:
             u2 = joy
             applied = delivered = self.valve.rate_of_current(u2, theta2)
         elif self.holding:
             u2, applied, delivered = 0.0, 0.0, 0.0
         else:
+            if damping_rate:
+                demand, own = demand + damping_rate, damping_rate
             applied = min(g_in, max(-g_out, demand))  # full opening is all the valve can do
             u2 = self.valve.command(applied, theta2)
             delivered = self.valve.rate_of_current(u2, theta2)
         for law in self.laws.values():
-            law.track(applied, delivered)
+            law.track(applied - own, delivered)
         self.rate = applied
         self.u2 = u2
         return u2

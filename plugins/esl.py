@@ -188,7 +188,7 @@ class EslController(Plugin):
         boom_damping_gain: float = Field(2.0, ge=-5, le=5, description="active damping of the boom's oil-spring "
                                          "mode: tilt rate per boom rate of chamber a's oil spring from the measured "
                                          "p1a (felfw.control.boom_damping, eq. D1); 0: off")
-        boom_damping_lag_s: float = Field(0.03, gt=0, le=1, description="first-order lag of that tilt rate [s]")
+        boom_damping_lag_s: float = Field(0.05, gt=0, le=1, description="first-order lag of that tilt rate [s]")
         rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples: the pump flow is unknown [s]")
         tuning_bound_deg: float = Field(0.25, gt=0, le=10, description="ultimate bound the automatic tuning aims at [deg]; "
                                         "it takes the smallest bound the machine can guarantee")

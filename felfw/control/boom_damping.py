@@ -19,15 +19,17 @@ ESL's tilt rate demand
 
     r_d = K w_s / (1 + T s),                                                    (D1)
 
-the first-order lag T and gain K found on the simulator's fleet (docs/esl.md, "Damping the
-rocking"): with the feed-forward's -w (eq. 4.4) the tilt now turns *with* the boom's rocking at
-~(K - 1) w_s instead of against it a quarter period late, and the mode's energy goes into the
-tilt's orifices. The sign follows from the loop's phase, not from a model of it: a tilt rate in
-phase with -w_s (K < 0: more of the feed-forward on the rocking) made the nominal RL-60 rock
-(lift-fast full 0.06 -> 0.67 deg), K = 1 (the feed-forward's rocking part cancelled) halved
-the misses, K = 2 with T = 0.03 s (the phase ~25 deg behind w_s at 2.5 Hz) removed them; T
-ahead of w_s (a slope lead) brought them back. The lag also keeps the transducer noise's
-derivative out of the valve.
+the gain K and the first-order lag T set on the simulator's fleet (docs/esl.md, "Damping the
+rocking"; K 2, T 0.05 s: at 2.5 Hz 0.79 K, 38 deg behind w_s). With the feed-forward's -w
+(eq. 4.4, w_s is in w while the spool is open) the tilt then turns *with* the boom's rocking
+instead of against it a quarter period late. The sign and the phase are the loop's, measured
+(RL-60 + pallet-fork, full fork, machines 0-10, steady error of lift-fast and lower-slow): a
+tilt rate in phase with -w_s (K = -1: more of the feed-forward on the rocking) made the nominal
+machine rock (lift-fast 0.06 -> 0.67 deg); K = 1 (the feed-forward's rocking part cancelled)
+helped little (worst 1.49 -> 1.20 deg); K = 2 without the lag left machine 3 at 1.49, with
+T 0.03-0.05 s all machines <= 0.48; w_s taken ahead along its slope instead (a lead) brought
+the misses back (machine 3 2.11). The lag also keeps the transducer noise's derivative out of
+the valve.
 
 It acts whether the lift spool is open or shut (the rocking after a stop is the same mode:
 with it the tilt's activity after the stop fell on both fleets) and not within band of the

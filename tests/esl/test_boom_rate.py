@@ -22,10 +22,13 @@ K1 = 10.16  # 1/s: the tuning's boom-rate gain on RL-80 (below the boom mode)
 @pytest.fixture(scope="module")
 def runs():
     """Measured theta1 and p1a, the lift command and the true boom rate of two firmware runs (ESL
-    without the slope lead: the runs the figures below were measured on; the estimates here are
-    the lift valve's, whatever the tilt does)."""
+    without the slope lead and without the boom mode's damping, felfw.control.boom_damping: the
+    runs the figures below were measured on; the estimates here are the lift valve's, whatever the
+    tilt does, but the damped tilt takes the oil spring's swing out of the bursts the estimates
+    are judged on: the flow alone then reads the first burst at 0.84 of the true rate, the
+    others at 0.95)."""
     out = {}
-    esl = {"boom_rate_accel_lead_s": 0.0}
+    esl = {"boom_rate_accel_lead_s": 0.0, "boom_damping_gain": 0.0}
     plugins = controller_plugins("proposed", params=esl, flow_limit=True)
     # the flow limiter's follow margin off: it slows a full bucket's pulses (RL-80 lower-pulsed:
     # the observer alone 5.6 -> 4.1 deg/s RMS, the valve model 2.4 -> 2.5), and the estimator is

@@ -1,7 +1,9 @@
 """RL-60 + pallet-fork with a full fork, fleet machine 3, lift-fast (issue 14's worst steady miss,
-docs/esl.md "The boom's rocking"): ESL's loop and the boom's oil-spring mode oscillate at ~2.5 Hz
-near the top; on this machine the feed-forward's boom rate led by the tilt's own answer lag
-(felfw.control.boom_rate accel_lead_s, off by default: it starts the rocking on others) damps it. Steady error as `felfw esl compare` scores it, true gamma
+docs/esl.md "The boom's rocking"): without the mode's damping (felfw.control.boom_damping,
+boom_damping_gain 0) ESL's loop and the boom's oil-spring mode oscillate at ~2.5 Hz near the top;
+the damping (the default) stops it, and so, on this machine, does the feed-forward's boom rate
+led by the tilt's own answer lag (felfw.control.boom_rate accel_lead_s, off by default: it
+starts the rocking on others). Steady error as `felfw esl compare` scores it, true gamma
 against the reference, the machine's static sensor error at engagement taken out. Each run ~3 s."""
 
 from __future__ import annotations
@@ -25,9 +27,9 @@ def cal():
     return dealer_calibration(LOADER, IMPLEMENT, MACHINE)
 
 
-def lift_fast_full(cal, lead_s):
+def lift_fast_full(cal, esl):
     cfg = sim_config(LOADER, IMPLEMENT, "lift-fast", payload="full", machine=MACHINE, calibration=cal,
-                     controllers=controller_plugins("proposed", params={"boom_rate_accel_lead_s": lead_s}, flow_limit=True))
+                     controllers=controller_plugins("proposed", params=esl, flow_limit=True))
     r = run_stepped(cfg, load_scenario("lift-fast").duration_s, record=list(RECORD))
     nominal = load(LOADER, IMPLEMENT)
     m = esl_cell_metrics(r.t, r.trace, _tool_free(nominal, None), draw(LOADER, IMPLEMENT, MACHINE, cfg=nominal), cal)
@@ -36,12 +38,22 @@ def lift_fast_full(cal, lead_s):
     return m, float(rate[high].max() - rate[high].min())
 
 
-def test_the_slope_lead_keeps_the_full_fork_from_rocking_the_boom(cal):
-    without, swing_without = lift_fast_full(cal, 0.0)
-    led, swing_led = lift_fast_full(cal, 0.08)
-    # measured 2026-12-24: without the lead the boom rate swings 0-15 deg/s between 100 and 120 deg
-    # (the tilt held at a constant opening instead: smooth) and the steady error is 1.49 deg; with
-    # it the swing is ~2 deg/s and the error 0.42 deg
+UNDAMPED = {"boom_damping_gain": 0.0, "boom_rate_accel_lead_s": 0.0}  # main's loop before the damping
+
+
+def test_the_damping_keeps_the_full_fork_from_rocking_the_boom(cal):
+    without, swing_without = lift_fast_full(cal, UNDAMPED)
+    damped, swing_damped = lift_fast_full(cal, {})
+    # measured 2026-12-24: undamped the boom rate swings 0-15 deg/s between 100 and 120 deg (the
+    # tilt held at a constant opening instead: smooth) and the steady error is 1.49 deg; damped
+    # the swing is ~2.5 deg/s and the error 0.48 deg
     assert swing_without > 8.0 and without["steady_error_deg"] > 1.0
+    assert swing_damped < 4.0
+    assert damped["steady_error_deg"] <= 0.6
+
+
+def test_the_slope_lead_keeps_the_full_fork_from_rocking_the_boom(cal):
+    led, swing_led = lift_fast_full(cal, {**UNDAMPED, "boom_rate_accel_lead_s": 0.08})
+    # measured 2026-12-24, without the damping: the swing ~2 deg/s and the error 0.42 deg
     assert swing_led < 4.0
     assert led["steady_error_deg"] <= 0.5

@@ -61,10 +61,16 @@ def test_pi_integral_winds_up_at_standstill_and_anti_windup_cannot_help():
     assert settle_prop < 1.2 and flips_prop <= 3  # measured 0.29 s, 1
     # with the feed-forward the integral carries only what the boom-rate estimate misses: before the
     # oil spring of chamber a was in the valve-flow model (felfw.control.boom_rate) PI had not settled
-    # 3.15 s after the stop; with it neither law leaves 0.05 deg (measured 0.0 s both)
-    _, settle_pi_ff, _, _ = after_stop("pi", {"pi": {"kp": 8.0, "ki": 100.0}})
-    _, settle_prop_ff, _, _ = after_stop("proposed")
+    # 3.15 s after the stop; with it neither law leaves 0.05 deg (measured 0.0 s both). That is
+    # without the boom mode's damping (felfw.control.boom_damping): with it, ki = 100 hunts again
+    # within +-0.09 deg (not settled in 3.5 s) while the proposed law and the default PI (ki 12)
+    # stay within 0.04 deg (docs/esl.md, "Damping the rocking")
+    undamped = {"boom_damping_gain": 0.0}
+    _, settle_pi_ff, _, _ = after_stop("pi", {**undamped, "pi": {"kp": 8.0, "ki": 100.0}})
+    _, settle_prop_ff, _, _ = after_stop("proposed", undamped)
     assert settle_pi_ff < 0.5 and settle_prop_ff < 0.5
+    _, settle_prop_damped, _, _ = after_stop("proposed")
+    assert settle_prop_damped < 0.5
 
 
 def test_flow_limited_cell_is_flagged_not_hidden():

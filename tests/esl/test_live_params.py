@@ -121,8 +121,10 @@ def test_a_pi_proportional_gain_change_steps_u2_by_what_the_gain_implies_and_no_
 
 def test_a_flow_limit_threshold_change_lowers_the_level_in_effect_and_does_not_reset_it():
     # full bucket lowering fast at 2000 rpm: the limiter holds the boom at a level (-0.664) from ~1.5 s;
-    # the follow margin off, or its cap (-0.51) holds the boom below that level and the level never settles
-    cfg = config("lower-fast", payload="full", flow={"follow_margin": 0.0})
+    # the follow margin off, or its cap (-0.51) holds the boom below that level and the level never settles;
+    # the boom mode's damping off (felfw.control.boom_damping): the figures here were set on the
+    # undamped tilt, whose larger opening (|u2| 0.58) leaves the lift less (with it the level is -0.81)
+    cfg = config("lower-fast", payload="full", flow={"follow_margin": 0.0}, boom_damping_gain=0.0)
     base = stepped(cfg, 8.0)
     at = 400
     r = stepped(cfg, 8.0, plugin="flow_limit", change={"tilt_high": 0.5}, at=at)

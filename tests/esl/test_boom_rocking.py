@@ -46,7 +46,7 @@ def test_the_damping_keeps_the_full_fork_from_rocking_the_boom(cal):
     damped, swing_damped = lift_fast_full(cal, {})
     # measured 2026-12-24: undamped the boom rate swings 0-15 deg/s between 100 and 120 deg (the
     # tilt held at a constant opening instead: smooth) and the steady error is 1.49 deg; damped
-    # the swing is ~2.5 deg/s and the error 0.48 deg
+    # the swing is ~2.4 deg/s and the error 0.43 deg
     assert swing_without > 8.0 and without["steady_error_deg"] > 1.0
     assert swing_damped < 4.0
     assert damped["steady_error_deg"] <= 0.6
@@ -54,6 +54,6 @@ def test_the_damping_keeps_the_full_fork_from_rocking_the_boom(cal):
 
 def test_the_slope_lead_keeps_the_full_fork_from_rocking_the_boom(cal):
     led, swing_led = lift_fast_full(cal, {**UNDAMPED, "boom_rate_accel_lead_s": 0.08})
-    # measured 2026-12-24, without the damping: the swing ~2 deg/s and the error 0.42 deg
+    # measured 2026-12-24, without the damping: the swing ~2.7 deg/s and the error 0.43 deg
     assert swing_led < 4.0
     assert led["steady_error_deg"] <= 0.5

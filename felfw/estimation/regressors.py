@@ -13,6 +13,25 @@ import numpy as np
 from felfw.model import LoaderModel
 
 
+class GravityWeights:
+    """A fixed weighting w of the five gravity columns phi of eq. 5.2: the torque w . phi."""
+
+    def __init__(self, weights) -> None:
+        self.array = np.array(weights, dtype=float)
+        self._floats = tuple(self.array.tolist())
+
+    def of(self, phi):
+        """w . phi, N m (or N m/kg): a float for one sample's phi of shape (5,), else an array.
+        One sample in floats, summed left to right as numpy's dot of five elements sums them
+        (the same bits, tests/payload/test_regressors.py): `@` on five elements costs ~1 us, four
+        of them a payload tick."""
+        if phi.ndim == 1:
+            w0, w1, w2, w3, w4 = self._floats
+            p0, p1, p2, p3, p4 = phi.tolist()
+            return 0.0 + w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3 + w4 * p4  # from +0.0, as dot: the sign of a zero too
+        return self.array @ phi
+
+
 class PayloadRegressors:
     """Torques and gravity regressors of one loader + implement, with the payload as a point
     mass at the implement's payload_cog_m (loaders.md "Centres of gravity")."""
@@ -36,11 +55,11 @@ class PayloadRegressors:
         self.tool_mass_kg = imp.mass_kg
         cx, cy = imp.payload_cog_m
         # eq. 5.2 parameter vectors [M2, M2 MX2, M2 MY2, M1 MX1, M1 MY1] of a 1 kg payload and of the empty tool
-        self._per_kg = np.array([1.0, cx, cy, 0.0, 0.0])
-        self._tool = np.array([imp.mass_kg, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
+        self._per_kg = GravityWeights([1.0, cx, cy, 0.0, 0.0])
+        self._tool = GravityWeights([imp.mass_kg, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
         # the same for G2 (the tool's moment about M): no FM term
-        self._per_kg_tool = np.array([0.0, cx, cy, 0.0, 0.0])
-        self._tool_tool = np.array([0.0, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
+        self._per_kg_tool = GravityWeights([0.0, cx, cy, 0.0, 0.0])
+        self._tool_tool = GravityWeights([0.0, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
 
     @classmethod
     def from_config(cls, cfg) -> "PayloadRegressors":
@@ -73,19 +92,19 @@ class PayloadRegressors:
 
     def payload_regressor(self, phi):
         """dG1/dm, N m/kg."""
-        return self._per_kg @ phi
+        return self._per_kg.of(phi)
 
     def payload_regressor_tool(self, phi):
         """dG2/dm, N m/kg: the payload's moment about the tool pivot M."""
-        return self._per_kg_tool @ phi
+        return self._per_kg_tool.of(phi)
 
     def tool_gravity(self, phi):
         """G1 of the empty implement (config mass properties), N m."""
-        return self._tool @ phi
+        return self._tool.of(phi)
 
     def tool_gravity_tool(self, phi):
         """G2 of the empty implement, N m."""
-        return self._tool_tool @ phi
+        return self._tool_tool.of(phi)
 
     @staticmethod
     def boom_regressors(phi):
@@ -97,13 +116,8 @@ class PayloadRegressors:
         """(D1, D2, dD1/dm, dD2/dm): A(theta) theta_ddot + C(theta, theta_dot) theta_dot of the
         empty implement (N m), and its change per kg of payload (N m/kg; exact: a point-mass
         payload enters A and C linearly)."""
-        dyn = self.model.dynamics
-
-        def torques(m):
-            a11, a12, a22 = dyn.mass_matrix(theta2, m)
-            c1, c2 = dyn.coriolis_torques(theta2, theta1_dot, theta2_dot, m)
-            return a11 * theta1_ddot + a12 * theta2_ddot + c1, a12 * theta1_ddot + a22 * theta2_ddot + c2
-
-        d1, d2 = torques(0.0)
-        e1, e2 = torques(1.0)
+        # the change per kg as the difference of 1 kg and none: a closed form of dD/dm would round
+        # differently, and the online estimate is held bit for bit (tests/payload)
+        (d1, d2), (e1, e2) = self.model.dynamics.inertia_coriolis_torques(
+            theta2, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot, (0.0, 1.0))
         return d1, d2, e1 - d1, e2 - d2

@@ -111,3 +111,65 @@ def test_the_fast_path_benchmark_times_each_pair():
     for pair in r.values():
         assert pair["reference_us"] > 0 and pair["fast_us"] > 0
         assert abs(pair["ratio"] - pair["reference_us"] / pair["fast_us"]) <= 0.02 * pair["ratio"]
+
+
+def _payload_states(rng, n):
+    """Loader states across the working range, with the edge values a float path can round or
+    sign differently: zeros of either sign, NaN and infinities among them."""
+    th1 = rng.uniform(-0.6, 1.2, n)
+    th2 = rng.uniform(-2.0, 0.8, n)
+    rates = rng.normal(0.0, 0.3, (4, n)) * rng.choice([0.0, 1e-6, 1.0, 10.0], (4, n))
+    angle_edges, rate_edges = np.array([0.0, -0.0, math.nan]), np.array([0.0, -0.0, math.nan, math.inf, -math.inf])
+    for x, edges in ((th1, angle_edges), (th2, angle_edges), *((r, rate_edges) for r in rates)):  # math.cos(inf) raises
+        x[rng.integers(0, n, n // 50)] = rng.choice(edges, n // 50)
+    return th1, th2, rates
+
+
+def _same(a, b) -> bool:
+    """Equal as floats, NaN included, and zeros of the same sign."""
+    a, b = float(a), float(b)
+    return (a == b and math.copysign(1.0, a) == math.copysign(1.0, b)) or (math.isnan(a) and math.isnan(b))
+
+
+def test_one_samples_gravity_weightings_and_dynamic_torques_are_numpys_bit_for_bit():
+    """PayloadRegressors on one float sample (the online regression's path) against the array
+    code it replaced: the four gravity weightings against `weights @ phi`, dynamic_torques
+    against A(theta) theta'' + C theta' built from mass_matrix and coriolis_torques at 0 and
+    1 kg; the array path (offline) against the same, element by element."""
+    from felfw.config import load_config
+    from felfw.estimation.regressors import PayloadRegressors
+
+    regs = PayloadRegressors.from_config(load_config("RL-80", "bucket-200"))
+    dyn = regs.model.dynamics
+    rng = np.random.default_rng(23)
+    n = 4000
+    th1, th2, (v1, v2, a1, a2) = _payload_states(rng, n)
+    pitch, roll = rng.normal(0, 0.1, n), rng.normal(0, 0.1, n)
+    weightings = {"payload_regressor": regs._per_kg, "payload_regressor_tool": regs._per_kg_tool,
+                  "tool_gravity": regs._tool, "tool_gravity_tool": regs._tool_tool}
+
+    def reference_dynamics(theta2, w1, w2, b1, b2):
+        out = []
+        for m in (0.0, 1.0):
+            a11, a12, a22 = dyn.mass_matrix(theta2, m)
+            c1, c2 = dyn.coriolis_torques(theta2, w1, w2, m)
+            out.append((a11 * b1 + a12 * b2 + c1, a12 * b1 + a22 * b2 + c2))
+        (d1, d2), (e1, e2) = out
+        return d1, d2, e1 - d1, e2 - d2
+
+    phi_all = regs.gravity_columns(th1, th2, pitch, roll)
+    dyn_all = regs.dynamic_torques(th2, v1, v2, a1, a2)
+    for name, w in weightings.items():
+        assert np.array_equal(getattr(regs, name)(phi_all), w.array @ phi_all, equal_nan=True), name
+    for got, want in zip(dyn_all, reference_dynamics(th2, v1, v2, a1, a2)):
+        assert np.array_equal(got, want, equal_nan=True)
+    for i in range(n):
+        phi = regs.gravity_columns(float(th1[i]), float(th2[i]), float(pitch[i]), float(roll[i]))
+        for name, w in weightings.items():
+            got = getattr(regs, name)(phi)
+            assert type(got) is float and _same(got, w.array @ phi), (name, i)
+        state = (float(th2[i]), float(v1[i]), float(v2[i]), float(a1[i]), float(a2[i]))
+        for got, want, offline in zip(regs.dynamic_torques(*state), reference_dynamics(*state), dyn_all):
+            assert _same(got, want) and _same(got, offline[i]), i
+    # what the sample set holds: lifts and tool moves whose inertia torque is physically there
+    assert np.nanmax(np.abs(dyn_all[0][np.isfinite(dyn_all[0])])) > 1e3  # N m

@@ -91,10 +91,13 @@ class SafetyWatchdog(Plugin):
                 r = p.pitch_range_deg * DEG
                 limits[n] = MonitorLimits(p.timeout_s, math.inf, -r, r, p.angle_noise_max_deg * DEG)
         self.rate_stuck = {n: (StuckAgainstRate(p.pitch_rotation_min_deg * DEG), self.imu_wy) for n in ATTITUDE if n in limits}
-        self.watch = [(n, io[n].signal, SignalMonitor(lim), [(k, f"sensor.{k}.{n}") for k in FAULT_KINDS])
+        # per watched signal, what update() needs every tick, looked up once here: its monitor, its
+        # fault codes, and its check against the gyro (None for the signals without one)
+        self.watch = [(n, io[n].signal, SignalMonitor(lim), [(k, f"sensor.{k}.{n}") for k in FAULT_KINDS], self.rate_stuck.get(n))
                       for n, lim in limits.items()]
         self._seq = {n: -1 for n in limits}
-        self.pairs = [(a, x, io[a].signal, io[x].signal, stroke[x]) for a, x in (("theta1", "x1"), ("theta2", "x2")) if x in xs]
+        self.pairs = [(a, x, io[a].signal, io[x].signal, stroke[x], f"sensor.disagree.{a}")
+                      for a, x in (("theta1", "x1"), ("theta2", "x2")) if x in xs]
         self.debounce: dict[str, Debounce] = {}
         self.judged: set[str] = set()  # signals with a debounce: their absent faults must be judged too
         self.esl_set, self.payload_set = set(p.esl_sensors), set(p.payload_sensors)
@@ -102,7 +105,7 @@ class SafetyWatchdog(Plugin):
         self.counts: dict[str, int] = {}
 
     def activate(self):
-        for _, _, mon, _ in self.watch:
+        for _, _, mon, _, _ in self.watch:
             mon.reset()
         for det, _ in self.rate_stuck.values():
             det.reset()
@@ -127,10 +130,10 @@ class SafetyWatchdog(Plugin):
             self.ctx.clear_fault(code)
 
     def update(self, t, dt):
-        for name, s, mon, codes in self.watch:
+        for name, s, mon, codes, rate_stuck in self.watch:
             kinds = mon.check(t, s.value, s.stamp, s.valid, s.seq)
-            if name in self.rate_stuck:
-                det, rate = self.rate_stuck[name]
+            if rate_stuck is not None:
+                det, rate = rate_stuck
                 new_sample, self._seq[name] = s.seq != self._seq[name], s.seq
                 gyro = rate.value if rate.fresh else None
                 if det.check(s.value, new_sample and s.valid, gyro, dt) and "stale" not in kinds:
@@ -141,16 +144,18 @@ class SafetyWatchdog(Plugin):
                 present = kind in kinds
                 if present or code in self.debounce:
                     self._judge(t, code, name, present, f"{name} {kind}: value {s.value:.6g} {s.unit} at t={s.stamp:.3f} s")
-        for a, x, sa, sx, cyl in self.pairs:
+        for a, x, sa, sx, cyl, code in self.pairs:
             ok = sa.valid and sx.valid
             err = disagreement(float(cyl.position(sa.value)), sx.value) if ok else 0.0
             present = ok and err > self.params.disagreement_max_m
-            code = f"sensor.disagree.{a}"
             if present or code in self.debounce:
                 self._judge(t, code, a, present, f"{a} and {x} disagree by {err * 1000:.1f} mm through h{a[-1]}")
-        bad = set(self.active_codes.values())
-        self.safety_esl_ok.set(0.0 if bad & self.esl_set else 1.0, t)
-        self.safety_payload_ok.set(0.0 if bad & self.payload_set else 1.0, t)
+        esl_ok = payload_ok = 1.0
+        if self.active_codes:  # the usual tick has none: no sets to build
+            bad = set(self.active_codes.values())
+            esl_ok, payload_ok = 0.0 if bad & self.esl_set else 1.0, 0.0 if bad & self.payload_set else 1.0
+        self.safety_esl_ok.set(esl_ok, t)
+        self.safety_payload_ok.set(payload_ok, t)
 
     def report(self):
         return {"faults_raised": dict(sorted(self.counts.items())), "active": sorted(self.active_codes)}

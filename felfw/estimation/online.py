@@ -184,6 +184,9 @@ class OnlinePayloadEstimator:
         self.detector.reset()
         self.tool_speeds: deque[float] = deque(maxlen=self.detector.n)  # theta2_dot, as the detector's window
         self.pending: deque[tuple] = deque(maxlen=self.delay + 1)
+        # their chamber readings (p1a, p1b, p2a, p2b) apart: the window window_saturation looks at
+        # on every steady tick, without slicing it out of pending there
+        self.pending_pressures: deque[tuple] = deque(maxlen=self.delay + 1)
         # the chamber readings of the samples before pending[0]: with pending, the 0.3 s window
         # centred on the sample weighed, as offline (quasi_static.saturation): a chamber whose
         # readings sit at the floor 92 % of the time fills a window of 16 with them by chance
@@ -230,8 +233,9 @@ class OnlinePayloadEstimator:
         direction = self.detector.update(theta1_dot, not at_relief(theta1_dot, p1a, p1b, self.relief_limit))
         self.tool_speeds.append(theta2_dot)
         if len(self.pending) == self.pending.maxlen:
-            self.weighed_pressures.append(self.pending[0][2:6])
+            self.weighed_pressures.append(self.pending_pressures[0])
         self.pending.append((theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, temperature, gamma))
+        self.pending_pressures.append((p1a, p1b, p2a, p2b))
         if direction and len(self.pending) > self.delay and (direction in self.cal.directions or self.model.method == "paper-c"):
             th1, th2, q1a, q1b, q2a, q2b, v1, v2, pt, rl, temp, gamma = self.pending[0]
             # floats, not 1-element arrays: felfw.model's float path is several times faster.
@@ -246,7 +250,7 @@ class OnlinePayloadEstimator:
             if self.pressure_floor is None:  # the transducers' range unknown
                 y, X, r = self.model.regression(sample, self.cal.directions)
             else:  # a reading at the floor is saturated where the pending window's are, else clipped (as offline)
-                sat, clipped = window_saturation([p[2:6] for p in self.pending], self.pressure_floor, self.weighed_pressures,
+                sat, clipped = window_saturation(self.pending_pressures, self.pressure_floor, self.weighed_pressures,
                                                  self.pressure_noise)
                 if clipped:
                     sample = replace(sample, **clipped)
@@ -258,7 +262,8 @@ class OnlinePayloadEstimator:
             innovation = yn - phi * self.rls.x
             if self.rls.update(phi, yn):
                 lam = self.s.forgetting
-                self.sum_rX = lam * self.sum_rX + r * X
+                self.sum_rX *= lam  # in place: the same products and sums as lam * sum_rX + r * X
+                self.sum_rX += r * X
                 self.sum_rr = lam * self.sum_rr + r * r
                 self.steady_updates += 1
                 self.n_corr_used = max(self.n_corr_used, self.n_corr[direction])

@@ -57,6 +57,8 @@ class CylinderGeometry:
     # -- h: angle -> length --------------------------------------------------------------
     def length(self, angle):
         """Cylinder length l(angle), m."""
+        if type(angle) is float:  # the firmware's ~4 calls a tick (watchdog, flow limit): math without ops()' look-up
+            return math.sqrt(self._r2 - 2.0 * self._rr * math.cos(self.delta + self.sense * angle))
         m = ops(angle)
         return m.sqrt(self._r2 - 2.0 * self._rr * m.cos(self.delta + self.sense * angle))
 

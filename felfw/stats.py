@@ -18,30 +18,30 @@ PERCENTILES = (50.0, 99.0)
 class TimingStats:
     """Durations in nanoseconds; p50/p99/max over the last ``window`` samples, max and total over the run."""
 
-    __slots__ = ("_buf", "_n", "_i", "window", "max_ns", "count", "total_ns")
+    __slots__ = ("_buf", "window", "max_ns", "count", "total_ns")
 
     def __init__(self, window: int = 4096) -> None:
         if window < 1:
             raise ValueError(f"timing window of {window} samples: expected at least 1")
         self.window = window
         self._buf = array("q", bytes(8 * window))
-        self._i = 0
-        self._n = 0
         self.max_ns = 0
         self.count = 0
         self.total_ns = 0  # over the run: with count, the mean (the core's share of a tick)
 
     def add(self, ns: int) -> None:
-        i = self._i
-        self._buf[i] = ns
-        i += 1
-        self._i = 0 if i == self.window else i
-        if self._n < self.window:
-            self._n += 1
+        # the ring's slot and fill follow from count alone (~13 adds a tick: each attribute counts)
+        count = self.count
+        self._buf[count % self.window] = ns
+        self.count = count + 1
+        self.total_ns += ns
         if ns > self.max_ns:
             self.max_ns = ns
-        self.count += 1
-        self.total_ns += ns
+
+    @property
+    def _n(self) -> int:
+        """Samples in the ring."""
+        return min(self.count, self.window)
 
     def percentiles_us(self, qs: tuple[float, ...] = PERCENTILES) -> list[float]:
         """numpy's default (linear) percentiles of the window in µs, from one np.partition."""

@@ -342,9 +342,14 @@ class CanReceiver:
         self.signals = {s.name: SignalState(s, since=start_s) for f in self.frames.values() for s in f.signals}
         # the signals whose timeouts count: a sensor that is not fitted (x1, rpm) is not missing
         self.watched = [self.signals[n] for n in (watch if watch is not None else self.signals)]
-        # per frame: where its counter and each signal sit among the layout's decoded values
-        self._decoders = {fid: (f, f.layout.names.index(COUNTER_SIGNAL) if f.has_counter else -1,
-                                tuple((s, self.signals[s.name], f.layout.names.index(s.name)) for s in f.signals))
+        # per frame, what decode looks up for every frame (~600 a second): its length, checksum
+        # byte and the id's CRC state, its layout's decoder, where its counter sits among the
+        # decoded values, and per signal where it sits, its scale to SI and its range
+        self._decoders = {fid: (f, f.length, f.checksum_byte,
+                                _id_crc_state(fid) if f.checksum_byte is not None else None, f.layout.decode,
+                                f.layout.names.index(COUNTER_SIGNAL) if f.has_counter else -1,
+                                tuple((s, self.signals[s.name], f.layout.names.index(s.name), s.to_si, s.minimum_si, s.maximum_si)
+                                      for s in f.signals))
                           for fid, f in self.frames.items()}
         self._last_counter: dict[int, int] = {}
         self.counts = ReceiverCounts()
@@ -362,15 +367,15 @@ class CanReceiver:
                 return []
             kind = "extended" if is_extended else "standard"
             return self._fault(FAULT_UNKNOWN_ID, f"frame id 0x{frame_id:X} ({kind}) is not in {self.db.path.name}")
-        spec, counter_at, signals = decoder
-        if len(data) != spec.length:
-            return self._fault(FAULT_LENGTH, f"{spec.name} (0x{frame_id:X}): {len(data)} bytes, expected {spec.length}")
-        if spec.checksum_byte is not None:
-            want = frame_checksum(frame_id, data, spec.checksum_byte)
-            got = data[spec.checksum_byte]
+        spec, length, checksum_byte, id_crc, layout_decode, counter_at, signals = decoder
+        if len(data) != length:
+            return self._fault(FAULT_LENGTH, f"{spec.name} (0x{frame_id:X}): {len(data)} bytes, expected {length}")
+        if checksum_byte is not None:
+            want = _checksum_after_id(id_crc, data, checksum_byte)  # frame_checksum, the id's part kept
+            got = data[checksum_byte]
             if got != want:
                 return self._fault(FAULT_CHECKSUM, f"{spec.name} (0x{frame_id:X}): checksum 0x{got:02X}, expected 0x{want:02X}")
-        raw = spec.layout.decode(data)  # the length is checked: shifts and masks cannot fail
+        raw = layout_decode(data)  # the length is checked: shifts and masks cannot fail
         faults: list[FrameFault] = []
         if counter_at >= 0:
             counter = int(raw[counter_at])
@@ -381,9 +386,9 @@ class CanReceiver:
                     return self._fault(FAULT_COUNTER, f"{spec.name} (0x{frame_id:X}): alive counter frozen at {counter}")
                 self.counts.lost += step - 1
             self._last_counter[frame_id] = counter
-        for sig, state, at in signals:
-            value = float(raw[at]) * sig.to_si
-            if not (sig.minimum_si <= value <= sig.maximum_si):
+        for sig, state, at, to_si, lo, hi in signals:
+            value = float(raw[at]) * to_si
+            if not (lo <= value <= hi):
                 state.fresh = False  # a sensor reading outside its range is broken: not usable now
                 faults += self._fault(FAULT_RANGE, f"{sig.name} = {value:.6g} SI outside "
                                                    f"[{sig.minimum_si:.6g}, {sig.maximum_si:.6g}] in {spec.name}")

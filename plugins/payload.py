@@ -107,7 +107,6 @@ class PayloadRls(Plugin):
         self.estimator = OnlinePayloadEstimator(model, cal, self.dt, regs.model.boom_range[0], settings, regs.relief_pressure_Pa)
         self.weigher = Weigher(p.target_kg)
         self.meas = [self.io[n] for n in MEASUREMENTS]
-        self.speed_in = [self.theta1_dot, self.theta2_dot]
         self.commands = {n: self.io[n] for n in COMMANDS if self.io[n].connected}
         self.hgo = [HighGainObserver(p.differentiator_k1, self.dt), HighGainObserver(p.differentiator_k1, self.dt)]
         self.out_est, self.out_std, self.out_valid = self.payload_est_kg, self.payload_std_kg, self.payload_valid
@@ -128,13 +127,13 @@ class PayloadRls(Plugin):
             self._publish_totals(t)
             return
         th1, th2, p1a, p1b, p2a, p2b = (m.value for m in self.meas)
-        speeds = []
-        for k, (sig, hgo, angle) in enumerate(zip(self.speed_in, self.hgo, (th1, th2))):
-            own = hgo.update(angle)
-            speeds.append(sig.value if sig.fresh else own)
+        # the own observers run every tick, used or not: warm when a differentiator's speed goes stale
+        own1, own2 = self.hgo[0].update(th1), self.hgo[1].update(th2)
+        v1 = self.theta1_dot.value if self.theta1_dot.fresh else own1
+        v2 = self.theta2_dot.value if self.theta2_dot.fresh else own2
         pitch, roll = self.pitch.value, self.roll.value  # stale or absent: level ground
         temp = self.temperature.value  # stale or absent: NaN, the estimator's unknown
-        st = self.estimator.step(th1, th2, p1a, p1b, p2a, p2b, speeds[0], speeds[1], pitch, roll, temp)
+        st = self.estimator.step(th1, th2, p1a, p1b, p2a, p2b, v1, v2, pitch, roll, temp)
         self.state = st
         w = self.weigher
         if math.isfinite(st.estimate_kg):
@@ -171,10 +170,11 @@ class PayloadRls(Plugin):
         w = self.weigher
         self.out_total.set(w.total_kg, t)
         self.out_loads.set(float(w.count), t)
-        if w.remaining_kg is None:
+        remaining = w.remaining_kg
+        if remaining is None:
             self.out_remaining.invalidate(t)
         else:
-            self.out_remaining.set(w.remaining_kg, t)
+            self.out_remaining.set(remaining, t)
 
     def on_params(self, params):
         old = self.params

@@ -156,6 +156,8 @@ class OnlinePayloadEstimator:
         self.rls = ScalarRecursiveLeastSquares(settings.forgetting, p0=fs * fs, p_max=fs * fs)
         self.detector = SteadyMotionDetector(dt, settings)
         self.fill_below = boom_min_rad + math.radians(settings.fill_zone_deg)
+        self.dump_rad = math.radians(settings.dump_deg)
+        self.max_std_kg = settings.max_std_fs_pct * fs / 100.0  # a trusted estimate's largest std
         self.relief_limit = relief_limit_Pa(relief_Pa, settings.relief_margin_bar)
         # the transducers' range floor: saturated readings (quasi_static.window_saturation)
         # (the declared model's and an identified one's alike: both read the chambers through
@@ -209,7 +211,7 @@ class OnlinePayloadEstimator:
             return self.full_scale_kg
         var = self.rls.p * self.var_e * self.n_corr_used
         if self.sum_rr > 0:
-            g = -self.sum_rX / self.sum_rr
+            g = self.sum_rX / -self.sum_rr  # = -(sum_rX / sum_rr) exactly (rounding is symmetric), one array op fewer
             var += float(g @ self.cal.cov @ g)
             # a torque error b that lasts the whole run moves the least-squares m by b sum(r) / sum(r^2)
             var += (self.run_bias_used * self.sum_r / self.sum_rr) ** 2
@@ -225,7 +227,7 @@ class OnlinePayloadEstimator:
                 self.in_fill_zone = True
             return self._state(0)
         self.in_fill_zone = False
-        if self.gamma_weighed is not None and gamma < self.gamma_weighed - math.radians(self.s.dump_deg):
+        if self.gamma_weighed is not None and gamma < self.gamma_weighed - self.dump_rad:
             self.reset()
             return self._state(0)
         # the sample at relief is not used, and neither are the half window before it (still
@@ -279,7 +281,7 @@ class OnlinePayloadEstimator:
         std = self._std_now
         valid = (
             self.steady_updates * self.dt >= self.s.min_steady_s
-            and std <= self.s.max_std_fs_pct * self.full_scale_kg / 100.0
+            and std <= self.max_std_kg
             and not self.in_fill_zone
         )
         m = self.rls.x if self.steady_updates else math.nan

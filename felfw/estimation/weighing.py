@@ -63,6 +63,8 @@ class Weigher:
 
     @property
     def total_kg(self) -> float:
+        if not self.loads:  # the display asks every tick; most ticks of a job have no stored load yet
+            return 0.0
         return float(sum(x.net_kg for x in self.loads))
 
     @property

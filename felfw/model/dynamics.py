@@ -37,6 +37,8 @@ class LinkMass:
 
 def gravity_components(pitch=0.0, roll=0.0):
     """(gz', gx') in m/s^2: the in-plane gravity the torques use (see the module docstring)."""
+    if type(pitch) is float and type(roll) is float:  # the payload regression's every steady tick: no ops() look-up
+        return GRAVITY_M_PER_S2 * math.cos(pitch) * math.cos(roll), GRAVITY_M_PER_S2 * math.sin(pitch)
     m = ops(pitch, roll)
     return GRAVITY_M_PER_S2 * m.cos(pitch) * m.cos(roll), GRAVITY_M_PER_S2 * m.sin(pitch)
 
@@ -173,7 +175,7 @@ class LoaderDynamics:
         Columns: g FM s1, g s12, g c12, g s1, g c1 (rotated by pitch/roll like gravity())."""
         gz, gx = gravity_components(pitch, roll)
         theta12 = theta1 + theta2
-        m1, m12 = ops(theta1), ops(theta12)
+        m1, m12 = (math, math) if type(theta1) is float and type(theta12) is float else (ops(theta1), ops(theta12))
         s1, c1, s12, c12 = m1.sin(theta1), m1.cos(theta1), m12.sin(theta12), m12.cos(theta12)
         # each column is point_mass_gravity_torque of a unit mass, the trigonometry evaluated once
         return np.array(

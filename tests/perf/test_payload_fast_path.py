@@ -133,7 +133,7 @@ def _same(a, b) -> bool:
 
 def test_one_samples_gravity_weightings_and_dynamic_torques_are_numpys_bit_for_bit():
     """PayloadRegressors on one float sample (the online regression's path) against the array
-    code it replaced: the four gravity weightings against `weights @ phi`, dynamic_torques
+    code it replaced: the gravity columns against their general path's, the four gravity weightings against `weights @ phi`, dynamic_torques
     against A(theta) theta'' + C theta' built from mass_matrix and coriolis_torques at 0 and
     1 kg; the array path (offline) against the same, element by element."""
     from felfw.config import load_config
@@ -165,6 +165,9 @@ def test_one_samples_gravity_weightings_and_dynamic_torques_are_numpys_bit_for_b
         assert np.array_equal(got, want, equal_nan=True)
     for i in range(n):
         phi = regs.gravity_columns(float(th1[i]), float(th2[i]), float(pitch[i]), float(roll[i]))
+        # the Python-float path against the general one (numpy scalars take ops())
+        general = regs.gravity_columns(th1[i], th2[i], pitch[i], roll[i])
+        assert all(_same(a, b) for a, b in zip(phi, general)), i
         for name, w in weightings.items():
             got = getattr(regs, name)(phi)
             assert type(got) is float and _same(got, w.array @ phi), (name, i)

@@ -15,6 +15,7 @@ from typing import Any
 import can
 from pydantic import Field, field_validator
 
+from felfw.drivers.calibration import IDENTITY, DelayLine, corrections, delays
 from felfw.drivers.can_codec import (
     FAULT_CODES,
     FAULT_RANGE,
@@ -107,12 +108,13 @@ class FaultHold:
 class CanSensors(Plugin):
     """Decodes the sensor frames into signals. Only a value that passed every check and is within
     its timeout is valid; a timed-out or out-of-range value is invalidated, never fed on as fresh.
-    The machine's calibration layer is applied: theta_i + offset_i, gain_i x_i + offset_i (eq. 6.1)."""
+    The machine's calibration layer is applied (felfw.drivers.calibration): gain x raw + offset
+    for the angles, extensions (eq. 6.1) and pressures, then each channel's alignment delay."""
 
     class Params(CanBusParams):
         signals: list[str] = Field(default_factory=lambda: list(REQUIRED_SENSORS),
                                    description="DBC signals to publish; add x1, x2, rpm where fitted")
-        apply_calibration: bool = Field(True, description="apply the calibration section to angles and extensions")
+        apply_calibration: bool = Field(True, description="apply the calibration section (gains, offsets, delays)")
         ignore_ids: list[int] = Field(default_factory=list, description="frame ids of other devices on the bus (not faults)")
         max_frames_per_tick: int = Field(2000, ge=1, description="bound on the frames drained in one tick")
         fault_hold_s: float = Field(1.0, gt=0, description="a frame fault clears after this long without a recurrence [s]")
@@ -140,13 +142,11 @@ class CanSensors(Plugin):
                               f"{FELFW_NODE} in {self.db.path}")
         self.out = {name: self.io[name] for name in p.signals}
         cal = self.ctx.machine.calibration
-        self.calib = {name: (1.0, 0.0) for name in p.signals}
+        self.calib = {name: IDENTITY for name in p.signals}
+        self.delay = {}
         if p.apply_calibration:
-            for i in ("1", "2"):
-                if f"theta{i}" in self.calib:
-                    self.calib[f"theta{i}"] = (getattr(cal, f"theta{i}_gain"), math.radians(getattr(cal, f"theta{i}_offset_deg")))
-                if f"x{i}" in self.calib:
-                    self.calib[f"x{i}"] = (getattr(cal, f"x{i}_gain"), getattr(cal, f"x{i}_offset_m"))
+            self.calib.update(corrections(cal, p.signals))
+            self.delay = delays(cal, p.signals)
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
         self._prefetch = getattr(self.bus, "prefetch", None) or (lambda: None)
         # the frames decode would only count as `ignored` (the DBC's for other nodes, ignore_ids),
@@ -164,7 +164,10 @@ class CanSensors(Plugin):
     def activate(self):
         self.rx = CanReceiver(self.db, FELFW_NODE, start_s=self._now(), ignore_ids=tuple(self.params.ignore_ids),
                               watch=tuple(self.params.signals))
-        self.states = [(self.out[name], self.rx.signals[name], *self.calib[name]) for name in self.params.signals]
+        self.states = [(self.out[name], self.rx.signals[name], *self.calib[name]) for name in self.params.signals
+                       if name not in self.delay]
+        self.delayed = [(self.out[name], self.rx.signals[name], *self.calib[name], DelayLine(self.delay[name]))
+                        for name in self.params.signals if name in self.delay]
         self.faults = FaultHold(self.ctx, self.params.fault_hold_s)
         self._rejected_at_start = self._rejected()
         for sig in self.out.values():
@@ -203,6 +206,17 @@ class CanSensors(Plugin):
                     sig.set(gain * st.value + offset, st.stamp)
             elif sig.valid:
                 sig.invalidate(t)
+        for sig, st, gain, offset, line in self.delayed:
+            if st.fresh:
+                if st.stamp != line.last_stamp:
+                    line.push(st.stamp, gain * st.value + offset)
+                due = line.release(t)
+                if due is not None:
+                    sig.set(due[1], due[0])
+            else:  # a fault is not delayed: the channel is invalid now, and nothing held comes out later
+                line.clear()
+                if sig.valid:
+                    sig.invalidate(t)
         if FAULT_TIMEOUT in faults.last and not rx.timed_out():
             faults.clear_now(FAULT_TIMEOUT)  # a state, not an event: it ends when every signal is back
         faults.clear_quiet(t, keep=STATE_FAULTS)

@@ -13,6 +13,7 @@ import math
 from typing import TYPE_CHECKING, Any, Literal, Mapping
 
 from felfw.config.schema import MachineConfig
+from felfw.drivers.calibration import DelayLine, corrections, delays
 from felfw.errors import ConfigError
 from felfw.model import GRAVITY_M_PER_S2
 from felfw.ports import Out
@@ -63,12 +64,10 @@ _NO_CALIBRATION = {"theta1_offset_deg": 0.0, "theta2_offset_deg": 0.0, "theta1_g
 
 
 def _driver_corrections(cal: Mapping[str, float]) -> tuple[tuple[str, float, float], ...]:
-    """(signal, gain, offset) the sensor drivers apply: the calibration section's angle offsets
-    and extension gain/bias (eq. 6.1, as can.sensors), the IMU mounting (as imu.xsens)."""
-    out = []
-    for i in ("1", "2"):
-        out.append((f"theta{i}", cal[f"theta{i}_gain"], math.radians(cal[f"theta{i}_offset_deg"])))
-        out.append((f"x{i}", cal[f"x{i}_gain"], cal[f"x{i}_offset_m"]))
+    """(signal, gain, offset) the sensor drivers apply: the calibration section's gains and
+    offsets of the angles, extensions and pressures (felfw.drivers.calibration, as can.sensors),
+    the IMU mounting (as imu.xsens)."""
+    out = [(n, g, o) for n, (g, o) in corrections(cal).items()]
     out.append(("pitch", 1.0, -math.radians(cal["pitch_offset_deg"])))
     out.append(("roll", 1.0, -math.radians(cal["roll_offset_deg"])))
     return tuple((n, g, o) for n, g, o in out if (g, o) != (1.0, 0.0))
@@ -126,9 +125,11 @@ class SimSession:
         if machine is None:
             self.plant = LoaderPlant.from_config(cfg, params)
         else:
-            self.calibration = {**_NO_CALIBRATION, **(cfg.calibration.model_dump() if calibration is None else calibration)}
             self.plant = self._machine_plant(machine, params, payload)
             errors = machine_sensor_errors(machine, errors)
+        if machine is not None or calibration is not None:
+            # the nominal machine's sensors read true: its drivers apply a calibration only when given one
+            self.calibration = {**_NO_CALIBRATION, **(cfg.calibration.model_dump() if calibration is None else calibration)}
         model = self.plant.model
         self.profiles = self.scenario.profiles(model.full_scale_kg, payload)
         self.specs: dict[str, SensorSpec] = sensor_specs(cfg.section_dict("sensors"))
@@ -138,6 +139,8 @@ class SimSession:
         place = {n: i for i, n in enumerate(self.sensor_set.names)}
         self._driver = tuple((place[n], gain, offset) for n, gain, offset in _driver_corrections(self.calibration)
                              if n in place) if self.calibration is not None else ()
+        self._delayed = tuple((place[n], DelayLine(d)) for n, d in delays(self.calibration).items()
+                              if n in place) if self.calibration is not None else ()
         js = self.cfg.sensors.joystick.rate_hz
         self.joy_every = max(1, int(round(self.tick_hz / js)))
         self.operator = self.scenario.operator(self.tick_hz)
@@ -237,6 +240,11 @@ class SimSession:
             v = values[i]
             if v is not None:
                 values[i] = gain * v + offset
+        for i, line in self._delayed:  # after the gains, as can.sensors
+            if values[i] is not None:
+                line.push(t, values[i])
+            due = line.release(t)
+            values[i] = None if due is None else due[1]
         self._truth = self._readings = None
         op = self.operator
         if op is not None:

@@ -232,7 +232,20 @@ class SensorsSection(Strict):
     engine_rpm: RateOnly
 
 
+# A pressure transducer's zero and gain within about 5 x its stated accuracy (loaders.json:
+# cylinder transducers 4 bar of 400 bar, i.e. 1 %, supply transducers 1.5 bar): one further off
+# is broken, not miscalibrated, and a value in Pa, psi or percent lands outside.
+CYLINDER_OFFSET_BAR, CYLINDER_GAIN = 20.0, 0.05
+SUPPLY_OFFSET_BAR, SUPPLY_GAIN = 7.5, 0.02
+# A channel's alignment delay (felfw.drivers.calibration): CAN frames, a transducer's filter and
+# a tick or two are a few tens of ms; a value in ms lands outside.
+MAX_DELAY_S = 0.1
+
+
 class CalibrationSection(Strict):
+    """What the sensor drivers apply to each reading (felfw.drivers.calibration): corrected =
+    gain x raw + offset, then held back by the channel's delay."""
+
     theta1_offset_deg: Ranged(-180, 180, "deg") = 0.0
     theta2_offset_deg: Ranged(-180, 180, "deg") = 0.0
     theta1_gain: Ranged(0.5, 2, "1") = 1.0  # theta = gain x raw + offset (the dealer's inclinometer, sim.dealer)
@@ -241,6 +254,31 @@ class CalibrationSection(Strict):
     x1_offset_m: Ranged(-2, 2, "m") = 0.0
     x2_gain: Ranged(0.1, 10, "1") = 1.0
     x2_offset_m: Ranged(-2, 2, "m") = 0.0
+    # each pressure transducer: p = gain x raw + offset (felfw identify's pressure_gain, pressure_offset)
+    p1a_gain: Ranged(1 - CYLINDER_GAIN, 1 + CYLINDER_GAIN, "1") = 1.0
+    p1a_offset_bar: Ranged(-CYLINDER_OFFSET_BAR, CYLINDER_OFFSET_BAR, "bar") = 0.0
+    p1b_gain: Ranged(1 - CYLINDER_GAIN, 1 + CYLINDER_GAIN, "1") = 1.0
+    p1b_offset_bar: Ranged(-CYLINDER_OFFSET_BAR, CYLINDER_OFFSET_BAR, "bar") = 0.0
+    p2a_gain: Ranged(1 - CYLINDER_GAIN, 1 + CYLINDER_GAIN, "1") = 1.0
+    p2a_offset_bar: Ranged(-CYLINDER_OFFSET_BAR, CYLINDER_OFFSET_BAR, "bar") = 0.0
+    p2b_gain: Ranged(1 - CYLINDER_GAIN, 1 + CYLINDER_GAIN, "1") = 1.0
+    p2b_offset_bar: Ranged(-CYLINDER_OFFSET_BAR, CYLINDER_OFFSET_BAR, "bar") = 0.0
+    ps_gain: Ranged(1 - SUPPLY_GAIN, 1 + SUPPLY_GAIN, "1") = 1.0
+    ps_offset_bar: Ranged(-SUPPLY_OFFSET_BAR, SUPPLY_OFFSET_BAR, "bar") = 0.0
+    ppb_gain: Ranged(1 - SUPPLY_GAIN, 1 + SUPPLY_GAIN, "1") = 1.0
+    ppb_offset_bar: Ranged(-SUPPLY_OFFSET_BAR, SUPPLY_OFFSET_BAR, "bar") = 0.0
+    # how long the driver holds each channel back, to line it up with one that reports late
+    # (a late sensor cannot be advanced: felfw.drivers.calibration, felfw identify's time_delay)
+    theta1_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    theta2_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    x1_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    x2_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    p1a_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    p1b_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    p2a_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    p2b_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    ps_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
+    ppb_delay_s: Ranged(0, MAX_DELAY_S, "s") = 0.0
     # each valve path's flow per the model's (felfw.control.valve_flow_calibration, sim.dealer)
     lift_a_to_tank_gain: Ranged(0.5, 2, "1") = 1.0
     lift_supply_to_b_gain: Ranged(0.5, 2, "1") = 1.0

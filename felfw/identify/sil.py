@@ -9,10 +9,13 @@ run it (issue 15, item 5).
    online estimate (the last trusted one of each lift, felfw.cli.demo.payload_figures).
 3. The calibration runs and the test lifts are identified (felfw.identify.pipeline.identify, the
    firmware's model as the baseline) and the augmented model written as `felfw identify -o` does.
-4. Deploy: a machine config layer sets payload.rls to `method: identified` with that file; the
-   sensor corrections the config's calibration section holds (angle offsets and gains) go into
-   its `calibration:` section for the drivers and ESL.
-5. After: the firmware weighs fresh test lifts (other seeds) with the deployed model.
+4. Deploy: a machine config layer: the sensor corrections the config's calibration section
+   holds (angle offsets and gains, pressure gains and the lift force bias as p1a's zero, a
+   channel delay) go into its `calibration:` section for the drivers, so ESL and payload.rls
+   read corrected signals; payload.rls gets `method: identified` with the model file less
+   those corrections (deployed-model.yaml), so each is applied exactly once.
+5. After: the firmware weighs fresh test lifts (other seeds) with the deployed model, its
+   drivers applying the layer.
 
 The hidden effects are sensor errors of the simulator's scenario `sensors:` key (the magnitudes
 of tests/identify/sim_sets.py) or the deviations of a fleet machine (sim.machine, `machine`).
@@ -43,7 +46,6 @@ EFFECTS: dict[str, tuple[dict[str, Any], str]] = {
 # a transducer gain error: the firmware's friction model has no term for it (its pressure
 # friction and force bias absorb only part), so its online error is well above the floor
 DEFAULT_EFFECT = "pressure-gain"
-ONLINE_UNSUPPORTED = "time_delay"  # a correction with a history: not in payload.rls nor the calibration section
 ONLINE = ("payload_est_kg", "payload_std_kg", "payload_valid")
 
 
@@ -142,32 +144,121 @@ def _last_untrusted(trace: dict, full_scale_kg: float) -> dict:
             "trust_bound_std_kg": round(OnlineSettings().max_std_fs_pct / 100.0 * full_scale_kg, 1)}
 
 
+# the families the drivers apply from the calibration section (felfw.drivers.calibration): on
+# deployment they leave the model file, so each correction is applied once
+LAYER_FAMILIES = ("angle_offset", "angle_gain", "pressure_gain", "pressure_offset", "time_delay")
+PA_PER_BAR = 1e5
+LIFT_PRESSURES = ("p1a", "p1b", "p2a", "p2b")  # what a negative pressure lag delays (the cylinder pressures)
+
+
+def _compose(layer: dict, signal: str, unit: str, gain: float, offset_si: float, dealer: dict, si: float) -> None:
+    """corrected = gain x reading + offset on top of the dealer's reading = dg x raw + do: the
+    layer's gain x dg and gain x do + offset (offset in SI; the key in its unit)."""
+    dg, do = float(dealer.get(f"{signal}_gain", 1.0)), float(dealer.get(f"{signal}_offset_{unit}", 0.0)) * si
+    layer[f"{signal}_gain"] = round(gain * dg, 6)
+    layer[f"{signal}_offset_{unit}"] = round((gain * do + offset_si) / si, 4)
+
+
+def _piston_area_m2(model_doc: dict) -> float:
+    """The lift cylinders' piston area the model's force bias is in (the nominal config's: the
+    firmware's model divides by it)."""
+    from felfw.config import load_config
+    from felfw.estimation.regressors import PayloadRegressors
+
+    m = model_doc["machine"]
+    return PayloadRegressors.from_config(load_config(m["loader"], m["implement"])).lift.area_a
+
+
 def calibration_layer(model_doc: dict, dealer: dict | None = None) -> tuple[dict[str, float], dict[str, float]]:
-    """The sensor corrections the machine config's calibration section can hold (theta = gain x
-    raw + offset, on top of the dealer's calibration the runs were recorded through), and those
-    it cannot (left to the model file)."""
+    """The sensor corrections the machine config's calibration section holds (felfw.drivers.
+    calibration: corrected = gain x raw + offset, then a channel's delay), on top of the dealer's
+    calibration the runs were recorded through, and those it cannot hold (left to the model file).
+
+    Each family's sign convention (felfw.estimation.identified):
+    - angle_gain g, angle_offset d: the sensor reads (1 + g) theta, then + d: theta = (reading - d) / (1 + g),
+      composed in the model's order;
+    - pressure_gain b (p1a_gain_error, p1b_gain_error): the torque column l' F on the measured force, so the
+      model's torque is y - b l' F = l' A (1 - b) p: the true pressure is (1 - b) x reading (a reading
+      (1 + g) x truth gives b = g / (1 + g));
+    - pressure_offset F0 (lift_force_bias_N): the torque column l', so the true piston-side pressure is
+      reading - F0 / A1a. The family cannot tell a p1a zero from a p1b one (both are a constant
+      cylinder force); its bound and name are the piston side's, so it goes to p1a;
+    - time_delay tau (pressure_lag_s): the model reads the angles tau later; a late channel cannot be
+      advanced, so tau > 0 delays theta1 and theta2 by tau, tau < 0 the cylinder pressures by -tau.
+    """
     values = {p["name"]: float(p["value"]) for p in model_doc.get("parameters", [])}
+    families = [e["family"] for e in model_doc.get("effects", [])]
     left = dict(model_doc.get("sensor_corrections") or {})
     dealer = dealer or {}
     layer: dict[str, float] = {}
     for k in (1, 2):
         gain, offset = 1.0, 0.0  # the model's correction as theta = gain x reading + offset [rad]
         found = False
-        for e in model_doc.get("effects", []):  # in the model's order (felfw.estimation.identified corrected)
-            if e["family"] == "angle_offset":  # theta - d
+        for fam in families:  # in the model's order (felfw.estimation.identified corrected)
+            if fam == "angle_offset":  # theta - d
                 offset -= values[f"theta{k}_offset_rad"]
                 left.pop(f"theta{k}_offset_rad", None)
                 found = True
-            elif e["family"] == "angle_gain":  # theta / (1 + g)
+            elif fam == "angle_gain":  # theta / (1 + g)
                 g = 1.0 + values[f"theta{k}_gain_error"]
                 gain, offset = gain / g, offset / g
                 left.pop(f"theta{k}_gain_error", None)
                 found = True
         if found:
-            dg, do = float(dealer.get(f"theta{k}_gain", 1.0)), math.radians(float(dealer.get(f"theta{k}_offset_deg", 0.0)))
-            layer[f"theta{k}_gain"] = round(gain * dg, 6)
-            layer[f"theta{k}_offset_deg"] = round(math.degrees(gain * do + offset), 4)
+            _compose(layer, f"theta{k}", "deg", gain, offset, dealer, math.pi / 180.0)
+    # the two column families add in the torque: p = (1 - b) reading - F0 / A
+    pressure = {c: [1.0, 0.0] for c in ("p1a", "p1b")}
+    if "pressure_gain" in families:
+        for c in pressure:
+            pressure[c][0] = 1.0 - values[f"{c}_gain_error"]
+            left.pop(f"{c}_gain_error", None)
+    if "pressure_offset" in families:
+        pressure["p1a"][1] = -values["lift_force_bias_N"] / _piston_area_m2(model_doc)
+    if "pressure_gain" in families or "pressure_offset" in families:
+        for c, (gain, offset) in pressure.items():
+            if "pressure_gain" in families or c == "p1a":
+                _compose(layer, c, "bar", gain, offset, dealer, PA_PER_BAR)
+    if "time_delay" in families:
+        lag = values["pressure_lag_s"]
+        for c in (("theta1", "theta2") if lag > 0 else LIFT_PRESSURES):
+            layer[f"{c}_delay_s"] = round(float(dealer.get(f"{c}_delay_s", 0.0)) + abs(lag), 4)
+        left.pop("pressure_lag_s", None)
     return layer, left
+
+
+def check_layer(layer: dict) -> None:
+    """The layer as the machine config's schema reads it: a correction outside the calibration
+    section's range (a dealer's on top of the model's) is one line, not a layer the firmware refuses at start."""
+    from pydantic import ValidationError
+
+    from felfw.config.schema import CalibrationSection
+
+    try:
+        CalibrationSection(**layer)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        key = ".".join(str(x) for x in e["loc"])
+        raise UserError(f"deploy.yaml: calibration.{key} = {layer.get(key)}: {e['msg'].removeprefix('Value error, ')}") from None
+
+
+def deployed_model(model_doc: dict, layer: dict) -> dict:
+    """The model file deployed with the calibration layer: the families the drivers now apply
+    (LAYER_FAMILIES found in the model) taken out with their parameters and covariance, so the
+    firmware applies each correction once, in the drivers. The rest (the declared model, the
+    column effects, a slope, discovered terms) is the identified model unchanged."""
+    if not layer:
+        return model_doc
+    moved = [e for e in model_doc.get("effects", []) if e["family"] in LAYER_FAMILIES]
+    gone = {p for e in moved for p in e["parameters"]}
+    keep = [i for i, p in enumerate(model_doc["parameters"]) if p["name"] not in gone]
+    cov = model_doc["covariance"]
+    out = dict(model_doc)
+    out["effects"] = [e for e in model_doc["effects"] if e not in moved]
+    out["parameters"] = [model_doc["parameters"][i] for i in keep]
+    out["covariance"] = [[cov[i][j] for j in keep] for i in keep]
+    out["sensor_corrections"] = {k: v for k, v in (model_doc.get("sensor_corrections") or {}).items() if k not in gone}
+    out["applied_by_the_drivers"] = {"families": [e["family"] for e in moved], "calibration": dict(layer)}
+    return out
 
 
 def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
@@ -179,7 +270,6 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
     from felfw.estimation.offline import calibrate_dataset
     from felfw.estimation.regressors import PayloadRegressors
     from felfw.identify.library import Limits
-    from felfw.identify.nested import label
     from felfw.identify.pipeline import FirmwareModel, identify
     from sim.batch import dealer_calibration
     from sim.recorder import RunSpec, record_runs, standard_runs, write_machine_truth
@@ -219,19 +309,16 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
     firmware = FirmwareModel(plan.method, calset, "payload.rls of the SIL firmware (calibrated on the calibration runs)",
                              str(firmware_cal))
     limits = Limits.from_config(cfg)
-    ident = found = identify(ds, terms, None, firmware, limits, discover=plan.discover)
-    if ONLINE_UNSUPPORTED in ident.selected:
-        # payload.rls refuses a delay (it needs the samples' history) and the config's calibration
-        # section has no key for one: deploy the best model the firmware can run
-        plan.notes.append(f"identified {', '.join(found.selected)}; payload.rls cannot apply a channel delay online and the "
-                          f"calibration section has no key for one, so the deployed model is identified without {ONLINE_UNSUPPORTED}")
-        ident = identify(ds, terms, None, firmware, limits, discover=plan.discover, exclude=(ONLINE_UNSUPPORTED,))
+    ident = identify(ds, terms, None, firmware, limits, discover=plan.discover)
     doc = ident.model_document(str(out / "dataset"))
     model_file = write_model(out / "model.yaml", doc)
     deployed = ident.deployed
     if deployed["deployed"]:
         layer, left_out = calibration_layer(doc, dealer)
-        firmware_after = (IDENTIFIED, model_file)
+        check_layer(layer)
+        # the corrections the layer holds leave the deployed model file: each is applied once, by the drivers
+        deployed_file = write_model(out / "deployed-model.yaml", deployed_model(doc, layer)) if layer else model_file
+        firmware_after = (IDENTIFIED, deployed_file)
     else:
         # nothing passed the nested check of the choice: the firmware keeps its own model and calibration
         layer, left_out = {}, {}
@@ -243,16 +330,21 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
         deploy["calibration"] = layer
     deploy_file = out / "deploy.yaml"
     deploy_file.write_text(yaml.safe_dump(deploy, sort_keys=False))
+    # the after runs' drivers apply what the machine's drivers would: the dealer's calibration with the layer over it
+    drivers_after = {**(dealer or {}), **layer} if layer else dealer
     if layer:
-        plan.notes.append("the calibration layer (deploy.yaml calibration:) is for the drivers and ESL; the SIL run does not load "
-                          "it because payload.rls's identified model applies the same corrections itself (both would correct twice)")
+        plan.notes.append(f"the calibration layer (deploy.yaml calibration:) is applied by the drivers in the after runs; "
+                          f"{Path(firmware_after[1]).name} is model.yaml without what the layer holds, so each correction "
+                          "is applied once")
+    if layer and any(e["family"] == "pressure_offset" for e in doc["effects"]):
+        plan.notes.append("pressure_offset's force bias goes to p1a_offset_bar: the family cannot tell a p1a zero from a p1b one")
     if left_out:
         plan.notes.append("sensor corrections the config's calibration section has no key for, applied by the model file only: "
                           + ", ".join(f"{k} = {v:.4g}" for k, v in left_out.items()))
 
     say("after: the firmware weighs fresh test lifts with the deployed model")
     _, after = _weigh(plan, tests(plan.seed + 200), _firmware("payload", firmware_after[1], firmware_after[0]), plan.seed + 200,
-                      dealer, fs)
+                      drivers_after, fs)
     if deployed["deployed"]:
         # the firmware's own model on the same fresh lifts: before and after differ in their lifts
         # (other seeds, their own payload COG draws), this one only in the model
@@ -278,14 +370,15 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
         "deployed_why": deployed["why"],
         "improvement_factor": (round(before["max_error_fs_pct"] / after["max_error_fs_pct"], 2)
                                if before["max_error_fs_pct"] and after["max_error_fs_pct"] else None),
-        "model": {"verdict": r["verdict"], "selected": r["selected"], "found": r["found"], "found_before_delay": [label(c) for c in found.found],
+        "model": {"verdict": r["verdict"], "selected": r["selected"], "found": r["found"],
                   "nested": r["nested"], "added": r["added"], "unexplained": r["unexplained"],
                   "held_out": r["after"]["held_out"], "out_of_bounds": r["after"]["out_of_bounds"], "set_aside": r["out_of_bounds"],
                   "held": r["held"], "calibration_layer": layer, "not_in_calibration_layer": left_out,
                   "offline": {"before_max_error_fs_pct": r["baseline"].get("max_error_fs_pct"),
                               "after_max_error_fs_pct": r["after"].get("max_error_fs_pct")}},
         "files": {"calibration_data": str(out / "calibration-data"), "dataset": str(out / "dataset"),
-                  "firmware_calibration": str(firmware_cal), "model": str(model_file), "deploy_config": str(deploy_file),
+                  "firmware_calibration": str(firmware_cal), "model": str(model_file),
+                  "deployed_model": str(firmware_after[1]), "deploy_config": str(deploy_file),
                   "scenarios": str(scen)},
         "notes": plan.notes + list(r["notes"]),
     }

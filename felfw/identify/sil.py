@@ -214,10 +214,9 @@ def calibration_layer(model_doc: dict, dealer: dict | None = None) -> tuple[dict
             left.pop(f"{c}_gain_error", None)
     if "pressure_offset" in families:
         pressure["p1a"][1] = -values["lift_force_bias_N"] / _piston_area_m2(model_doc)
-    if "pressure_gain" in families or "pressure_offset" in families:
-        for c, (gain, offset) in pressure.items():
-            if "pressure_gain" in families or c == "p1a":
-                _compose(layer, c, "bar", gain, offset, dealer, PA_PER_BAR)
+    for c, (gain, offset) in pressure.items():
+        if (gain, offset) != (1.0, 0.0):  # a held parameter (zero) leaves its transducer as the dealer left it
+            _compose(layer, c, "bar", gain, offset, dealer, PA_PER_BAR)
     if "time_delay" in families:
         lag = values["pressure_lag_s"]
         for c in (("theta1", "theta2") if lag > 0 else LIFT_PRESSURES):

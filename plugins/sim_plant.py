@@ -76,8 +76,8 @@ class SimPlant(Plugin):
         rpm_sensor: bool = Field(True, description="engine rpm is on the bus (it may be absent)")
         machine: Optional[int] = Field(None, ge=0, description="a sampled machine of the fleet (sim.machine; 0 = nominal); "
                                                               "default the config's nominal plant")
-        calibration: Optional[dict[str, float]] = Field(None, description="with machine: what the sensor drivers apply "
-                                                                          "(the dealer's calibration, sim.dealer)")
+        calibration: Optional[dict[str, float]] = Field(None, description="what the sensor drivers apply (felfw.drivers.calibration; "
+                                                                          "with machine the dealer's calibration, sim.dealer)")
 
     phase = Phase.READ
 

@@ -33,10 +33,15 @@ def test_sil_pressure_gain_lowers_the_online_error(tmp_path, capsys):
     assert before["max_error_fs_pct"] > 0.15  # the hidden effect is visible to the firmware at all
     assert after["max_error_fs_pct"] * MIN_IMPROVEMENT < before["max_error_fs_pct"]
     assert after["rms_error_fs_pct"] * MIN_IMPROVEMENT < before["rms_error_fs_pct"]
-    # what was deployed: payload.rls on the written model file
+    # what was deployed: the gain in the drivers' calibration layer (the after runs' drivers apply
+    # it), payload.rls on the model file without it: the correction is applied once
     deploy = yaml.safe_load((out / "deploy.yaml").read_text())
     params = deploy["plugins"]["payload"]["params"]
-    assert params["method"] == "identified" and params["calibration_file"] == r["files"]["model"]
+    assert params["method"] == "identified" and params["calibration_file"] == r["files"]["deployed_model"]
+    assert abs(deploy["calibration"]["p1a_gain"] - (1.0 - gain["value"])) < 1e-5
+    deployed = yaml.safe_load(open(r["files"]["deployed_model"]).read())
+    assert "pressure_gain" not in [e["family"] for e in deployed["effects"]] and "p1a_gain_error" not in deployed["sensor_corrections"]
+    assert "pressure_gain" in [e["family"] for e in yaml.safe_load(open(r["files"]["model"]).read())["effects"]]
     assert json.loads((out / "sil.json").read_text())["after"] == after
 
 

@@ -136,3 +136,27 @@ def test_the_deployed_model_leaves_the_layers_corrections_to_the_drivers(sim_set
         full = IdentifiedModel.from_dict(doc, name, terms, "RL-80", "bucket-200")
         shared = [n for n in model.names]
         assert np.array_equal(model.values, np.array([full.parameter(n) for n in shared]))
+
+
+def test_the_layer_composes_the_models_pressure_corrections_with_the_dealers():
+    """A p1a transducer reading truth x 1.03 + 5 bar after the dealer's calibration (gain 1.01,
+    +0.5 bar): the model's torque columns add, p = (1 - b) reading - F0 / A1a, so b = 0.03 / 1.03
+    and F0 = A1a x 5 bar / 1.03; the layer must map the raw reading back to the truth."""
+    from felfw.estimation.regressors import PayloadRegressors
+
+    area = PayloadRegressors.from_config(load_config("RL-80", "bucket-200")).lift.area_a
+    b = 0.03 / 1.03
+    f0 = (1.0 - b) * 5e5 * area  # (1 - b)(1.03 p + 5 bar) - F0 / A = p
+    doc = {"machine": {"loader": "RL-80", "implement": "bucket-200"},
+           "effects": [{"family": "pressure_gain", "parameters": ["p1a_gain_error", "p1b_gain_error"]},
+                       {"family": "pressure_offset", "parameters": ["lift_force_bias_N"]}],
+           "parameters": [{"name": "p1a_gain_error", "value": b}, {"name": "p1b_gain_error", "value": 0.0},
+                          {"name": "lift_force_bias_N", "value": f0}],
+           "sensor_corrections": {"p1a_gain_error": b, "p1b_gain_error": 0.0}}
+    dealer = {"p1a_gain": 1.01, "p1a_offset_bar": 0.5}
+    layer, left = calibration_layer(doc, dealer)
+    assert set(layer) == {"p1a_gain", "p1a_offset_bar"} and left == {}  # p1b held at zero: left as the dealer left it
+    for truth in (20e5, 150e5):
+        reading = truth * 1.03 + 5e5  # what the model sees
+        raw = (reading - 0.5e5) / 1.01  # what the driver reads
+        assert abs(layer["p1a_gain"] * raw + layer["p1a_offset_bar"] * 1e5 - truth) < 0.01e5  # bar; the keys' rounding

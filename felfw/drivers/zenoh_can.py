@@ -118,11 +118,14 @@ def decode_frame(payload: bytes, channel: str) -> can.Message | None:
     if not is_frame(payload):
         return None
     stamp, arb_id, flags, dlc = FRAME_HEADER.unpack_from(payload)
+    data = payload[FRAME_HEADER.size:]
+    if not flags:  # a standard data frame, nearly every frame of the bus: python-can's defaults (False) for the flags
+        return can.Message(timestamp=time.time(), arbitration_id=arb_id, is_extended_id=False, dlc=dlc, data=data,
+                           channel=channel, is_rx=True)
     return can.Message(timestamp=time.time(), arbitration_id=arb_id, is_extended_id=bool(flags & FLAG_EXTENDED),
                        is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
                        is_fd=bool(flags & FLAG_FD), bitrate_switch=bool(flags & FLAG_BRS),
-                       error_state_indicator=bool(flags & FLAG_ESI), dlc=dlc,
-                       data=payload[FRAME_HEADER.size:], channel=channel, is_rx=True)
+                       error_state_indicator=bool(flags & FLAG_ESI), dlc=dlc, data=data, channel=channel, is_rx=True)
 
 
 class _Transmitter:

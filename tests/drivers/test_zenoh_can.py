@@ -232,6 +232,20 @@ def test_frame_payload_roundtrip_keeps_flags_and_rejects_garbage():
     assert decode_frame(b"\x00" * 14 + bytes(65), "x") is None
 
 
+def test_a_standard_data_frame_decodes_to_the_message_every_flag_spelled_out_gives():
+    """decode_frame's shortcut for a frame without flags (python-can's defaults) builds the same
+    message as the constructor with every flag given: a standard data frame, not extended."""
+    attrs = ("arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame", "is_fd", "bitrate_switch",
+             "error_state_indicator", "dlc", "channel", "is_rx")
+    for arb_id, data in ((0x101, bytes(range(8))), (0x7FF, b""), (0x0, b"\xff" * 3)):
+        back = decode_frame(encode_frame(can.Message(arbitration_id=arb_id, is_extended_id=False, data=data)), "x")
+        ref = can.Message(arbitration_id=arb_id, is_extended_id=False, is_remote_frame=False, is_error_frame=False,
+                          is_fd=False, bitrate_switch=False, error_state_indicator=False, dlc=len(data), data=data,
+                          channel="x", is_rx=True)
+        assert [getattr(back, a) for a in attrs] == [getattr(ref, a) for a in attrs]
+        assert bytes(back.data) == data and not back.is_extended_id
+
+
 def _plant_side(port: int, n: int, ready, done) -> None:
     """Another process: the sensors. Sends n angle frames with the DBC codec, then echoes the
     valve command it receives back as a frame with id + 1."""

@@ -156,6 +156,8 @@ class OnlinePayloadEstimator:
         self.rls = ScalarRecursiveLeastSquares(settings.forgetting, p0=fs * fs, p_max=fs * fs)
         self.detector = SteadyMotionDetector(dt, settings)
         self.fill_below = boom_min_rad + math.radians(settings.fill_zone_deg)
+        self.dump_rad = math.radians(settings.dump_deg)
+        self.max_std_kg = settings.max_std_fs_pct * fs / 100.0  # a trusted estimate's largest std
         self.relief_limit = relief_limit_Pa(relief_Pa, settings.relief_margin_bar)
         # the transducers' range floor: saturated readings (quasi_static.window_saturation)
         # (the declared model's and an identified one's alike: both read the chambers through
@@ -184,6 +186,9 @@ class OnlinePayloadEstimator:
         self.detector.reset()
         self.tool_speeds: deque[float] = deque(maxlen=self.detector.n)  # theta2_dot, as the detector's window
         self.pending: deque[tuple] = deque(maxlen=self.delay + 1)
+        # their chamber readings (p1a, p1b, p2a, p2b) apart: the window window_saturation looks at
+        # on every steady tick, without slicing it out of pending there
+        self.pending_pressures: deque[tuple] = deque(maxlen=self.delay + 1)
         # the chamber readings of the samples before pending[0]: with pending, the 0.3 s window
         # centred on the sample weighed, as offline (quasi_static.saturation): a chamber whose
         # readings sit at the floor 92 % of the time fills a window of 16 with them by chance
@@ -206,7 +211,7 @@ class OnlinePayloadEstimator:
             return self.full_scale_kg
         var = self.rls.p * self.var_e * self.n_corr_used
         if self.sum_rr > 0:
-            g = -self.sum_rX / self.sum_rr
+            g = self.sum_rX / -self.sum_rr  # = -(sum_rX / sum_rr) exactly (rounding is symmetric), one array op fewer
             var += float(g @ self.cal.cov @ g)
             # a torque error b that lasts the whole run moves the least-squares m by b sum(r) / sum(r^2)
             var += (self.run_bias_used * self.sum_r / self.sum_rr) ** 2
@@ -222,7 +227,7 @@ class OnlinePayloadEstimator:
                 self.in_fill_zone = True
             return self._state(0)
         self.in_fill_zone = False
-        if self.gamma_weighed is not None and gamma < self.gamma_weighed - math.radians(self.s.dump_deg):
+        if self.gamma_weighed is not None and gamma < self.gamma_weighed - self.dump_rad:
             self.reset()
             return self._state(0)
         # the sample at relief is not used, and neither are the half window before it (still
@@ -230,8 +235,9 @@ class OnlinePayloadEstimator:
         direction = self.detector.update(theta1_dot, not at_relief(theta1_dot, p1a, p1b, self.relief_limit))
         self.tool_speeds.append(theta2_dot)
         if len(self.pending) == self.pending.maxlen:
-            self.weighed_pressures.append(self.pending[0][2:6])
+            self.weighed_pressures.append(self.pending_pressures[0])
         self.pending.append((theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, temperature, gamma))
+        self.pending_pressures.append((p1a, p1b, p2a, p2b))
         if direction and len(self.pending) > self.delay and (direction in self.cal.directions or self.model.method == "paper-c"):
             th1, th2, q1a, q1b, q2a, q2b, v1, v2, pt, rl, temp, gamma = self.pending[0]
             # floats, not 1-element arrays: felfw.model's float path is several times faster.
@@ -246,7 +252,7 @@ class OnlinePayloadEstimator:
             if self.pressure_floor is None:  # the transducers' range unknown
                 y, X, r = self.model.regression(sample, self.cal.directions)
             else:  # a reading at the floor is saturated where the pending window's are, else clipped (as offline)
-                sat, clipped = window_saturation([p[2:6] for p in self.pending], self.pressure_floor, self.weighed_pressures,
+                sat, clipped = window_saturation(self.pending_pressures, self.pressure_floor, self.weighed_pressures,
                                                  self.pressure_noise)
                 if clipped:
                     sample = replace(sample, **clipped)
@@ -258,7 +264,8 @@ class OnlinePayloadEstimator:
             innovation = yn - phi * self.rls.x
             if self.rls.update(phi, yn):
                 lam = self.s.forgetting
-                self.sum_rX = lam * self.sum_rX + r * X
+                self.sum_rX *= lam  # in place: the same products and sums as lam * sum_rX + r * X
+                self.sum_rX += r * X
                 self.sum_rr = lam * self.sum_rr + r * r
                 self.steady_updates += 1
                 self.n_corr_used = max(self.n_corr_used, self.n_corr[direction])
@@ -274,7 +281,7 @@ class OnlinePayloadEstimator:
         std = self._std_now
         valid = (
             self.steady_updates * self.dt >= self.s.min_steady_s
-            and std <= self.s.max_std_fs_pct * self.full_scale_kg / 100.0
+            and std <= self.max_std_kg
             and not self.in_fill_zone
         )
         m = self.rls.x if self.steady_updates else math.nan

@@ -246,6 +246,7 @@ class EslController(Plugin):
         dt = 1.0 / self.ctx.rate_hz
         model = LoaderModel.from_config(cfg)
         self.model = model
+        self._p1a_span = tuple(b * 1e5 for b in cfg.sensors.cylinder_pressures.range_bar)  # Pa
         self.rows = machine_schedule(cfg, p.tuning_bound_deg, p.schedule_by_payload)
         self.row_kg, tuning = self.rows[-1]  # until a load is known: the full-scale row
         self.tuning = tuning
@@ -420,7 +421,10 @@ class EslController(Plugin):
         """(u1, p1a, pump flow) for the boom rate's valve model; None where not known."""
         if not self.params.boom_rate_from_valve or not self.u1.fresh:
             return None, None, math.inf
-        p1a = self.p1a.value if self.p1a.fresh else None
+        # a reading beyond the transducer's span is not a pressure (an open or shorted wire, until
+        # the watchdog drops the sensor): its step would reach the tilt through dp1a/dt (eq. 3.5, D1)
+        lo, hi = self._p1a_span
+        p1a = self.p1a.value if self.p1a.fresh and lo <= self.p1a.value <= hi else None
         rpm = self.rpm.value if self.rpm.fresh else None
         return self.u1.value, p1a, (self.stack.pump_flow(rpm) if rpm and rpm > 0 else math.inf)
 

@@ -53,3 +53,23 @@ def test_the_pi_integral_does_not_take_the_damping_over():
         esl.step(gamma, math.radians(90.0), 0.0, 0.0, True, 0.0, damping_rate=damping)
     assert pi.integral == 0.0
     assert esl.rate == pytest.approx(damping, rel=1e-12)
+
+
+def test_a_p1a_reading_beyond_its_span_does_not_reach_the_tilt():
+    """fault-p1a-out-of-range: p1a jumps to 10 % past the transducer's span at 5 s, and the
+    watchdog drops it in that tick. The step must not reach the tilt through dp1a/dt (eq. 3.5,
+    D1) or the valve-flow boom rate: the levelling error stays what it is without the fault
+    (~0.11 deg in this lift; 0.48 with the step fed through D1, 0.21 through the boom rate alone)."""
+    import numpy as np
+
+    from felfw.cli.run import build_config, quiet_live_faults
+    from felfw.runtime import run
+    from sim.scenario import load_scenario
+
+    name = "fault-p1a-out-of-range"
+    cfg = build_config("RL-80", "bucket-200", None, True, name, None, None)
+    assert cfg.plugins["esl"].params.get("boom_damping_gain", 2.0) != 0  # the default: damping on
+    with quiet_live_faults(True):
+        r = run(cfg, load_scenario(name).duration_s, realtime=False, bus=False, record=["gamma_true", "gamma_ref"])
+    err = np.degrees(np.abs(r.trace["gamma_true"] - r.trace["gamma_ref"]))
+    assert np.nanmax(err) < 0.2

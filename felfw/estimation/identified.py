@@ -40,6 +40,7 @@ from felfw.estimation.quasi_static import (
     MotionSamples,
     PayloadEstimate,
     QuasiStaticModel,
+    run_readings,
 )
 from felfw.estimation.regressors import PayloadRegressors
 
@@ -324,13 +325,19 @@ class IdentifiedModel:
                 s = e.physics.correct(s, t, v[sl])
         return s
 
-    def equation(self, s: MotionSamples, values: np.ndarray | None = None, saturated: dict | None = None):
+    def equation(self, s: MotionSamples, values: np.ndarray | None = None, saturated: dict | None = None,
+                 clipped: bool = False):
         """(y, X, r) on corrected samples: y - X theta = m r + e with theta the linear
         parameters (the declared ones and those of the effects without a payload part); an
         effect that scales with the payload is applied at its values, its Z to y, its W to r.
         saturated: the chambers whose readings are saturated (online: the estimator's window test,
-        quasi_static.window_saturation), else the declared model's own test on s."""
+        quasi_static.window_saturation), else the declared model's own test on s. clipped: s
+        are a run's consecutive readings (offline), read as quasi_static.estimate reads them
+        (quasi_static.run_readings: clipped ones unclipped, saturated ones found)."""
         v = self.values if values is None else values
+        if saturated is None and clipped:
+            s, saturated = run_readings(s, self.terms.pressure_floor_Pa, self.terms.pressure_noise_Pa)
+            saturated = saturated or {}
         y, X, r = self.qs.regression(s, self.directions, saturated)
         cols = [X[:, self._keep]]
         y, r = np.array(y, dtype=float), np.array(r, dtype=float)
@@ -379,7 +386,7 @@ class IdentifiedModel:
     # -- offline: one run's steady samples ------------------------------------------------------
     def _mass(self, s_full: MotionSamples, t, index, values):
         s = self.corrected(s_full, t, values).select(index)
-        y, X, r = self.equation(s, values)
+        y, X, r = self.equation(s, values, clipped=True)
         lin = self.linear_index()
         e = y - X @ values[lin]
         rr = float(r @ r)

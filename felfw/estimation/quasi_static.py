@@ -256,18 +256,26 @@ class QuasiStaticModel:
         tool's gravity (N m), X the calibrated columns, r the payload regressor (N m/kg).
         saturated: which chamber readings are saturated (window_saturation, online), else
         saturation(s) decides. clipped: s are a run's consecutive readings, whose clipped ones
-        stand for their window's mean below the floor (unclip; calibrate and estimate; online
-        the caller's window_saturation does it): not window means or instrumented pressures
-        (felfw.identify), which no transducer's noise clips."""
+        stand for their window's mean below the floor (run_readings; calibrate and estimate;
+        online the caller's window_saturation does it; felfw.identify reads a run's samples so
+        before it averages them into windows, and weighs those with regression_read)."""
         t = self.terms
         if saturated is None:  # offline: saturated and clipped readings from the run's windows
-            floor = saturation(s, t.pressure_floor_Pa)
             if clipped:
-                s = unclip(s, t.pressure_floor_Pa, t.pressure_noise_Pa)
+                s, floor = run_readings(s, t.pressure_floor_Pa, t.pressure_noise_Pa)
+            else:
+                floor = saturation(s, t.pressure_floor_Pa)
         else:  # online: the caller's (window_saturation, which gives the clipped readings too)
             floor = saturated
-        if floor:
-            s = replace(s, **{c: read_pressure(getattr(s, c), sat) for c, sat in floor.items()})
+        return self.regression_read(read_pressures(s, floor), directions, floor)
+
+    def regression_read(self, s: MotionSamples, directions: Sequence[int], saturated: dict | None):
+        """regression() of samples whose pressures are read already (read_pressures: the
+        saturated ones at the cavitation pressure, the clipped ones unclipped). saturated: per
+        chamber, whether each sample's reading was saturated, or (felfw.identify's window
+        means) the share of a window's readings that was: the saturated-offset columns are
+        linear in it."""
+        t = self.terms
         phi = t.gravity_columns(s.theta1, s.theta2, s.pitch, s.roll)
         y = t.lift_torque(s.theta1, s.p1a, s.p1b) - t.tool_gravity(phi)
         r = t.payload_regressor(phi)
@@ -281,7 +289,7 @@ class QuasiStaticModel:
                 y, r = y + d2, r - d2_kg
         X = self._columns(s, phi, directions)
         if self.floor_offsets:
-            X = np.concatenate([X, self.saturated_offset_columns(s, floor)], axis=-1)
+            X = np.concatenate([X, self.saturated_offset_columns(s, saturated)], axis=-1)
         return y, X, r
 
     def saturated_offset_columns(self, s: MotionSamples, floor: dict | None) -> np.ndarray:
@@ -456,6 +464,20 @@ def saturation_band_std_Pa(cal: "LiftCalibration", floor_Pa: float | None) -> np
         if n.endswith("_offset_Pa"):  # its parameter is o_c (plus the cavitation pressure's own error)
             out[i] = max(0.0, floor_Pa - float(cal.theta[i]) - CAVITATION_PRESSURE_PA) / math.sqrt(12.0)
     return out
+
+
+def run_readings(s: MotionSamples, floor_Pa: float | None, noise_Pa: float | None = None) -> tuple[MotionSamples, dict | None]:
+    """Offline, a run's consecutive readings as the payload model takes them: (s with its
+    clipped readings unclipped, which readings are saturated), both judged on the readings as
+    logged (unclip moves the clipped ones off the floor)."""
+    return unclip(s, floor_Pa, noise_Pa), saturation(s, floor_Pa)
+
+
+def read_pressures(s: MotionSamples, saturated: dict | None) -> MotionSamples:
+    """s with every saturated chamber reading taken as the cavitation pressure (read_pressure)."""
+    if not saturated:
+        return s
+    return replace(s, **{c: read_pressure(getattr(s, c), sat) for c, sat in saturated.items()})
 
 
 def read_pressure(p, saturated):

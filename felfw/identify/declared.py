@@ -24,7 +24,17 @@ from felfw.dataset import Dataset
 from felfw.errors import UserError
 from felfw.estimation.motion import RegionCriteria
 from felfw.estimation.offline import choose_direction, run_samples
-from felfw.estimation.quasi_static import METHODS, MotionSamples, QuasiStaticModel
+from felfw.estimation.quasi_static import (
+    CHAMBERS,
+    METHODS,
+    READING_NOISE_PA,
+    SATURATION_TOLERANCE_PA,
+    LiftCalibration,
+    MotionSamples,
+    QuasiStaticModel,
+    read_pressures,
+    run_readings,
+)
 from felfw.estimation.regressors import PayloadRegressors
 
 # The baseline is the model the firmware runs: the method and calibration the machine config's
@@ -40,6 +50,9 @@ COLUMN_FAMILIES = {
     "viscous_Ns_per_m": "viscous_friction",
     "stribeck_N": "coulomb_friction",  # the moment method's low-speed rise of the Coulomb level
     "force_bias_N": "pressure_offset",
+    # a saturated chamber's transducer offset (quasi_static.saturated_offset_columns): the
+    # offset the force bias takes up where the chamber reads
+    "_offset_Pa": "pressure_offset",
 }
 GRAVITY_COLUMNS = ("M1MX1_kgm", "M1MY1_kgm")  # eq. 5.2's boom terms: every model has them
 # the families each payload method has (those that data can take away: pressure_offset needs
@@ -99,7 +112,17 @@ WINDOW_S = 1.0
 STEP_S = 0.5
 # Degree of the per-region polynomial in the boom angle that instruments the pressures.
 INSTRUMENT_DEGREE = 3
-PRESSURES = ("p1a", "p1b", "p2a", "p2b")
+PRESSURES = CHAMBERS
+# A window half or more of whose readings sit at the transducer's floor reads the floor (its
+# median), unless the firmware's reading of it lies below the floor by more than this many
+# standard deviations of a window mean's noise (noise / sqrt(readings)): then that reading.
+# A chamber at the floor itself (the nominal plant's rod side while lowering: cavitation at
+# 0 bar gauge, 50 % clipped) reads within noise of it, and its median, the floor, is exact; one
+# that the noise hides below it (RL-80 fleet machine 2's p2b, 0.68 bar under the floor behind a
+# transducer 1.28 bar low, 92 % clipped) reads 0.68 bar high at the floor. At 3 stds a chamber
+# at the floor passes for one below it in 0.5 % of its windows (measured on the nominal sets:
+# none of ~170 lowering windows).
+BELOW_FLOOR_STDS = 3.0
 
 
 def windows(index: np.ndarray, direction: np.ndarray, dt_s: float, window_s: float = WINDOW_S,
@@ -136,7 +159,9 @@ class RunPart:
     full: every sample of the run (derivatives from the angles); index: the constant-velocity
     samples used; direction: +1 lifting / -1 lowering of each used sample; starts/stops: the
     windows (positions into the used samples); payload_kg: the known payload of a calibration
-    run (None for a test run: its truth is kept apart, in truth_kg, for scoring only)."""
+    run (None for a test run: its truth is kept apart, in truth_kg, for scoring only).
+    floor_Pa, noise_Pa: the transducers' range bottom and noise (PayloadRegressors), by which
+    the firmware reads a run's readings at the floor as saturated or clipped."""
 
     file: str
     role: str
@@ -147,9 +172,12 @@ class RunPart:
     payload_kg: float | None
     truth_kg: float | None
     columns: tuple[str, ...]  # the columns the run's CSV had
+    floor_Pa: float | None = None  # gauge Pa; None: the range unknown, every reading at face value
+    noise_Pa: float | None = None
     starts: np.ndarray = None  # type: ignore[assignment]
     stops: np.ndarray = None  # type: ignore[assignment]
-    medians: dict = None  # type: ignore[assignment]  # pressure -> window medians of the measured pressure
+    pressures: dict = None  # type: ignore[assignment]  # pressure -> window means of the readings as the firmware takes them
+    saturated: dict | None = None  # chamber -> share of each window's readings saturated; None: no reading is
     instruments: dict = None  # type: ignore[assignment]  # pressure -> window values of its instrument
     # design.build's rows and columns of this run, per corrections state: the nested check
     # repeats the selection once per fold on the same runs (felfw.identify.nested)
@@ -158,10 +186,8 @@ class RunPart:
     def __post_init__(self) -> None:
         if self.starts is None:
             self.starts, self.stops = windows(self.index, self.direction, self.full.dt_s)
-        if self.medians is None:
-            used = self.full.select(self.index)
-            self.medians = {n: np.array([np.median(getattr(used, n)[a:b]) for a, b in zip(self.starts, self.stops)])
-                            for n in PRESSURES}
+        if self.pressures is None:
+            self.pressures, self.saturated = self._window_pressures()
         if self.instruments is None:
             self.instruments = self._instruments()
 
@@ -183,19 +209,68 @@ class RunPart:
         breaks = np.flatnonzero((np.diff(self.index) != 1) | (np.diff(self.direction) != 0)) + 1
         return np.searchsorted(breaks, self.starts, side="right")
 
+    def _readings(self) -> tuple[dict, dict]:
+        """The used samples' pressures as the firmware reads them, and per chamber which were
+        saturated ({} where none is).
+
+        A transducer cannot read below its range's bottom. Where a chamber sits near it (the rod
+        side while an overrunning load is lowered, a supply side starved by ESL) its noise is
+        clipped on one side; where it cavitates the reading stays at the floor. The payload
+        model tells the two apart on a run's consecutive readings and reads a clipped reading
+        as the clipped noise's mean, a saturated one as the cavitation pressure
+        (quasi_static.run_readings, read_pressures): read here with the same code, on the
+        samples calibrate() and estimate() take (a run's steady samples of one direction), so
+        that every window mean is of what the firmware weighs."""
+        read = {n: np.array(getattr(self.full, n)[self.index], dtype=float) for n in PRESSURES}
+        saturated: dict = {}
+        for d in np.unique(self.direction):
+            m = self.direction == d
+            s, floor = run_readings(self.full.select(self.index[m]), self.floor_Pa, self.noise_Pa)
+            s = read_pressures(s, floor)
+            for n in PRESSURES:
+                read[n][m] = getattr(s, n)
+            for c, sat in (floor or {}).items():
+                if np.any(sat):
+                    saturated.setdefault(c, np.zeros(len(self.index), dtype=bool))[m] = sat
+        return read, saturated
+
+    def _window_pressures(self) -> tuple[dict, dict | None]:
+        """Each pressure per window, and per chamber the share of each window's readings the
+        firmware took as saturated where the window takes the firmware's reading (None: nowhere).
+
+        The median of the readings, robust to the transducers' noise, where fewer than half of
+        them sit at the floor: the clipped ones lie below it, and so do the firmware's readings
+        of them (_readings). Where half or more do, the median is the floor: the window reads
+        the floor, or the mean of the firmware's readings (what its least squares weighs) where
+        that lies clearly below the floor (BELOW_FLOOR_STDS)."""
+        read, saturated = self._readings()
+        n = (self.stops - self.starts).astype(float)
+        noise = READING_NOISE_PA if self.noise_Pa is None else self.noise_Pa
+        out, shares = {}, {}
+        for c in PRESSURES:
+            raw = getattr(self.full, c)[self.index]
+            median = np.array([np.median(read[c][a:b]) for a, b in zip(self.starts, self.stops)])
+            if self.floor_Pa is None:
+                out[c] = median
+                continue
+            at = (np.abs(raw - self.floor_Pa) <= SATURATION_TOLERANCE_PA).astype(float)
+            mean = window_means(read[c], self.starts, self.stops)
+            floor_median = window_means(at, self.starts, self.stops) >= 0.5
+            below = floor_median & (mean < self.floor_Pa - BELOW_FLOOR_STDS * noise / np.sqrt(n))
+            out[c] = np.where(below, mean, np.where(floor_median, self.floor_Pa, median))
+            if c in saturated and below.any():
+                shares[c] = np.where(below, window_means(saturated[c].astype(float), self.starts, self.stops), 0.0)
+        return out, (shares or None)
+
     def windowed(self, full: MotionSamples) -> MotionSamples:
-        """The (corrected) run signals as one sample per window: means of the used samples,
-        and for the pressures the medians of the measured ones (corrections never change a
-        pressure). A pressure transducer cannot read below zero: where a chamber is near tank
-        pressure (the rod side while an overrunning load is lowered) its noise is clipped on
-        one side and the mean reading is biased upwards by a good part of the noise; the median
-        of clipped noise is not, while the true pressure is above zero."""
+        """The (corrected) run signals as one sample per window: means of the used samples, the
+        pressures as the firmware reads them (_readings; corrections never change a pressure)."""
         used = full.select(self.index)
         vals = {}
         for f in fields(MotionSamples):
             if f.name == "dt_s":
                 continue
-            vals[f.name] = self.medians[f.name] if f.name in PRESSURES else window_means(getattr(used, f.name), self.starts, self.stops)
+            vals[f.name] = self.pressures[f.name] if f.name in PRESSURES else window_means(getattr(used, f.name), self.starts, self.stops)
         return MotionSamples(**vals, dt_s=full.dt_s)
 
     def instrumented(self, ws: MotionSamples) -> MotionSamples:
@@ -214,7 +289,7 @@ class RunPart:
         explains, and it is built from the angle, whose noise is independent of the pressures'."""
         th = window_means(self.full.theta1[self.index], self.starts, self.stops)
         region = self.window_region
-        out = {n: np.array(self.medians[n], dtype=float) for n in PRESSURES}
+        out = {n: np.array(self.pressures[n], dtype=float) for n in PRESSURES}
         for g in np.unique(region):
             m = region == g
             x = th[m]
@@ -222,15 +297,18 @@ class RunPart:
             x = (x - float(np.mean(x))) / (span if span > 0 else 1.0)
             V = np.vander(x, min(INSTRUMENT_DEGREE, max(0, int(m.sum()) - 2)) + 1)
             for n in PRESSURES:
-                coef, *_ = np.linalg.lstsq(V, self.medians[n][m], rcond=None)
+                coef, *_ = np.linalg.lstsq(V, self.pressures[n][m], rcond=None)
                 out[n][m] = V @ coef
         return out
 
 
-def prepare_runs(ds: Dataset, criteria: RegionCriteria = RegionCriteria(), samples: dict | None = None) -> tuple[list[RunPart], list[str]]:
+def prepare_runs(ds: Dataset, criteria: RegionCriteria = RegionCriteria(), samples: dict | None = None,
+                 terms: PayloadRegressors | None = None) -> tuple[list[RunPart], list[str]]:
     """The calibration and test runs' constant-velocity samples, and one note per run that has
     none. samples: file -> blinded_samples(run) computed already (the same signals and
-    regions: the payload column is no signal)."""
+    regions: the payload column is no signal). terms: the machine's, whose transducer range
+    and noise read the readings at the floor (None: at face value)."""
+    floor = (terms.pressure_floor_Pa, terms.pressure_noise_Pa) if terms is not None else (None, None)
     parts, notes = [], []
     for run in ds.runs:
         truth = run.payload_kg
@@ -247,7 +325,7 @@ def prepare_runs(ds: Dataset, criteria: RegionCriteria = RegionCriteria(), sampl
         index = np.concatenate([np.arange(r.start, r.stop) for r in use])
         direction = np.concatenate([np.full(r.stop - r.start, r.direction) for r in use])
         parts.append(RunPart(run.file, run.role, s, run.t, index, direction,
-                             float(run.payload_kg) if run.role == "calibration" else None, truth, tuple(run.columns)))
+                             float(run.payload_kg) if run.role == "calibration" else None, truth, tuple(run.columns), *floor))
     return parts, notes
 
 
@@ -264,9 +342,16 @@ def temperature_spread(parts: list[RunPart]) -> float:
 
 
 class DeclaredModel:
-    """The declared model's regression for a data set's runs: y = X theta + m r + e (N m)."""
+    """The declared model's regression for a data set's runs: y = X theta + m r + e (N m).
 
-    def __init__(self, terms: PayloadRegressors, spec: ModelSpec, calibration: list[RunPart]) -> None:
+    firmware: the payload tool's calibration of the same method on these runs (or the
+    machine's), whose optional columns the model takes: calibrate() keeps the Stribeck rise
+    and a saturated chamber's transducer offset only where its runs determine them, so the
+    baseline has the columns the firmware weighs with (None: the method's defaults, no
+    saturated-offset column)."""
+
+    def __init__(self, terms: PayloadRegressors, spec: ModelSpec, calibration: list[RunPart],
+                 firmware: LiftCalibration | None = None) -> None:
         self.terms = terms
         self.spec = spec
         dirs = sorted({int(d) for p in calibration for d in np.unique(p.direction)})
@@ -275,7 +360,12 @@ class DeclaredModel:
         cannot = sorted(removed - METHOD_FAMILIES[spec.method])
         if cannot:
             raise UserError(f"--model {spec.text}: the {spec.method} model has no {', '.join(cannot)} to take out")
-        self.qs = QuasiStaticModel(terms, spec.method, viscous="viscous_friction" not in removed, inertia="inertia" not in removed)
+        optional = {}
+        if firmware is not None and firmware.method == spec.method:
+            made = QuasiStaticModel.for_calibration(terms, firmware)
+            optional = {"stribeck": made.stribeck, "floor_offsets": made.floor_offsets}
+        self.qs = QuasiStaticModel(terms, spec.method, viscous="viscous_friction" not in removed, inertia="inertia" not in removed,
+                                   **optional)
         names = self.qs.column_names(dirs)
         self._keep = [i for i, n in enumerate(names) if column_family(n) not in removed]
         self.names = [names[i] for i in self._keep]
@@ -291,10 +381,12 @@ class DeclaredModel:
             present.add("temperature")
         self.families = present
 
-    def regression(self, s: MotionSamples, inst: MotionSamples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(y, X, r) (N m, N m per parameter, N m/kg): y from the measured samples s, the
-        columns from the same samples with instrumented pressures (instrumented())."""
-        y, X, r = self.qs.regression(inst, self.directions)
+    def regression(self, s: MotionSamples, inst: MotionSamples, saturated: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(y, X, r) (N m, N m per parameter, N m/kg): y from the measured window samples s,
+        the columns from the same samples with instrumented pressures (instrumented()), both
+        read as the firmware reads them (RunPart._readings); saturated: the run's
+        RunPart.saturated, which the saturated-offset columns follow."""
+        y, X, r = self.qs.regression_read(inst, self.directions, saturated)
         if s is not inst:  # y from the measured samples; the same call serves both when they are one
-            y = self.qs.regression(s, self.directions)[0]
+            y = self.qs.regression_read(s, self.directions, saturated)[0]
         return y, X[:, self._keep], r

@@ -13,7 +13,8 @@ least-squares step gives its increment; the signals are then corrected exactly a
 repeated until the increments vanish.
 
 Every row is one window of a constant-velocity region (felfw.identify.declared.windows): the
-model is evaluated on the window's mean angles and speeds and median pressures.
+model is evaluated on the window's mean angles, speeds and pressures, the pressures as the
+firmware reads them (felfw.identify.declared.RunPart._readings).
 
 Column scaling and the tiny relative ridge are the payload calibration's (least_squares_hac),
 so the declared model's own fit here is the payload tool's fit.
@@ -81,38 +82,38 @@ class Block:
         return Z + self.m[:, None] * W
 
 
-def _evaluate(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _evaluate(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray, saturated: dict | None) -> tuple[np.ndarray, np.ndarray]:
     """(y - X theta, r) with every pressure instrumented: a sensitivity is a regressor, and the
     measured pressures' noise must stay out of it."""
-    y, X, r = model.regression(inst, inst)
+    y, X, r = model.regression(inst, inst, saturated)
     return y - X @ theta, r
 
 
 def _sensitivity(model: DeclaredModel, cand: Correction, part: RunPart, full: MotionSamples, theta: np.ndarray, p: np.ndarray):
     """(Z, W) of a correction at parameters p: Z = -d(y - X theta)/dp, W = dr/dp (central differences)."""
     if isinstance(cand, TimeDelay):
-        return _delay_sensitivity(model, signals(part, cand.correct(full, part.t, p))[1], theta)
+        return _delay_sensitivity(model, signals(part, cand.correct(full, part.t, p))[1], theta, part.saturated)
     Z = np.empty((len(part), cand.k))
     W = np.empty((len(part), cand.k))
     for i, h in enumerate(cand.steps):
         dp = np.zeros(cand.k)
         dp[i] = h
-        q_hi, r_hi = _evaluate(model, signals(part, cand.correct(full, part.t, p + dp))[1], theta)
-        q_lo, r_lo = _evaluate(model, signals(part, cand.correct(full, part.t, p - dp))[1], theta)
+        q_hi, r_hi = _evaluate(model, signals(part, cand.correct(full, part.t, p + dp))[1], theta, part.saturated)
+        q_lo, r_lo = _evaluate(model, signals(part, cand.correct(full, part.t, p - dp))[1], theta, part.saturated)
         Z[:, i] = -(q_hi - q_lo) / (2 * h)
         W[:, i] = (r_hi - r_lo) / (2 * h)
     return Z, W
 
 
-def _delay_sensitivity(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray):
+def _delay_sensitivity(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray, saturated: dict | None):
     """d/dtau of theta(t - tau) is -dtheta/dt: the chain rule on the angle sensitivities keeps
     the sensor noise out of the column (a finite difference in time would difference it)."""
     q_sum = np.zeros(len(inst))
     r_sum = np.zeros(len(inst))
     h = ANGLE_STEP_RAD
     for name, rate in (("theta1", inst.theta1_dot), ("theta2", inst.theta2_dot)):
-        q_hi, r_hi = _evaluate(model, replace(inst, **{name: getattr(inst, name) + h}), theta)
-        q_lo, r_lo = _evaluate(model, replace(inst, **{name: getattr(inst, name) - h}), theta)
+        q_hi, r_hi = _evaluate(model, replace(inst, **{name: getattr(inst, name) + h}), theta, saturated)
+        q_lo, r_lo = _evaluate(model, replace(inst, **{name: getattr(inst, name) - h}), theta, saturated)
         q_sum += -rate * (q_hi - q_lo) / (2 * h)
         r_sum += -rate * (r_hi - r_lo) / (2 * h)
     return -q_sum[:, None], r_sum[:, None]
@@ -142,7 +143,7 @@ def build(model: DeclaredModel, parts: list[RunPart], corrections: dict[str, tup
         if rows is None:  # a run's rows depend only on the model and the corrections applied to it
             full = corrected(part, corrections)
             ws, inst = signals(part, full)
-            rows = part.memo[state] = (full, inst, model.regression(ws, inst))
+            rows = part.memo[state] = (full, inst, model.regression(ws, inst, part.saturated))
         full, inst, (y, X, r) = rows
         ys.append(y), Xs.append(X), rs.append(r)
         ms.append(np.full(len(part), np.nan if part.payload_kg is None else part.payload_kg))

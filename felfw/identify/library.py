@@ -200,7 +200,7 @@ class Correction(Candidate):
 
     def correct(self, full: MotionSamples, t: np.ndarray, p: np.ndarray) -> MotionSamples:
         """The run's full-rate signals corrected by parameters p (never a pressure: the
-        windows keep the measured pressures' medians)."""
+        windows keep the pressures as the firmware reads them)."""
         return PHYSICS[self.family].correct(full, t, p)
 
 

@@ -270,13 +270,25 @@ def _params(f: Fit) -> list[dict]:
     return [{"name": p["name"], "value": float(f"{p['value']:.6g}"), "std": float(f"{p['std']:.3g}")} for p in f.parameters()]
 
 
+def _payload_calibration(ds: Dataset, terms: PayloadRegressors, method: str, firmware: FirmwareModel) -> PayloadCalibrationSet | None:
+    """The payload tool's calibration of method: the machine's when it has one of that method,
+    else as `felfw payload calibrate` makes it from these calibration runs (None where it
+    cannot: identify says why on its own)."""
+    if firmware.calibration is not None and method in firmware.calibration.methods:
+        return firmware.calibration
+    try:
+        return calibrate_dataset(ds, terms, only=(method,))
+    except DataError:
+        return None
+
+
 def _before_model(ds: Dataset, terms: PayloadRegressors, spec: ModelSpec, firmware: FirmwareModel,
-                  identified: IdentifiedModel) -> tuple[IdentifiedModel, str]:
-    """The model that weighs "before": the firmware's own, as the firmware calibrates it, when
-    the declared model is the firmware's; the declared model as identified otherwise."""
+                  identified: IdentifiedModel, calset: PayloadCalibrationSet | None) -> tuple[IdentifiedModel, str]:
+    """The model that weighs "before": the firmware's own, as the firmware calibrates it
+    (calset), when the declared model is the firmware's; the declared model as identified otherwise."""
     if spec.text != firmware.method:
         return identified, f"the declared model {spec.text} as identified (felfw payload estimate --calibration)"
-    calset = firmware.calibration or calibrate_dataset(ds, terms, only=(firmware.method,))
+    calset = calset or calibrate_dataset(ds, terms, only=(firmware.method,))
     how = (f"the firmware's {firmware.method} model, " + (f"calibration {firmware.calibration_file}" if firmware.calibration
            else "calibrated on the calibration runs as `felfw payload calibrate` does") + " (felfw payload estimate)")
     return IdentifiedModel.from_calibration(terms, ds.loader, ds.implement, calset.methods[firmware.method],
@@ -330,7 +342,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     firmware = firmware or FirmwareModel()
     spec = ModelSpec.parse(model_text or firmware.method, FAMILIES)
     samples = {r.file: blinded_samples(r, criteria) for r in ds.runs}
-    parts, notes = prepare_runs(ds, criteria, samples)
+    parts, notes = prepare_runs(ds, criteria, samples, terms)
     cal = [p for p in parts if p.role == "calibration"]
     tests = [p for p in parts if p.role == "test"]
     where = f"{ds.root}/dataset.json"
@@ -341,7 +353,8 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     if len(cal) < MIN_CALIBRATION_RUNS:
         raise DataError(f"{ds.root}: {len(cal)} calibration run{'s' if len(cal) > 1 else ''} with steady motion; identification "
                         f"needs at least {MIN_CALIBRATION_RUNS} (the cross-validation holds one run out at a time)")
-    model = DeclaredModel(terms, spec, cal)
+    calset = _payload_calibration(ds, terms, spec.method, firmware)
+    model = DeclaredModel(terms, spec, cal, calset.methods[spec.method] if calset is not None else None)
     forced = [by_family(f) for f in spec.added]
     for f in forced:
         why = f.unavailable(model, cal)
@@ -398,7 +411,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
         v = o["violations"][0]
         notes.append(f"{o['name'] if o['family'] == 'discovered' else o['family']} passed the statistics (p = {o['p_value']}) only with "
                      f"{v['parameter']} = {v['value']:g}, {v['by']:g} outside its bound {v['bound']} ({v['why']}): not added")
-    before_model, how = _before_model(ds, terms, spec, firmware, model_of(model, sel.baseline, ds.loader, ds.implement))
+    before_model, how = _before_model(ds, terms, spec, firmware, model_of(model, sel.baseline, ds.loader, ds.implement), calset)
     added = len(sel.final.effects) > len(forced)
     # nothing added: the firmware's model is the answer, as it weighs today
     augmented = model_of(model, sel.final, ds.loader, ds.implement) if added else before_model

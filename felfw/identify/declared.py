@@ -120,8 +120,8 @@ PRESSURES = CHAMBERS
 # 0 bar gauge, 50 % clipped) reads within noise of it, and its median, the floor, is exact; one
 # that the noise hides below it (RL-80 fleet machine 2's p2b, 0.68 bar under the floor behind a
 # transducer 1.28 bar low, 92 % clipped) reads 0.68 bar high at the floor. At 3 stds a chamber
-# at the floor passes for one below it in 0.5 % of its windows (measured on the nominal sets:
-# none of ~170 lowering windows).
+# at the floor passes for one below it in 0.5 % of its windows (tests/identify's eleven nominal
+# sets: none of their 6664 windows, 2421 of them lowering).
 BELOW_FLOOR_STDS = 3.0
 
 

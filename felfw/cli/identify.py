@@ -196,6 +196,9 @@ def identify_cmd(
                                         "friction, moment); default: the machine config's payload.rls method, else friction; with --sil payload.rls's default, moment)"),
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="write the augmented model as a calibration file (YAML) "
                                           "for `felfw payload estimate --calibration`"),
+    deploy: Optional[Path] = typer.Option(None, "--deploy", help="with -o: also write a machine config layer (YAML, for -c) "
+                                          "that runs the model in payload.rls and has the drivers apply its sensor "
+                                          "corrections (angle, pressure, delay); -o then leaves those to the drivers"),
     report: Optional[Path] = typer.Option(None, "--report", help="folder for identify.json, report.md and the residual figures"),
     discover: bool = typer.Option(True, "--discover/--no-discover", help="propose terms of the generic dictionary when the "
                                   "library leaves structure above the noise floor"),
@@ -217,6 +220,8 @@ def identify_cmd(
     if sil:
         if dataset or test or config:
             raise UserError("--sil simulates its own runs and firmware: give no data set, --test or -c")
+        if deploy is not None:
+            raise UserError("--deploy is for a data set; --sil writes its own deploy.yaml")
         return sil_cmd(output or report, machine, effects, seed, loader, implement, discover, json_out, model)
     if not dataset:
         raise UserError("give a data set folder (or its dataset.json) or MCAP logs, or --sil")
@@ -228,8 +233,14 @@ def identify_cmd(
     from felfw.identify.pipeline import identify
 
     t0 = time.perf_counter()
+    if deploy is not None and output is None:
+        raise UserError("--deploy needs -o MODEL.yaml: the layer points payload.rls at that model file")
     if output is not None:
         check_output(output, inputs=input_files([*dataset, *test]), option="-o")
+    if deploy is not None:
+        check_output(deploy, inputs=input_files([*dataset, *test, output]), option="--deploy")
+        if deploy.resolve() == output.resolve():
+            raise UserError(f"--deploy {deploy}: is the -o model file; name another file")
     ds = load_input(dataset, test, loader, implement)
     cfg = load(ds.loader, ds.implement, config)
     terms = PayloadRegressors.from_config(cfg)
@@ -239,10 +250,23 @@ def identify_cmd(
     if output is not None:
         from felfw.estimation.identified_file import write_model
 
+        doc = ident.model_document(str(dataset[0]))
+        layer: dict = {}
+        if deploy is not None and ident.deployed["deployed"]:
+            from felfw.identify.sil import calibration_layer, check_layer, deployed_model
+
+            # on top of the calibration the runs were logged through (the machine config's)
+            layer, left = calibration_layer(doc, cfg.calibration.model_dump())
+            check_layer(layer, str(deploy))
+            doc = deployed_model(doc, layer)  # each correction applied once: by the drivers
         try:
-            out["output"] = str(write_model(output, ident.model_document(str(dataset[0]))))
+            out["output"] = str(write_model(output, doc))
         except OSError as exc:
             raise UserError(f"-o {output}: cannot write: {exc.strerror or exc}") from None
+        if deploy is not None:
+            out["deploy"] = _write_deploy(deploy, output, layer, left if layer else {}) if ident.deployed["deployed"] else None
+            if out["deploy"] is None:
+                out["notes"].append(f"--deploy {deploy} not written: {ident.deployed['why']}; the firmware keeps its own model")
     if report is not None:
         out["report"] = [str(p) for p in write_report(ident, report, out)]
     out["elapsed_s"] = round(time.perf_counter() - t0, 2)  # everything but the imports
@@ -267,8 +291,23 @@ def identify_cmd(
         con.print(f"note: {n}")
     if output is not None:
         con.print(f"model: {output}")
+    if out.get("deploy"):
+        con.print(f"machine config layer: {out['deploy']['file']} (use with -c)")
     if report is not None:
         con.print(f"report: {report}")
+
+
+def _write_deploy(path: Path, model_file: Path, layer: dict, left: dict) -> dict:
+    import yaml
+
+    from felfw.estimation.methods import IDENTIFIED
+    from felfw.identify.sil import machine_layer
+
+    try:
+        path.write_text(yaml.safe_dump(machine_layer(IDENTIFIED, model_file.resolve(), layer), sort_keys=False))
+    except OSError as exc:
+        raise UserError(f"--deploy {path}: cannot write: {exc.strerror or exc}") from None
+    return {"file": str(path), "calibration": layer, "left_to_the_model": left}
 
 
 SIL_FILES = ("sil.json", "model.yaml", "deploy.yaml", "payload-calibration.yaml")

@@ -225,7 +225,7 @@ def calibration_layer(model_doc: dict, dealer: dict | None = None) -> tuple[dict
     return layer, left
 
 
-def check_layer(layer: dict) -> None:
+def check_layer(layer: dict, where: str = "deploy.yaml") -> None:
     """The layer as the machine config's schema reads it: a correction outside the calibration
     section's range (a dealer's on top of the model's) is one line, not a layer the firmware refuses at start."""
     from pydantic import ValidationError
@@ -237,7 +237,17 @@ def check_layer(layer: dict) -> None:
     except ValidationError as exc:
         e = exc.errors()[0]
         key = ".".join(str(x) for x in e["loc"])
-        raise UserError(f"deploy.yaml: calibration.{key} = {layer.get(key)}: {e['msg'].removeprefix('Value error, ')}") from None
+        raise UserError(f"{where}: calibration.{key} = {layer.get(key)}: {e['msg'].removeprefix('Value error, ')}") from None
+
+
+def machine_layer(method: str, calibration_file: Path | str, layer: dict) -> dict:
+    """The machine config layer that deploys a payload model (`-c FILE`): payload.rls runs it,
+    and the drivers apply the sensor corrections of its calibration section."""
+    doc: dict[str, Any] = {"plugins": {"payload": {"type": "payload.rls",
+                                                   "params": {"method": method, "calibration_file": str(calibration_file)}}}}
+    if layer:
+        doc["calibration"] = dict(layer)
+    return doc
 
 
 def deployed_model(model_doc: dict, layer: dict) -> dict:
@@ -323,10 +333,7 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
         layer, left_out = {}, {}
         firmware_after = (plan.method, firmware_cal)
         plan.notes.append(f"not deployed: {deployed['why']}; payload.rls keeps method {plan.method} with {firmware_cal.name}")
-    deploy = {"plugins": {"payload": {"type": "payload.rls",
-                                      "params": {"method": firmware_after[0], "calibration_file": str(firmware_after[1])}}}}
-    if layer:
-        deploy["calibration"] = layer
+    deploy = machine_layer(firmware_after[0], firmware_after[1], layer)
     deploy_file = out / "deploy.yaml"
     deploy_file.write_text(yaml.safe_dump(deploy, sort_keys=False))
     # the after runs' drivers apply what the machine's drivers would: the dealer's calibration with the layer over it

@@ -208,3 +208,43 @@ def test_a_calibration_with_a_saturated_chambers_offset_is_the_model_it_was_made
         assert np.allclose(a, b, rtol=1e-12, atol=1e-9)
     sat_col = mine[1][:, names.index("p1b_offset_Pa")]
     assert np.all(sat_col[:20] != 0.0) and np.all(sat_col[45:] == 0.0)  # the column lives where p1b is saturated
+
+
+def test_deploy_writes_the_machine_layer_the_drivers_apply(identified_files, machine, capsys, tmp_path):
+    """`felfw identify -o M --deploy L`: L is a machine config layer (payload.rls runs M, the
+    drivers apply the sensor corrections); M leaves those to the drivers, so data corrected by
+    the layer and weighed by M give what the whole model gives on the raw data."""
+    model, terms = machine
+    dataset, _ = identified_files["pressure-gain"]
+    deployed, layer_file = tmp_path / "deployed.yaml", tmp_path / "layer.yaml"
+    code, out, err = _felfw(capsys, "identify", str(dataset), "-o", str(deployed), "--deploy", str(layer_file), "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["deployed"] and report["deploy"]["file"] == str(layer_file)
+    cfg = load_config(loader="RL-80", implement="bucket-200", files=[str(layer_file)])
+    assert cfg.plugins["payload"].params == {"method": "identified", "calibration_file": str(deployed.resolve())}
+    # the generator's p1a reads 2.5 % high: the layer's gain is the inverse within 2 of the fit's std
+    model_file = identified_files["pressure-gain"][1]
+    if not model_file.exists():
+        _identify(capsys, dataset, model_file)
+    full = read_model(model_file, terms, "RL-80", "bucket-200")
+    std = next(p["std"] for p in yaml.safe_load(model_file.read_text())["parameters"] if p["name"] == "p1a_gain_error")
+    assert abs(cfg.calibration.p1a_gain - 1 / 1.025) < 2 * std
+    doc = yaml.safe_load(deployed.read_text())
+    assert "pressure_gain" not in [e["family"] for e in doc["effects"]]
+    assert doc["applied_by_the_drivers"]["families"] == ["pressure_gain"]
+    from dataclasses import replace
+
+    run = analytic_dataset(model, "pressure-gain").test_runs[0]
+    raw = estimate_run(run, terms, full, "identified")
+    cal = cfg.calibration
+    data = dict(run.data, p1a=run.data["p1a"] * cal.p1a_gain + cal.p1a_offset_bar * 1e5,
+                p1b=run.data["p1b"] * cal.p1b_gain + cal.p1b_offset_bar * 1e5)
+    fixed = estimate_run(replace(run, data=data), terms, read_model(deployed, terms, "RL-80", "bucket-200"), "identified")
+    assert math.isclose(fixed.estimate_kg, raw.estimate_kg, rel_tol=0.0, abs_tol=0.002 * terms.full_scale_kg), (fixed, raw)
+
+
+def test_deploy_needs_the_model_file(identified_files, capsys, tmp_path):
+    dataset, _ = identified_files["pressure-gain"]
+    code, out, err = _felfw(capsys, "identify", str(dataset), "--deploy", str(tmp_path / "layer.yaml"))
+    assert code == 2 and "--deploy needs -o" in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err

@@ -21,6 +21,7 @@ from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.flow_limit import BoomLoad, FlowLimitSettings, FlowRatioLimiter, PumpSupply
 from felfw.ports import In, Out, param
+from plugins.esl import tilt_dead_zone
 
 PRESSURES = ("ps", "p1a", "p1b", "p2a", "p2b")  # the supply and the chambers: is the compensator's margin held?
 
@@ -98,7 +99,7 @@ class FlowLimit(Plugin):
                                             tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation,
                                             self._margin_low(p),
                                             supply=self._supply(cfg, geometry.lift) if p.predict else None,
-                                            load=BoomLoad(model, cfg.full_scale_kg))
+                                            load=BoomLoad(model, cfg.full_scale_kg), tilt_dead_zone=tilt_dead_zone(cfg))
         except ValueError as exc:
             from felfw.errors import ConfigError
 

@@ -68,6 +68,20 @@ section in the current motion (1 = no limit).
    own flag (follow_limiting beside short_limiting), so the release after an rpm rise is judged
    on the pump's shortage alone. It only lowers within a motion.
 
+8. Re-find after a release (beyond the thesis, with a PumpSupply): within one rpm the limiter
+   cannot tell whose a lost supply margin is, and it keeps what it settles in the level, which an
+   rpm rise gives back (5.). Once an rpm rise has released the level in the motion, a lost margin
+   takes the level back only when it is the pump's: the supply below relief (at relief the relief
+   valve dumps what the sections do not take, so the pump is not short: the margin is lost to the
+   tilt's load pressure, its meter-in drop relief - p2a below the compensator's, 3.1) with the tilt
+   spool open (modelled from u2 at the spool's time constant against the tilt's dead zone: a
+   closed tilt holds its load pressure trapped while the load sensing drops the supply to the
+   lift's, no reading of the pump at all) for confirm_s. Any other lost margin is the tilt's
+   following, not the pump's flow, and settles the follow cap (7.) from where the boom is held,
+   at the rate and by the excess the level would have: the boom is slowed as before the change,
+   under the follow cap's flag. The ratio test and the supply cap find a remaining shortage of
+   the pump at the new rpm as before.
+
 No limit cycle: the level only moves down on a measured shortage (1.-3.: the tilt fully open
 and falling short, asking for more than tilt_high, or starved of the compensator's margin) and
 only moves up on an exogenous rpm rise, once per rise. Settled, the tilt has headroom and the
@@ -280,7 +294,8 @@ class FlowRatioLimiter:
 
     def __init__(self, geometry: LoaderGeometry, dt: float, dead_zone: tuple[float, float],
                  settings: FlowLimitSettings = FlowLimitSettings(), mitigation: bool = True,
-                 margin_low: float = 0.0, supply: PumpSupply | None = None, load: BoomLoad | None = None) -> None:
+                 margin_low: float = 0.0, supply: PumpSupply | None = None, load: BoomLoad | None = None,
+                 tilt_dead_zone: tuple[float, float] | None = None) -> None:
         bl, br = float(dead_zone[0]), float(dead_zone[1])
         if not -1.0 < bl <= 0.0 <= br < 1.0:
             raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
@@ -293,6 +308,9 @@ class FlowRatioLimiter:
         self.margin_low = float(margin_low)
         self.supply = supply
         self.load = load  # None: the follow margin in full whatever the load
+        tl, th = tilt_dead_zone if tilt_dead_zone is not None else (bl, br)
+        self.tilt_dz = {-1: -float(tl), 1: float(th)}  # the tilt section's dead-zone edge per command sign
+        self.tilt_spool = 0.0  # the tilt spool's modelled position (normalised current), from u2
         self.x1_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.x2_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.lift_pressures: tuple[float, float] | None = None  # (p1a, p1b) low-passed, Pa; kept across motions
@@ -324,8 +342,10 @@ class FlowRatioLimiter:
         self.catchup = 1.0
         self.rest_since: float | None = None
         self.short_since: float | None = None
+        self.starved_since: float | None = None  # the pump has starved the supply since (s)
         self._level_at_start = 1.0
         self.releasing = False  # an rpm rise is releasing the level
+        self.released = False  # an rpm rise released the level in this motion (8.)
         self._opening_found = math.nan
         self._rpm_found = math.nan
         self.r_ref = self.r_act = self.r_difference = math.nan
@@ -378,6 +398,8 @@ class FlowRatioLimiter:
         else:
             self.r_ref = self.r_act = self.r_difference = math.nan
         self.judged = False
+        if self.supply is not None:  # the tilt spool: first order at the config's time constant
+            self.tilt_spool += min(1.0, self.dt / self.supply.stack.spool_time_constant) * (u2 - self.tilt_spool)
         if pressures is not None:
             self._filter_lift_pressures(pressures[1], pressures[2])
             self._filter_tilt_force(pressures[3], pressures[4])
@@ -451,23 +473,46 @@ class FlowRatioLimiter:
         use = -d * u2  # the tilt command in the levelling direction
         tilt_excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
         supply_excess = -math.inf
+        pumps = True  # a lost margin is the pump's
         if pressures is not None and self.margin_low > 0:
             ps, p1a, p1b, p2a, p2b = pressures
             fill = max(p1b, p2a) if d < 0 else max(p1a, p2b)  # lowering fills the rod sides (4.4)
             supply_excess = (self.margin_low - (ps - fill)) / self.margin_low
-        excess = max(tilt_excess, supply_excess)
+            if self.released and supply_excess > 0.0 and self.supply is not None:
+                pumps = self._pump_starved(ps, d)  # after a release, only the pump's own (8.)
+        if supply_excess > 0.0 and pumps:
+            if self.starved_since is None:
+                self.starved_since = t
+        else:
+            self.starved_since = None
         settling = moving and not self.reducing and not self.releasing
-        if settling and excess > 0.0 and self.limited and self.level <= min(magnitude, self.follow):
-            # the flow still limits ESL at this level (3. in the module text): settle
-            self.level = self._settled(self.level, excess, d)
-            self._found(d, rpm)
+        if settling and self.limited and self.level <= min(magnitude, self.follow):
+            # the level binds (3. in the module text): the flow still limits ESL at it. The pump's
+            # part (the tilt asking beyond tilt_high, the supply starved) settles the level; after a
+            # release a margin lost otherwise is the tilt's and settles the follow cap below it (8.)
+            own = max(tilt_excess, supply_excess if pumps else -math.inf)
+            other = -math.inf if pumps else supply_excess
+            if own > 0.0 and own >= other:
+                self.level = self._settled(self.level, own, d)
+                self._found(d, rpm)
+            elif other > 0.0:
+                self.follow = self._settled(self.level, other, d)
         elif settling and self.follow < min(magnitude, self.level if self.limited else 1.0):
             # the follow cap binds: a tilt asking beyond tilt_high at it is the tilt valve's
             # capacity, settled in the cap's own state; a starved supply is the pump's, so the
-            # level takes over from the cap and settles from there (the branch above)
-            if tilt_excess > 0.0:
-                self.follow = self._settled(self.follow, tilt_excess, d)
-            if supply_excess > 0.0:
+            # level takes over from the cap and settles from there (the branch above). After a
+            # release (8.) only a supply the pump starves for confirm_s does; any other lost
+            # margin settles the cap
+            if not self.released:
+                if tilt_excess > 0.0:
+                    self.follow = self._settled(self.follow, tilt_excess, d)
+                handover = supply_excess > 0.0
+            else:
+                excess = max(tilt_excess, supply_excess)
+                if excess > 0.0:
+                    self.follow = self._settled(self.follow, excess, d)
+                handover = self.starved_since is not None and t - self.starved_since >= s.confirm_s - 1e-9
+            if handover:
                 self.level = self.follow
                 self.limited = True
                 self._found(d, rpm)
@@ -480,6 +525,15 @@ class FlowRatioLimiter:
         """The level's opening decayed for one tick at settle_rate x the excess (0..1)."""
         opening = self._opening(level, d) * (1.0 - self.s.settle_rate * min(1.0, excess) * self.dt)
         return max(self._magnitude(self.s.floor_opening, d), self._magnitude(opening, d))
+
+    def _tilt_open(self, d: int) -> bool:
+        """The tilt spool (modelled from u2) beyond its dead zone in the levelling direction."""
+        return -d * self.tilt_spool > self.tilt_dz[-d]
+
+    def _pump_starved(self, ps: float, d: int) -> bool:
+        """A supply margin lost is the pump's: the supply below relief with the tilt spool open."""
+        at_relief = ps >= self.supply.stack.relief_pressure - self.margin_low
+        return not at_relief and self._tilt_open(d)
 
     def _filter_lift_pressures(self, p1a: float, p1b: float) -> None:
         if self.lift_pressures is None:
@@ -581,7 +635,7 @@ class FlowRatioLimiter:
             return
         ratio = rpm / self._rpm_found
         if ratio >= 1.0 + self.s.rpm_rise or self.releasing:
-            self.releasing = True
+            self.releasing = self.released = True
             self.level = min(1.0, self.level + self.s.release_rate * self.dt)
             if self.level >= magnitude:  # released: the driver's command passes again
                 self.releasing = False

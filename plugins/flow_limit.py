@@ -20,6 +20,7 @@ from felfw.control.operating_point import ValveStack
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.flow_limit import BoomLoad, FlowLimitSettings, FlowRatioLimiter, PumpSupply
+from felfw.safety.soft_end_stop import SoftEndStop
 from felfw.ports import In, Out, param
 from plugins.esl import tilt_dead_zone
 
@@ -39,6 +40,15 @@ class FlowLimit(Plugin):
         joystick_timeout_s: float = Field(0.1, gt=0, le=2, description="older joystick samples mean neutral [s]")
         input_timeout_s: float = Field(0.05, gt=0, le=2, description="older angle / ESL samples are not used [s]")
         rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples mean the rpm is unknown [s]")
+        # end-position damping (felfw.safety.soft_end_stop, docs/esl.md "Soft end stops"): at full
+        # speed (~10 deg/s) the boom crosses the band in ~0.5 s; the creep opening is ~1/10 of the
+        # full opening beyond the dead zone, so it arrives at ~1/10 of its speed
+        soft_stop: bool = Field(False, description="slow the lift command over the last soft_stop_band_deg "
+                                                   "before the boom's end stops")
+        soft_stop_band_deg: float = Field(5.0, gt=0, le=20, description="the lift opening falls linearly over "
+                                          "this distance to the boom's end stop [deg]")
+        soft_stop_creep: float = Field(0.08, ge=0, lt=1, description="the opening beyond the dead zone left at the "
+                                       "stop, so the boom still reaches it (normalised current)")
         # LIVE (as the limiter's settings marked so): taken next tick, the level kept (on_params)
         starved_margin: float = Field(0.6, ge=0, le=1, description="supply margin over the highest filling "
                                       "chamber below this fraction of the inlet compensator's margin: starved (0 = off)",
@@ -100,6 +110,8 @@ class FlowLimit(Plugin):
                                             self._margin_low(p),
                                             supply=self._supply(cfg, geometry.lift) if p.predict else None,
                                             load=BoomLoad(model, cfg.full_scale_kg), tilt_dead_zone=tilt_dead_zone(cfg))
+            self.soft_stop = SoftEndStop(geometry.lift, tuple(cfg.hydraulics.dead_zone_normalised_current),
+                                         math.radians(p.soft_stop_band_deg), p.soft_stop_creep) if p.soft_stop else None
         except ValueError as exc:
             from felfw.errors import ConfigError
 
@@ -126,6 +138,8 @@ class FlowLimit(Plugin):
             if ps.fresh and p1a.fresh and p1b.fresh and p2a.fresh and p2b.fresh else None
         u1 = lim.step(t, self.joy_boom.value, th1.value if angles else None, th2.value if angles else None,
                       engaged=engaged, overriding=overriding, u2=self.u2.value, error=error, rpm=rpm, pressures=pressures)
+        if self.soft_stop is not None and th1.fresh:  # last: it only lowers |u1|, whatever the limiter gave
+            u1 = self.soft_stop.limit(u1, th1.value)
         self.u1.set(u1, t)
         for sig, v in ((self.r_ref, lim.r_ref), (self.r_act, lim.r_act), (self.r_difference, lim.r_difference)):
             if v == v:

@@ -1,0 +1,68 @@
+"""End-position damping of the lift (issue 14): the boom slows down over the last few degrees
+before its end stops instead of hitting them at full speed. No I/O.
+
+A boom that reaches its upper stop at full speed stops within milliseconds; the tool, carried on
+the tilt cylinder's oil spring, swings on through the stop's shock (RL-60 + pallet-fork, full
+fork, lift-fast: 9.8 deg/s into the stop at 128 deg, the fork's rate -38..+27 deg/s for 0.1 s,
+the levelling peak of the fleet). Electro-hydraulic lift valves damp the end positions in the
+firmware; this is that ramp on the lift command u1 (normalised current, + raises the boom):
+
+    o = |u1| - e                                   opening beyond the dead zone's edge e
+    s = clip(d / band, 0, 1)                       d: distance (rad) to the stop u1 drives towards
+    o' = o_c + (o - o_c) s     if o > o_c          o_c: the creep opening (never below it)
+
+In a pressure-compensated section the flow, and so the boom's speed, is proportional to the
+opening (eq. 3.1 at the compensator's margin), so inside the band the boom approaches the stop
+as v = v0 d / band (a first-order approach with the time constant band / v0) until it creeps
+in at v0 o_c / o: it still reaches the stop (an angle sensor a few tenths off cannot leave it
+short), only slowly. The ramp acts only towards the stop the command drives to, only lowers
+|u1| and never changes its sign: moving away from a stop, or a command within the creep
+opening, passes untouched, and neutral stays neutral.
+"""
+
+from __future__ import annotations
+
+import math
+
+from felfw.model.geometry import CylinderGeometry
+from felfw.safety.end_stops import EndStopGuard
+
+
+class SoftEndStop:
+    """The lift section's command slowed near the boom's end stops.
+
+    cylinder: the lift cylinder group (its angle range is the boom's, rad); dead_zone: (bl, br)
+    normalised current; band: rad over which the opening falls; creep: normalised opening beyond
+    the dead zone left at the stop.
+    """
+
+    def __init__(self, cylinder: CylinderGeometry, dead_zone: tuple[float, float], band: float, creep: float) -> None:
+        if not 0.0 <= creep < 1.0:
+            raise ValueError(f"soft end stop: creep {creep!r} must be in [0, 1)")
+        # the stops' distances (angle and, when measured, cylinder stroke) and the dead zone as
+        # ESL's end-stop guard reads them: one piece for both; its clearance is 0 (the lift may
+        # reach its stop, slowly)
+        self.guard = EndStopGuard(cylinder, dead_zone, band, 0.0)
+        self.band = float(band)
+        self.creep = float(creep)
+        self.scale = 1.0  # the last ramp value (1 = free)
+
+    def limit(self, command: float, angle: float | None, position: float | None = None) -> float:
+        """The command with its opening ramped down near the stop it drives towards; an unknown
+        angle (None / NaN) leaves it as it is (the flow limiter's stale angle already means no
+        motion is added, and a stale angle is not a reason to stop the boom)."""
+        self.scale = 1.0
+        if command == 0.0 or angle is None or not math.isfinite(angle):
+            return command
+        g = self.guard
+        d = g.distance(angle, command > 0.0, position)
+        s = min(1.0, max(0.0, d / self.band))
+        self.scale = s
+        edge = g.br if command > 0.0 else -g.bl
+        opening = abs(command) - edge
+        if s >= 1.0 or opening <= self.creep:
+            return command
+        return math.copysign(edge + self.creep + (opening - self.creep) * s, command)
+
+
+__all__ = ["SoftEndStop"]

@@ -41,13 +41,15 @@ class FlowLimit(Plugin):
         input_timeout_s: float = Field(0.05, gt=0, le=2, description="older angle / ESL samples are not used [s]")
         rpm_timeout_s: float = Field(0.5, gt=0, le=10, description="older rpm samples mean the rpm is unknown [s]")
         # end-position damping (felfw.safety.soft_end_stop, docs/esl.md "Soft end stops"): at full
-        # speed (~10 deg/s) the boom crosses the band in ~0.5 s; the creep opening is ~1/10 of the
-        # full opening beyond the dead zone, so it arrives at ~1/10 of its speed
-        soft_stop: bool = Field(False, description="slow the lift command over the last soft_stop_band_deg "
-                                                   "before the boom's end stops")
-        soft_stop_band_deg: float = Field(5.0, gt=0, le=20, description="the lift opening falls linearly over "
+        # speed (RL-60 ~10 deg/s) the ramp's time constant band / v0 is ~0.8 s, twice the period of
+        # the boom's oil-spring mode with a full load (~2.5 Hz), so slowing down does not ring it;
+        # the creep is beyond the lift dead zone's spread (+-0.05, sim/spreads.yaml), so every
+        # machine reaches its stop, at ~1/10 of full speed
+        soft_stop: bool = Field(True, description="slow the lift command over the last soft_stop_band_deg "
+                                                  "before the boom's end stops")
+        soft_stop_band_deg: float = Field(8.0, gt=0, le=20, description="the lift opening falls linearly over "
                                           "this distance to the boom's end stop [deg]")
-        soft_stop_creep: float = Field(0.08, ge=0, lt=1, description="the opening beyond the dead zone left at the "
+        soft_stop_creep: float = Field(0.06, ge=0, lt=1, description="the opening beyond the dead zone left at the "
                                        "stop, so the boom still reaches it (normalised current)")
         # LIVE (as the limiter's settings marked so): taken next tick, the level kept (on_params)
         starved_margin: float = Field(0.6, ge=0, le=1, description="supply margin over the highest filling "

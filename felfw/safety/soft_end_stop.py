@@ -48,14 +48,18 @@ class SoftEndStop:
         self.scale = 1.0  # the last ramp value (1 = free)
 
     def limit(self, command: float, angle: float | None, position: float | None = None) -> float:
-        """The command with its opening ramped down near the stop it drives towards; an unknown
-        angle (None / NaN) leaves it as it is (the flow limiter's stale angle already means no
-        motion is added, and a stale angle is not a reason to stop the boom)."""
+        """The command with its opening ramped down near the stop it drives towards. An unknown
+        angle (None / NaN), or one farther past the stop than the band (no boom stands there: the
+        angle sensor's fault, which the watchdog reports), leaves it as it is: the soft stop does
+        not know where the boom is then, and a bad sensor is no reason to slow the driver's lift
+        to a creep."""
         self.scale = 1.0
         if command == 0.0 or angle is None or not math.isfinite(angle):
             return command
         g = self.guard
         d = g.distance(angle, command > 0.0, position)
+        if d < -self.band:  # farther past the stop than the band: a faulty sensor's reading, not the boom's
+            return command
         s = min(1.0, max(0.0, d / self.band))
         self.scale = s
         edge = g.br if command > 0.0 else -g.bl

@@ -13,7 +13,10 @@ from felfw.cli.common import load
 from felfw.model import LoaderModel
 from felfw.safety.soft_end_stop import SoftEndStop
 
-BAND, CREEP = math.radians(8.0), 0.06
+from plugins.flow_limit import FlowLimit
+
+DEFAULTS = FlowLimit.Params.model_fields
+BAND, CREEP = math.radians(DEFAULTS["soft_stop_band_deg"].default), DEFAULTS["soft_stop_creep"].default
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +44,9 @@ def test_the_ramp_slows_the_lift_towards_each_stop_only(rl60):
     assert soft.limit(br + 0.5 * CREEP, hi) == br + 0.5 * CREEP
     assert soft.limit(0.0, hi) == 0.0
     assert soft.limit(1.0, math.nan) == 1.0 and soft.limit(1.0, None) == 1.0
+    # a reading farther past the stop than the band is the sensor's fault, not the boom's position
+    # (fault-theta1-out-of-range reads 216 deg): the driver's lift is not slowed to a creep by it
+    assert soft.limit(1.0, hi + 1.5 * BAND) == 1.0 and soft.limit(-1.0, lo - 1.5 * BAND) == -1.0
 
 
 def test_the_ramp_only_ever_lowers_the_command(rl60):
@@ -70,7 +76,7 @@ def lift_fast_full(soft_stop: bool):
     loader, implement, machine = "RL-60", "pallet-fork", 1
     cal = dealer_calibration(loader, implement, machine)
     controllers = controller_plugins("proposed", flow_limit=True)
-    controllers["flow_limit"]["params"] = {"soft_stop": soft_stop}
+    controllers["flow_limit"]["params"] = {} if soft_stop else {"soft_stop": False}  # on by default
     cfg = sim_config(loader, implement, "lift-fast", payload="full", machine=machine, calibration=cal, controllers=controllers)
     r = run_stepped(cfg, load_scenario("lift-fast").duration_s, record=list(RECORD))
     nominal = load(loader, implement)

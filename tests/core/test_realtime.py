@@ -63,6 +63,7 @@ class _Prefetcher:
             def between_ticks(self):
                 self.calls += 1
                 if self.calls == self.params.fail_after:
+                    self.updates_at_failure = len(self.per_tick)
                     raise RuntimeError("bus gone")
                 self.prepared += 1
 
@@ -120,7 +121,9 @@ def test_a_between_ticks_that_raises_fails_its_plugin_like_update():
         assert slot.failed and not slot.active
         assert not sched.signals["o"].valid
         assert [f["code"] for f in sched.faults.raised()] == ["plugin.exception"]
-        assert len(slot.plugin.per_tick) <= 6  # it stopped at the failure
+        # it stopped at the failure: not one update after it (how many ticks came before the
+        # fifth look depends on how often the VM left the loop time to look)
+        assert slot.plugin.updates_at_failure >= 4 and len(slot.plugin.per_tick) == slot.plugin.updates_at_failure
     finally:
         sched.stop()
 

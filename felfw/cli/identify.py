@@ -252,6 +252,7 @@ def identify_cmd(
 
         doc = ident.model_document(str(dataset[0]))
         layer: dict = {}
+        left: dict = {}  # corrections the calibration section has no key for: the model file applies them
         if deploy is not None and ident.deployed["deployed"]:
             from felfw.identify.sil import calibration_layer, check_layer, deployed_model
 
@@ -264,7 +265,7 @@ def identify_cmd(
         except OSError as exc:
             raise UserError(f"-o {output}: cannot write: {exc.strerror or exc}") from None
         if deploy is not None:
-            out["deploy"] = _write_deploy(deploy, output, layer, left if layer else {}) if ident.deployed["deployed"] else None
+            out["deploy"] = _write_deploy(deploy, output, layer, left) if ident.deployed["deployed"] else None
             if out["deploy"] is None:
                 out["notes"].append(f"--deploy {deploy} not written: {ident.deployed['why']}; the firmware keeps its own model")
     if report is not None:

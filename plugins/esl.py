@@ -26,6 +26,7 @@ from felfw.control.tilt_controllers import (
 from felfw.control.tuning import SCHEDULE_LEVELS, TuningResult, hold_payload
 from felfw.control.tuning_cache import cached_schedule
 from felfw.control.valve import TiltValveMap
+from felfw.control.valve_flow_calibration import tilt_dead_zone
 from felfw.errors import ConfigError
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
@@ -135,15 +136,6 @@ class ValveParams(PluginParams):
     dead_zone_compensation: bool = True
     supply_scaling: bool = Field(True, description="scale the speeds by the tilt's orifice flow at the measured ps, "
                                  "p2a, p2b (3.1-3.4; felfw.control.tilt_supply); false: the fixed speeds")
-
-
-def tilt_dead_zone(cfg) -> tuple[float, float]:
-    """The tilt section's dead zone: the dealer's measurement (calibration section) where there
-    is one, else the hydraulics section's (the valve's datasheet)."""
-    lo, hi = cfg.hydraulics.dead_zone_normalised_current
-    cal = cfg.calibration
-    return (cal.tilt_dead_zone_low if cal.tilt_dead_zone_low is not None else lo,
-            cal.tilt_dead_zone_high if cal.tilt_dead_zone_high is not None else hi)
 
 
 def machine_schedule(cfg, bound_deg: float, by_payload: bool = True) -> tuple[tuple[float, TuningResult], ...]:

@@ -17,12 +17,12 @@ from pydantic import ConfigDict, Field
 from felfw.live import LIVE
 from felfw.control.lift_metering import LiftMetering
 from felfw.control.operating_point import ValveStack
+from felfw.control.valve_flow_calibration import tilt_dead_zone
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.flow_limit import BoomLoad, FlowLimitSettings, FlowRatioLimiter, PumpSupply
 from felfw.safety.soft_end_stop import SoftEndStop
 from felfw.ports import In, Out, param
-from plugins.esl import tilt_dead_zone
 
 PRESSURES = ("ps", "p1a", "p1b", "p2a", "p2b")  # the supply and the chambers: is the compensator's margin held?
 
@@ -107,13 +107,12 @@ class FlowLimit(Plugin):
         try:
             model = LoaderModel.from_config(cfg)
             geometry = model.geometry
-            self.limiter = FlowRatioLimiter(geometry, 1.0 / self.ctx.rate_hz,
-                                            tuple(cfg.hydraulics.dead_zone_normalised_current), settings, p.mitigation,
+            lift_dead_zone = tuple(cfg.hydraulics.dead_zone_normalised_current)
+            self.limiter = FlowRatioLimiter(geometry, 1.0 / self.ctx.rate_hz, lift_dead_zone, settings, p.mitigation,
                                             self._margin_low(p),
                                             supply=self._supply(cfg, geometry.lift) if p.predict else None,
                                             load=BoomLoad(model, cfg.full_scale_kg), tilt_dead_zone=tilt_dead_zone(cfg))
-            self.soft_stop = SoftEndStop(geometry.lift, tuple(cfg.hydraulics.dead_zone_normalised_current),
-                                         math.radians(p.soft_stop_band_deg), p.soft_stop_creep) if p.soft_stop else None
+            self.soft_stop = SoftEndStop(geometry.lift, lift_dead_zone, math.radians(p.soft_stop_band_deg), p.soft_stop_creep) if p.soft_stop else None
         except ValueError as exc:
             from felfw.errors import ConfigError
 

@@ -254,12 +254,11 @@ def identify_cmd(
         layer: dict = {}
         left: dict = {}  # corrections the calibration section has no key for: the model file applies them
         if deploy is not None and ident.deployed["deployed"]:
-            from felfw.identify.sil import calibration_layer, check_layer, deployed_model
+            from felfw.identify.sil import through_layer
 
-            # on top of the calibration the runs were logged through (the machine config's)
-            layer, left = calibration_layer(doc, cfg.calibration.model_dump())
-            check_layer(layer, str(deploy))
-            doc = deployed_model(doc, layer)  # each correction applied once: by the drivers
+            # on top of the calibration the runs were logged through (the machine config's); the
+            # model file leaves what the layer holds to the drivers
+            layer, left, doc = through_layer(doc, cfg.calibration.model_dump(), str(deploy))
         try:
             out["output"] = str(write_model(output, doc))
         except OSError as exc:

@@ -170,4 +170,13 @@ def dead_zone_edge(side: str, t: np.ndarray, angle: np.ndarray, u: np.ndarray, t
     return edge
 
 
-__all__ = ["FlowGain", "dead_zone_edge", "lift_model_rates", "spool_positions", "tilt_model_rate", "travel_gain"]
+def tilt_dead_zone(cfg) -> tuple[float, float]:
+    """The tilt section's dead zone: the dealer's measurement (calibration section) where there
+    is one, else the hydraulics section's (the valve's datasheet)."""
+    lo, hi = cfg.hydraulics.dead_zone_normalised_current
+    cal = cfg.calibration
+    return (cal.tilt_dead_zone_low if cal.tilt_dead_zone_low is not None else lo,
+            cal.tilt_dead_zone_high if cal.tilt_dead_zone_high is not None else hi)
+
+
+__all__ = ["FlowGain", "dead_zone_edge", "lift_model_rates", "spool_positions", "tilt_dead_zone", "tilt_model_rate", "travel_gain"]

@@ -240,6 +240,15 @@ def check_layer(layer: dict, where: str = "deploy.yaml") -> None:
         raise UserError(f"{where}: calibration.{key} = {layer.get(key)}: {e['msg'].removeprefix('Value error, ')}") from None
 
 
+def through_layer(model_doc: dict, dealer: dict | None, where: str = "deploy.yaml") -> tuple[dict, dict, dict]:
+    """A deployed model split for the firmware: (the calibration layer for the drivers, checked
+    against the schema; the corrections it cannot hold, left to the model file; the model file
+    without what the layer holds), so each correction is applied once."""
+    layer, left = calibration_layer(model_doc, dealer)
+    check_layer(layer, where)
+    return layer, left, deployed_model(model_doc, layer)
+
+
 def machine_layer(method: str, calibration_file: Path | str, layer: dict) -> dict:
     """The machine config layer that deploys a payload model (`-c FILE`): payload.rls runs it,
     and the drivers apply the sensor corrections of its calibration section."""
@@ -323,10 +332,9 @@ def run_sil(plan: SilPlan, out: Path, progress=None) -> dict[str, Any]:
     model_file = write_model(out / "model.yaml", doc)
     deployed = ident.deployed
     if deployed["deployed"]:
-        layer, left_out = calibration_layer(doc, dealer)
-        check_layer(layer)
+        layer, left_out, deployed_doc = through_layer(doc, dealer)
         # the corrections the layer holds leave the deployed model file: each is applied once, by the drivers
-        deployed_file = write_model(out / "deployed-model.yaml", deployed_model(doc, layer)) if layer else model_file
+        deployed_file = write_model(out / "deployed-model.yaml", deployed_doc) if layer else model_file
         firmware_after = (IDENTIFIED, deployed_file)
     else:
         # nothing passed the nested check of the choice: the firmware keeps its own model and calibration

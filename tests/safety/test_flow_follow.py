@@ -127,7 +127,6 @@ def test_the_boom_load_reads_the_plants_held_payload(rl80):
     one) holding the bucket still before the lowering of lower-fast: its p1a, p1b, angles."""
     from sim.batch import BatchJob, run_job
 
-    cfg = rl80[0]
     load = boom_load(rl80)
     rec = ("p1a", "p1b", "theta1_true", "theta2_true", "joy_boom")
     for name, want in (("empty", 0.0), ("half", 0.5), ("full", 1.0)):

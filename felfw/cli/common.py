@@ -112,11 +112,12 @@ def check_seconds(value: Optional[float], option: str = "--duration") -> Optiona
     return value
 
 
-def check_output(path: Path, *, inputs: Iterable[Path] = (), force: bool = False, option: str = "--output",
+def check_output(path: Path, *, inputs: Iterable[Path] = (), force: bool | None = None, option: str = "--output",
                  existing_ok: bool = True) -> Path:
     """Refuse an output file that would destroy data: one of the inputs, an existing file where
-    existing_ok is False (a log), a folder, or a file in a read-only folder. --force
-    allows the overwrite; it never makes a folder a file."""
+    existing_ok is False (a log), a folder, or a file in a read-only folder. force: the
+    command's --force (True allows the overwrite; it never makes a folder a file); None: the
+    command has no --force, so the error does not offer one."""
     path = Path(path)
     label = f"{option} {path}" if option else str(path)
     if path.is_dir():
@@ -124,9 +125,10 @@ def check_output(path: Path, *, inputs: Iterable[Path] = (), force: bool = False
     if path.exists():
         for src in inputs:
             if Path(src).exists() and os.path.samefile(path, src) and not force:
-                raise UserError(f"{label}: is an input of this command; write elsewhere or add --force")
+                raise UserError(f"{label}: is an input of this command; write elsewhere"
+                                + ("" if force is None else " or add --force"))
         if not existing_ok and not force:
-            raise UserError(f"{label}: exists; choose a new name or add --force to replace it")
+            raise UserError(f"{label}: exists; choose a new name" + ("" if force is None else " or add --force to replace it"))
     if path.parent.is_dir() and not os.access(path.parent, os.W_OK):
         raise UserError(f"{label}: folder {path.parent} is not writable")
     return path

@@ -156,7 +156,11 @@ def test_the_model_file_never_overwrites_an_input(identified_files, capsys, tmp_
     before = (dataset / "dataset.json").read_text()
     code, out, err = _felfw(capsys, "identify", str(dataset), "-o", str(dataset / "dataset.json"))
     assert code == 2 and "is an input of this command" in err and len(err.strip().splitlines()) == 1
+    assert "--force" not in err  # identify has no --force: the error must not offer one
     assert (dataset / "dataset.json").read_text() == before
+    code, out, err = _felfw(capsys, "identify", str(dataset), "-o", str(tmp_path / "m.yaml"), "--deploy", str(dataset / "dataset.json"))
+    assert code == 2 and "--deploy" in err and "is an input of this command" in err and "--force" not in err
+    assert (dataset / "dataset.json").read_text() == before and not any(tmp_path.iterdir())
     code, out, err = _felfw(capsys, "identify", str(dataset), "-o", str(tmp_path))
     assert code == 2 and "is a folder" in err and len(err.strip().splitlines()) == 1
     assert not any(tmp_path.iterdir())

@@ -61,17 +61,27 @@ def friction_columns(
     of fits where that matters).
     """
     v = joint_speed_rad_s
-    scalar = isinstance(v, float) or np.ndim(v) == 0  # np.ndim of a float costs ~1 us (an exception, an array)
-    if scalar:  # one sample (online): plain floats are ~10x faster than numpy here
-        s = (1.0 if v > 0 else -1.0) if abs(v) > deadband_rad_s else 0.0
-    else:
-        s = np.where(np.abs(v) > deadband_rad_s, np.sign(v), 0.0)
+    if isinstance(v, float) or np.ndim(v) == 0:  # np.ndim of a float costs ~1 us (an exception, an array)
+        return np.array(friction_terms(lever_m, chamber_force_a_N, chamber_force_b_N, v, viscosity_ratio, deadband_rad_s),
+                        dtype=float)
+    s = np.where(np.abs(v) > deadband_rad_s, np.sign(v), 0.0)
     cols = [s * lever_m, s * lever_m * chamber_force_a_N, s * lever_m * chamber_force_b_N]
     if viscosity_ratio is not None:
         cols.append(viscosity_ratio * lever_m * lever_m * v)  # b v dl/dtheta, v = dl/dtheta theta_dot
-    if scalar:
-        return np.array(cols, dtype=float)
     return np.stack(np.broadcast_arrays(*cols), axis=-1)
+
+
+def friction_terms(lever_m: float, chamber_force_a_N: float, chamber_force_b_N: float, joint_speed_rad_s: float,
+                   viscosity_ratio: float | None = 1.0, deadband_rad_s: float = 0.0) -> list[float]:
+    """friction_columns of one sample as a list of floats (the online regression's; plain floats
+    are ~10x faster than numpy here): the same products in the same order, so the same bits."""
+    v = joint_speed_rad_s
+    s = (1.0 if v > 0 else -1.0) if abs(v) > deadband_rad_s else 0.0
+    sl = s * lever_m
+    cols = [sl, sl * chamber_force_a_N, sl * chamber_force_b_N]
+    if viscosity_ratio is not None:
+        cols.append(viscosity_ratio * lever_m * lever_m * v)  # b v dl/dtheta, v = dl/dtheta theta_dot
+    return cols
 
 
 # Below a few mm/s of rod speed a seal's friction rises from its Coulomb level towards its

@@ -375,6 +375,14 @@ class IdentifiedModel:
         y, X, r = self.equation(self.corrected(s), saturated=saturated)
         return (float(y[0]), X[0], float(r[0])) if scalar else (y, X, r)
 
+    def regression_one(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot,
+                       pitch, roll, temperature, directions=None, saturated: dict | None = None):
+        """regression() of one sample given as floats, X a list of floats: the online
+        estimator's call (QuasiStaticModel.regression_one's signature)."""
+        y, X, r = self.regression(MotionSamples(theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, theta1_ddot,
+                                                theta2_ddot, pitch, roll, temperature), directions, saturated)
+        return y, X.tolist(), r
+
     @property
     def calibration(self) -> LiftCalibration:
         """The linear parameters as a LiftCalibration (the online estimator's parameter set)."""

@@ -21,12 +21,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from itertools import islice
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from felfw.estimation.motion import RegionCriteria, at_relief, relief_limit_Pa
-from felfw.estimation.quasi_static import LiftCalibration, MotionSamples, QuasiStaticModel, saturation_band_std_Pa, window_saturation
+from felfw.estimation.quasi_static import CHAMBERS, LiftCalibration, QuasiStaticModel, saturation_band_std_Pa, window_saturation
 from felfw.estimation.rls import ScalarRecursiveLeastSquares
 
 
@@ -121,7 +121,23 @@ class SteadyMotionDetector:
         return direction if self.steady_ticks > self.settle_ticks else 0
 
 
-@dataclass
+# numpy's dot of float64 vectors shorter than this sums their products left to right from +0.0
+# on this machine (OpenBLAS's ddot vectorises blocks of 16; measured, tests/payload/test_one_sample.py)
+SEQUENTIAL_DOT_BELOW = 16
+
+
+def _dot(x: list, w: list) -> float:
+    """x . w with numpy's bits: in floats where numpy sums sequentially (a steady tick's ten
+    columns), numpy's own dot above."""
+    if len(x) >= SEQUENTIAL_DOT_BELOW:
+        return float(np.array(x) @ np.array(w))
+    acc = 0.0
+    for a, b in zip(x, w):
+        acc += a * b
+    return acc
+
+
+@dataclass(slots=True)  # one a tick: slots build faster and touch no instance dict
 class OnlineState:
     estimate_kg: float
     std_kg: float
@@ -178,6 +194,9 @@ class OnlinePayloadEstimator:
         # the window that ends now, so the sample in its middle is used, half a window late.
         # That keeps the last samples before a stop (inertia, pressure transient) out.
         self.delay = self.detector.n // 2
+        # the motions the calibration can weigh (paper-c has no friction, so either)
+        self.weighs = tuple(d for d in (1, -1) if d in calibration.directions or model.method == "paper-c")
+        self.theta = calibration.theta.tolist()  # for the float dot product of every steady tick (_dot)
         self.reset()
 
     def reset(self) -> None:
@@ -185,9 +204,10 @@ class OnlinePayloadEstimator:
         self.rls.reset()
         self.detector.reset()
         self.tool_speeds: deque[float] = deque(maxlen=self.detector.n)  # theta2_dot, as the detector's window
+        # the samples not yet weighed: (theta1, theta2, theta1_dot, theta2_dot, pitch, roll, temperature, gamma)
         self.pending: deque[tuple] = deque(maxlen=self.delay + 1)
-        # their chamber readings (p1a, p1b, p2a, p2b) apart: the window window_saturation looks at
-        # on every steady tick, without slicing it out of pending there
+        # and their chamber readings (p1a, p1b, p2a, p2b), sample for sample: the window
+        # window_saturation looks at on every steady tick, without slicing it out of pending there
         self.pending_pressures: deque[tuple] = deque(maxlen=self.delay + 1)
         # the chamber readings of the samples before pending[0]: with pending, the 0.3 s window
         # centred on the sample weighed, as offline (quasi_static.saturation): a chamber whose
@@ -196,7 +216,7 @@ class OnlinePayloadEstimator:
         self.weighed_pressures: deque[tuple] = deque(maxlen=self.delay)
         self.var_e = 1.0
         self.steady_updates = 0
-        self.sum_rX = np.zeros(len(self.cal.theta))
+        self.sum_rX = [0.0] * len(self.theta)  # floats: ten of them updated a steady tick, cheaper than numpy's calls
         self.sum_rr = 0.0
         self.n_corr_used = 1.0  # the largest of the directions weighed since the reset
         self.run_bias_used = 0.0  # ... and of their run-to-run model error, N m
@@ -211,7 +231,8 @@ class OnlinePayloadEstimator:
             return self.full_scale_kg
         var = self.rls.p * self.var_e * self.n_corr_used
         if self.sum_rr > 0:
-            g = self.sum_rX / -self.sum_rr  # = -(sum_rX / sum_rr) exactly (rounding is symmetric), one array op fewer
+            neg = -self.sum_rr  # s / -sum_rr = -(s / sum_rr) exactly (rounding is symmetric); numpy's division's bits
+            g = np.array([s / neg for s in self.sum_rX])
             var += float(g @ self.cal.cov @ g)
             # a torque error b that lasts the whole run moves the least-squares m by b sum(r) / sum(r^2)
             var += (self.run_bias_used * self.sum_r / self.sum_rr) ** 2
@@ -234,12 +255,14 @@ class OnlinePayloadEstimator:
         # pending) and settle_s after it: the steady motion starts again
         direction = self.detector.update(theta1_dot, not at_relief(theta1_dot, p1a, p1b, self.relief_limit))
         self.tool_speeds.append(theta2_dot)
-        if len(self.pending) == self.pending.maxlen:
-            self.weighed_pressures.append(self.pending_pressures[0])
-        self.pending.append((theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, pitch, roll, temperature, gamma))
-        self.pending_pressures.append((p1a, p1b, p2a, p2b))
-        if direction and len(self.pending) > self.delay and (direction in self.cal.directions or self.model.method == "paper-c"):
-            th1, th2, q1a, q1b, q2a, q2b, v1, v2, pt, rl, temp, gamma = self.pending[0]
+        pending, pressures = self.pending, self.pending_pressures
+        if len(pending) == pending.maxlen:
+            self.weighed_pressures.append(pressures[0])
+        pending.append((theta1, theta2, theta1_dot, theta2_dot, pitch, roll, temperature, gamma))
+        pressures.append((p1a, p1b, p2a, p2b))
+        if direction and len(pending) > self.delay and direction in self.weighs:
+            th1, th2, v1, v2, pt, rl, temp, gamma = pending[0]
+            q1a, q1b, q2a, q2b = pressures[0]
             # floats, not 1-element arrays: felfw.model's float path is several times faster.
             # The accelerations at the used sample (the window's centre): a fast lift speeds up
             # through its stroke as the lift's lever arm shrinks (RL-60 lift-fast: 0.017 rad/s^2),
@@ -248,24 +271,22 @@ class OnlinePayloadEstimator:
             # its last 3 s: 0.55 % FS off with the accelerations, 1.20 without)
             a1 = self.detector.centre_acceleration()
             a2 = self.detector.centre_acceleration(self.tool_speeds)
-            sample = MotionSamples(th1, th2, q1a, q1b, q2a, q2b, v1, v2, a1, a2, pt, rl, temp, self.dt)
-            if self.pressure_floor is None:  # the transducers' range unknown
-                y, X, r = self.model.regression(sample, self.cal.directions)
-            else:  # a reading at the floor is saturated where the pending window's are, else clipped (as offline)
-                sat, clipped = window_saturation(self.pending_pressures, self.pressure_floor, self.weighed_pressures,
-                                                 self.pressure_noise)
+            sat = None  # the transducers' range unknown: nothing is saturated
+            if self.pressure_floor is not None:  # a reading at the floor is saturated where the pending window's are, else clipped (as offline)
+                sat, clipped = window_saturation(pressures, self.pressure_floor, self.weighed_pressures, self.pressure_noise)
                 if clipped:
-                    sample = replace(sample, **clipped)
-                y, X, r = self.model.regression(sample, self.cal.directions, sat)
+                    q1a, q1b, q2a, q2b = (clipped.get(c, q) for c, q in zip(CHAMBERS, (q1a, q1b, q2a, q2b)))
+            y, X, r = self.model.regression_one(th1, th2, q1a, q1b, q2a, q2b, v1, v2, a1, a2, pt, rl, temp,
+                                                self.cal.directions, sat)
             r = float(r)
-            y = float(y) - float(X @ self.cal.theta)
+            y = float(y) - _dot(X, self.theta)
             sigma = self.sigma[direction]
             phi, yn = r / sigma, y / sigma
             innovation = yn - phi * self.rls.x
             if self.rls.update(phi, yn):
                 lam = self.s.forgetting
-                self.sum_rX *= lam  # in place: the same products and sums as lam * sum_rX + r * X
-                self.sum_rX += r * X
+                # the products and sums of numpy's in-place sum_rX *= lam; sum_rX += r * X
+                self.sum_rX = [s * lam + r * x for s, x in zip(self.sum_rX, X)]
                 self.sum_rr = lam * self.sum_rr + r * r
                 self.steady_updates += 1
                 self.n_corr_used = max(self.n_corr_used, self.n_corr[direction])

@@ -46,7 +46,7 @@ from typing import Sequence
 import numpy as np
 
 from felfw.errors import DataError
-from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns, oil_viscosity_ratio, stribeck_column
+from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns, friction_terms, oil_viscosity_ratio, stribeck_column
 from felfw.estimation.regressors import PayloadRegressors
 
 from felfw.estimation.methods import DEFAULT_METHOD, METHODS  # noqa: F401  (the names live there)
@@ -290,6 +290,53 @@ class QuasiStaticModel:
         X = self._columns(s, phi, directions)
         if self.floor_offsets:
             X = np.concatenate([X, self.saturated_offset_columns(s, saturated)], axis=-1)
+        return y, X, r
+
+    def regression_one(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot,
+                       pitch, roll, temperature, directions: Sequence[int], saturated: dict | None = None):
+        """regression() of one sample given as floats (MotionSamples' fields), saturated as the
+        online caller's window_saturation gives it (None or {}: nothing saturated): (y, X, r)
+        with X a list of floats. The online estimator's every steady tick: the same arithmetic
+        in the same order as regression() on one sample (the same bits,
+        tests/payload/test_one_sample.py), without the 14-field MotionSamples, the one-sample
+        arrays and their concatenation (~20 numpy calls a tick, each cold in the 100 Hz loop)."""
+        t = self.terms
+        if saturated:  # read_pressures
+            p1a, p1b, p2a, p2b = (CAVITATION_PRESSURE_PA if saturated.get(c) else p
+                                  for c, p in zip(CHAMBERS, (p1a, p1b, p2a, p2b)))
+        phi = t.gravity_columns(theta1, theta2, pitch, roll).tolist()
+        y = t.lift_torque(theta1, p1a, p1b) - t.tool_gravity(phi)
+        r = t.payload_regressor(phi)
+        X = [phi[3], phi[4]]  # boom_regressors
+        if self.method == "paper-c":
+            return y, X, r
+        if self.inertia:
+            d1, d2, d1_kg, d2_kg = t.dynamic_torques(theta2, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot)
+            y, r = y - d1, r + d1_kg
+        # _columns
+        lever1 = t.lift_lever_arm(theta1)
+        if len(set(directions)) > 1:
+            X.append(lever1)
+        visc = oil_viscosity_ratio(temperature, self.temperature_ref_degC) if self.viscous else None
+        X += friction_terms(lever1, t.lift.area_a * p1a, t.lift.area_b * p1b, theta1_dot, visc)
+        if self.stribeck:
+            X.append(stribeck_column(lever1, theta1_dot))
+        if self.method == "moment":
+            y = y - (t.tilt_torque(theta2, p2a, p2b) - t.tool_gravity_tool(phi))
+            r = r - t.payload_regressor_tool(phi)
+            if self.inertia:
+                y, r = y + d2, r - d2_kg
+            lever2 = t.tilt_lever_arm(theta2)
+            X.append(-lever2)
+            tilt = friction_terms(lever2, t.tilt.area_a * p2a, t.tilt.area_b * p2b, theta2_dot, visc, TILT_STILL_RAD_S)
+            X += [-c for c, p in zip(tilt, self._friction_names()) if p in self.tilt_friction]
+        for c in self.floor_offsets:  # saturated_offset_columns
+            sat = saturated.get(c, False) if saturated else False
+            if c in ("p1a", "p1b"):
+                dy = t.lift_torque(theta1, 1.0, 0.0) if c == "p1a" else t.lift_torque(theta1, 0.0, 1.0)
+            else:
+                dy = -(t.tilt_torque(theta2, 1.0, 0.0) if c == "p2a" else t.tilt_torque(theta2, 0.0, 1.0))
+            X.append(-dy * sat)
         return y, X, r
 
     def saturated_offset_columns(self, s: MotionSamples, floor: dict | None) -> np.ndarray:

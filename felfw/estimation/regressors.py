@@ -21,15 +21,18 @@ class GravityWeights:
         self._floats = tuple(self.array.tolist())
 
     def of(self, phi):
-        """w . phi, N m (or N m/kg): a float for one sample's phi of shape (5,), else an array.
-        One sample in floats, summed left to right as numpy's dot of five elements sums them
-        (the same bits, tests/payload/test_regressors.py): `@` on five elements costs ~1 us, four
-        of them a payload tick."""
-        if phi.ndim == 1:
-            w0, w1, w2, w3, w4 = self._floats
-            p0, p1, p2, p3, p4 = phi.tolist()
-            return 0.0 + w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3 + w4 * p4  # from +0.0, as dot: the sign of a zero too
-        return self.array @ phi
+        """w . phi, N m (or N m/kg): a float for one sample's phi of shape (5,) or its list of
+        floats (phi.tolist(), the online regression's: one conversion for four weightings), else
+        an array. One sample in floats, summed left to right as numpy's dot of five elements
+        sums them (the same bits, tests/perf/test_payload_fast_path.py): `@` on five elements
+        costs ~1 us, four of them a payload tick."""
+        if type(phi) is not list:
+            if phi.ndim != 1:
+                return self.array @ phi
+            phi = phi.tolist()
+        w0, w1, w2, w3, w4 = self._floats
+        p0, p1, p2, p3, p4 = phi
+        return 0.0 + w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3 + w4 * p4  # from +0.0, as dot: the sign of a zero too
 
 
 class PayloadRegressors:

@@ -248,7 +248,7 @@ def test_online_std_carries_the_pressure_behind_a_saturated_reading():
         assert np.mean(run.data["p2b"] <= 0.0) > 0.99  # saturated throughout, not cavitating
         est = OnlinePayloadEstimator(QuasiStaticModel.for_calibration(regs, cal), cal, 0.01, regs.model.boom_range[0])
         tr = replay(est, run.blinded().data)
-        g_cal = -est.sum_rX / est.sum_rr
+        g_cal = -np.asarray(est.sum_rX) / est.sum_rr
         band = math.sqrt(float(np.sum((g_cal * est.band_std) ** 2)))
         err, std = tr.estimate_kg[-1] - run.payload_kg, tr.std_kg[-1]
         print(f"{run.file}: error {err:.1f} kg, std {std:.2f} (band {band:.2f})")

@@ -106,13 +106,14 @@ class PayloadRls(Plugin):
         self.dt = 1.0 / self.ctx.rate_hz
         self.estimator = OnlinePayloadEstimator(model, cal, self.dt, regs.model.boom_range[0], settings, regs.relief_pressure_Pa)
         self.weigher = Weigher(p.target_kg)
-        self.meas = [self.io[n] for n in MEASUREMENTS]
+        self.meas = tuple(self.io[n] for n in MEASUREMENTS)
         self.commands = {n: self.io[n] for n in COMMANDS if self.io[n].connected}
-        self.hgo = [HighGainObserver(p.differentiator_k1, self.dt), HighGainObserver(p.differentiator_k1, self.dt)]
+        self.hgo = (HighGainObserver(p.differentiator_k1, self.dt), HighGainObserver(p.differentiator_k1, self.dt))
         self.out_est, self.out_std, self.out_valid = self.payload_est_kg, self.payload_std_kg, self.payload_valid
         self.out_total, self.out_loads, self.out_remaining = self.payload_total_kg, self.payload_loads, self.payload_remaining_kg
         self._last_cmd = {n: False for n in COMMANDS}
         self.state = None
+        self._count_totals()
 
     def activate(self):
         self.estimator.reset()
@@ -120,15 +121,18 @@ class PayloadRls(Plugin):
             h.value = math.nan  # restart on the next sample
 
     def update(self, t, dt):
-        if not flag_up(self.safety_payload_ok) or not all(m.fresh for m in self.meas):  # no estimate from a faulty sensor
+        m1, m2, m3, m4, m5, m6 = self.meas  # spelled out: no generator resumed six times a tick, twice
+        if not flag_up(self.safety_payload_ok) or not (m1.fresh and m2.fresh and m3.fresh and m4.fresh and m5.fresh
+                                                       and m6.fresh):  # no estimate from a faulty sensor
             self.out_est.invalidate(t)
             self.out_std.invalidate(t)
             self.out_valid.set(0.0, t)
             self._publish_totals(t)
             return
-        th1, th2, p1a, p1b, p2a, p2b = (m.value for m in self.meas)
+        th1, th2, p1a, p1b, p2a, p2b = m1.value, m2.value, m3.value, m4.value, m5.value, m6.value
         # the own observers run every tick, used or not: warm when a differentiator's speed goes stale
-        own1, own2 = self.hgo[0].update(th1), self.hgo[1].update(th2)
+        hgo1, hgo2 = self.hgo
+        own1, own2 = hgo1.update(th1), hgo2.update(th2)
         v1 = self.theta1_dot.value if self.theta1_dot.fresh else own1
         v2 = self.theta2_dot.value if self.theta2_dot.fresh else own2
         pitch, roll = self.pitch.value, self.roll.value  # stale or absent: level ground
@@ -143,14 +147,17 @@ class PayloadRls(Plugin):
             self.out_est.invalidate(t)
             self.out_std.invalidate(t)
         self.out_valid.set(1.0 if st.valid else 0.0, t)
-        self._commands(st)
+        if self.commands:  # none wired: most machines
+            self._commands(st)
         self._publish_totals(t)
 
     def _commands(self, st) -> None:
         for name, sig in self.commands.items():
             on = sig.value > 0.5  # stale: its default, off
             if on and not self._last_cmd[name]:
-                if not self._act(name, st):
+                if self._act(name, st):
+                    self._count_totals()
+                else:
                     why = "no stored load to undo" if name == "weigh_undo" else "the estimate is not trusted now"
                     self.ctx.fault("payload.refused", f"{name}: refused, {why}", severity="warning")
             self._last_cmd[name] = on
@@ -166,11 +173,16 @@ class PayloadRls(Plugin):
         w.clear()
         return True
 
-    def _publish_totals(self, t) -> None:
+    def _count_totals(self) -> None:
+        """The weigher's totals, as published every tick: they change only with a driver's
+        command or a new target, so they are counted then, not per tick."""
         w = self.weigher
-        self.out_total.set(w.total_kg, t)
-        self.out_loads.set(float(w.count), t)
-        remaining = w.remaining_kg
+        self._totals = w.total_kg, float(w.count), w.remaining_kg
+
+    def _publish_totals(self, t) -> None:
+        total, loads, remaining = self._totals
+        self.out_total.set(total, t)
+        self.out_loads.set(loads, t)
         if remaining is None:
             self.out_remaining.invalidate(t)
         else:
@@ -180,6 +192,7 @@ class PayloadRls(Plugin):
         old = self.params
         self.params = params
         self.weigher.target_kg = params.target_kg
+        self._count_totals()
         if params.model_dump(exclude={"target_kg"}) != old.model_dump(exclude={"target_kg"}):
             self.configure()  # a different model or tuning: start a fresh estimate
 

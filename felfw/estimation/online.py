@@ -224,7 +224,14 @@ class OnlinePayloadEstimator:
         self.gamma_weighed: float | None = None
         self.in_fill_zone = False
         self.resets += 1
-        self._std_now = self._std()  # it changes only here and with an update: not recomputed per tick
+        self._settle()
+
+    def _settle(self) -> None:
+        """The estimate, its std and whether they are trusted (in_fill_zone aside): they change
+        only with a reset and an update, so they are computed there, not per tick."""
+        self._std_now = std = self._std()
+        self._estimate = self.rls.x if self.steady_updates else math.nan
+        self._trusted = bool(self.steady_updates * self.dt >= self.s.min_steady_s and std <= self.max_std_kg)
 
     def _std(self) -> float:
         if self.steady_updates == 0:
@@ -233,7 +240,9 @@ class OnlinePayloadEstimator:
         if self.sum_rr > 0:
             neg = -self.sum_rr  # s / -sum_rr = -(s / sum_rr) exactly (rounding is symmetric); numpy's division's bits
             g = np.array([s / neg for s in self.sum_rX])
-            var += float(g @ self.cal.cov @ g)
+            # np.dot: the same BLAS gemv and dot as g @ cov @ g, without matmul's ufunc machinery (0.6 us of 1.7
+            # warm; cold in the 100 Hz loop the quadratic form was 16 % of the plugin's tick)
+            var += float(np.dot(np.dot(g, self.cal.cov), g))
             # a torque error b that lasts the whole run moves the least-squares m by b sum(r) / sum(r^2)
             var += (self.run_bias_used * self.sum_r / self.sum_rr) ** 2
             if self.has_band:  # the pressure behind saturated readings (quasi_static.saturation_band_std_Pa)
@@ -295,18 +304,11 @@ class OnlinePayloadEstimator:
                 if self.steady_updates > 1:  # the first innovation is the whole payload
                     self.var_e += self._alpha * (min(innovation * innovation, 9.0 * self.var_e) - self.var_e)
                 self.gamma_weighed = gamma if self.gamma_weighed is None else max(self.gamma_weighed, gamma)
-                self._std_now = self._std()
+                self._settle()
         return self._state(direction)
 
     def _state(self, direction: int) -> OnlineState:
-        std = self._std_now
-        valid = (
-            self.steady_updates * self.dt >= self.s.min_steady_s
-            and std <= self.max_std_kg
-            and not self.in_fill_zone
-        )
-        m = self.rls.x if self.steady_updates else math.nan
-        return OnlineState(m, std, bool(valid), direction, self.resets)
+        return OnlineState(self._estimate, self._std_now, self._trusted and not self.in_fill_zone, direction, self.resets)
 
 
 @dataclass

@@ -117,3 +117,15 @@ def test_estimator_on_the_float_path_is_the_array_paths_state_for_state():
         assert fast.sum_rX == ref.sum_rX and fast.rls.x == ref.rls.x
         updates += fast.steady_updates
     assert updates > 300
+
+
+def test_the_std_quadratic_form_by_dot_is_matmuls_bit_for_bit():
+    """_std's g' cov g by np.dot (the estimator's) against g @ cov @ g (what it replaced), for
+    covariances of every size a calibration has, both memory layouts."""
+    rng = np.random.default_rng(37)
+    for n in (2, 6, 10, 13, 17):
+        for layout in (np.ascontiguousarray, np.asfortranarray):
+            for _ in range(500):
+                a = rng.standard_normal((n, n)) * 10.0 ** rng.integers(-4, 5, (n, n))
+                cov, g = layout(a @ a.T), rng.standard_normal(n) * 10.0 ** rng.integers(-4, 5, n)
+                assert _same(float(np.dot(np.dot(g, cov), g)), float(g @ cov @ g)), (n, layout)

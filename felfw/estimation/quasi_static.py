@@ -230,6 +230,8 @@ class QuasiStaticModel:
         self.inertia = inertia and method != "paper-c"
         self.temperature_ref_degC = temperature_ref_degC
         self.tilt_friction = tuple(tilt_friction)  # the moment method's tilt friction parameters
+        # ... their places among the friction columns (friction_columns' order, viscous or not)
+        self._tilt_keep = [i for i, p in enumerate(self._friction_names()) if p in self.tilt_friction]
         # the moment method's by default: its other errors are small enough for the slow lift's to show
         self.stribeck = (method == "moment") if stribeck is None else (stribeck and method != "paper-c")
         # the chambers whose transducer offset gets a column where their reading is saturated
@@ -329,7 +331,7 @@ class QuasiStaticModel:
             lever2 = t.tilt_lever_arm(theta2)
             X.append(-lever2)
             tilt = friction_terms(lever2, t.tilt.area_a * p2a, t.tilt.area_b * p2b, theta2_dot, visc, TILT_STILL_RAD_S)
-            X += [-c for c, p in zip(tilt, self._friction_names()) if p in self.tilt_friction]
+            X += [-tilt[i] for i in self._tilt_keep]
         for c in self.floor_offsets:  # saturated_offset_columns
             sat = saturated.get(c, False) if saturated else False
             if c in ("p1a", "p1b"):
@@ -390,15 +392,13 @@ class QuasiStaticModel:
             cols.append(friction_columns(lever1, t.lift.area_a * s.p1a, t.lift.area_b * s.p1b, s.theta1_dot, visc))
             if self.stribeck:
                 cols.append(np.asarray(stribeck_column(lever1, s.theta1_dot))[..., None])
-            fr = self._friction_names()
             if self.method == "moment":
                 lever2 = t.tilt_lever_arm(s.theta2)
                 cols.append(-np.asarray(lever2)[..., None])  # tilt pressure offsets seen through h2
                 tilt = -friction_columns(
                     lever2, t.tilt.area_a * s.p2a, t.tilt.area_b * s.p2b, s.theta2_dot, visc, TILT_STILL_RAD_S
                 )
-                keep = [i for i, p in enumerate(fr) if p in self.tilt_friction]
-                cols.append(tilt[..., keep])
+                cols.append(tilt[..., self._tilt_keep])
         return np.concatenate(cols, axis=-1)  # (N, k) for arrays, (k,) for one sample
 
 

@@ -307,8 +307,9 @@ class QuasiStaticModel:
             p1a, p1b, p2a, p2b = (CAVITATION_PRESSURE_PA if saturated.get(c) else p
                                   for c, p in zip(CHAMBERS, (p1a, p1b, p2a, p2b)))
         phi = t.gravity_columns(theta1, theta2, pitch, roll).tolist()
-        y = t.lift_torque(theta1, p1a, p1b) - t.tool_gravity(phi)
-        r = t.payload_regressor(phi)
+        g_tool, r, g_tool_tool, r_tool = t.gravity_weightings(phi)
+        tau1, lever1 = t.lift_torque_and_arm(theta1, p1a, p1b)
+        y = tau1 - g_tool
         X = [phi[3], phi[4]]  # boom_regressors
         if self.method == "paper-c":
             return y, X, r
@@ -316,7 +317,6 @@ class QuasiStaticModel:
             d1, d2, d1_kg, d2_kg = t.dynamic_torques(theta2, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot)
             y, r = y - d1, r + d1_kg
         # _columns
-        lever1 = t.lift_lever_arm(theta1)
         if len(set(directions)) > 1:
             X.append(lever1)
         visc = oil_viscosity_ratio(temperature, self.temperature_ref_degC) if self.viscous else None
@@ -324,11 +324,11 @@ class QuasiStaticModel:
         if self.stribeck:
             X.append(stribeck_column(lever1, theta1_dot))
         if self.method == "moment":
-            y = y - (t.tilt_torque(theta2, p2a, p2b) - t.tool_gravity_tool(phi))
-            r = r - t.payload_regressor_tool(phi)
+            tau2, lever2 = t.tilt_torque_and_arm(theta2, p2a, p2b)
+            y = y - (tau2 - g_tool_tool)
+            r = r - r_tool
             if self.inertia:
                 y, r = y + d2, r - d2_kg
-            lever2 = t.tilt_lever_arm(theta2)
             X.append(-lever2)
             tilt = friction_terms(lever2, t.tilt.area_a * p2a, t.tilt.area_b * p2b, theta2_dot, visc, TILT_STILL_RAD_S)
             X += [-tilt[i] for i in self._tilt_keep]

@@ -30,9 +30,14 @@ class GravityWeights:
             if phi.ndim != 1:
                 return self.array @ phi
             phi = phi.tolist()
-        w0, w1, w2, w3, w4 = self._floats
-        p0, p1, p2, p3, p4 = phi
-        return 0.0 + w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3 + w4 * p4  # from +0.0, as dot: the sign of a zero too
+        return _weigh(self._floats, phi)
+
+
+def _weigh(w, phi) -> float:
+    """w . phi of five floats each, left to right from +0.0 as numpy's dot sums them: the sign of a zero too."""
+    w0, w1, w2, w3, w4 = w
+    p0, p1, p2, p3, p4 = phi
+    return 0.0 + w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3 + w4 * p4
 
 
 class PayloadRegressors:
@@ -63,6 +68,7 @@ class PayloadRegressors:
         # the same for G2 (the tool's moment about M): no FM term
         self._per_kg_tool = GravityWeights([0.0, cx, cy, 0.0, 0.0])
         self._tool_tool = GravityWeights([0.0, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
+        self._one_sample = tuple(w._floats for w in (self._tool, self._per_kg, self._tool_tool, self._per_kg_tool))
 
     @classmethod
     def from_config(cls, cfg) -> "PayloadRegressors":
@@ -81,11 +87,21 @@ class PayloadRegressors:
 
     def lift_torque(self, theta1, p1a, p1b):
         """tau1 from the lift pressures, N m (loaders.md f1 dl1/dtheta1)."""
-        return self.lift.extending_force(p1a, p1b) * self.lift.lever(theta1)
+        return self.lift_torque_and_arm(theta1, p1a, p1b)[0]
 
     def tilt_torque(self, theta2, p2a, p2b):
         """tau2 from the tilt pressures, N m (fh2 |dl2/dtheta2|, eq. 3.7)."""
-        return self.tilt.extending_force(p2a, p2b) * self.tilt.lever(theta2)
+        return self.tilt_torque_and_arm(theta2, p2a, p2b)[0]
+
+    def lift_torque_and_arm(self, theta1, p1a, p1b):
+        """(lift_torque, lift_lever_arm), the lever evaluated once (the online regression needs both)."""
+        lever = self.lift.lever(theta1)
+        return self.lift.extending_force(p1a, p1b) * lever, lever
+
+    def tilt_torque_and_arm(self, theta2, p2a, p2b):
+        """(tilt_torque, tilt_lever_arm), the lever evaluated once."""
+        lever = self.tilt.lever(theta2)
+        return self.tilt.extending_force(p2a, p2b) * lever, -lever
 
     # -- gravity (eq. 5.1-5.2) ---------------------------------------------------------------
     # Each takes phi = gravity_columns(...), computed once per sample set and shared.
@@ -108,6 +124,11 @@ class PayloadRegressors:
     def tool_gravity_tool(self, phi):
         """G2 of the empty implement, N m."""
         return self._tool_tool.of(phi)
+
+    def gravity_weightings(self, phi: list) -> list[float]:
+        """[tool_gravity, payload_regressor, tool_gravity_tool, payload_regressor_tool] of one
+        sample's phi as a list of five floats (phi.tolist()), in one call: the online regression's."""
+        return [_weigh(w, phi) for w in self._one_sample]
 
     @staticmethod
     def boom_regressors(phi):

@@ -479,10 +479,12 @@ def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None,
     clipped (clipped_reading_Pa). ({}, {}) when no chamber is at the floor."""
     if floor_Pa is None:
         return {}, {}
-    first = window[0]
-    at = [abs(p - floor_Pa) <= SATURATION_TOLERANCE_PA for p in first]
-    if not any(at):  # the usual case: no chamber at the floor, nothing more to look at
+    p1a, p1b, p2a, p2b = first = window[0]  # CHAMBERS
+    tol = SATURATION_TOLERANCE_PA
+    if not (abs(p1a - floor_Pa) <= tol or abs(p1b - floor_Pa) <= tol or abs(p2a - floor_Pa) <= tol
+            or abs(p2b - floor_Pa) <= tol):  # the usual case (every steady tick): no chamber at the floor
         return {}, {}
+    at = [abs(p - floor_Pa) <= tol for p in first]
     sat, clipped = {}, {}
     for j, c in enumerate(CHAMBERS):
         if not at[j]:

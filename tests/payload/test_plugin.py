@@ -52,3 +52,34 @@ def test_plugin_refuses_a_calibration_of_another_machine(rl80_bucket, calibratio
     cfg = load_config("RL-60", "pallet-fork", overrides={"bus": {"enabled": False}, "plugins": plugins})
     with pytest.raises(ConfigError, match="calibrated for RL-80 \\+ bucket-200"):
         run_stepped(cfg, 0.1)
+
+
+def test_the_totals_follow_a_stored_load_and_a_live_target_change(rl80_bucket, calibration_file):
+    """The plugin counts its totals when a command acts or the target changes, not per tick:
+    payload_remaining_kg moves with the store press and, after a live change of target_kg
+    (the bus's param path), from the new target."""
+    from felfw.config.changes import check_change
+    from felfw.runtime import run
+
+    model, regs, *_ = rl80_bucket
+    data = dict(synthetic_run(model, "p.csv", "test", 750.0, speed_deg_s=8.0, seed=11).data)
+    n = len(data["t"])
+    data["weigh_store"] = np.where(np.arange(n) > n - 50, 1.0, 0.0)
+    RUNS["lift-target"] = data
+    cols = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "pitch", "weigh_store"]
+    cfg = _config(calibration_file, "lift-target", cols, target_kg=2000.0)
+    at = n - 25
+
+    def started(sched):
+        def inject(k, t):
+            if k == at:
+                sched.request_params("payload", check_change(sched, "payload", {"target_kg": 1500.0}))
+
+        sched.after_tick.append(inject)
+
+    res = run(cfg, n / 100.0, bus=False, record=["payload_total_kg", "payload_remaining_kg"], on_started=started)
+    total, remaining = res.trace["payload_total_kg"], res.trace["payload_remaining_kg"]
+    assert total[n - 60] == 0.0 and remaining[n - 60] == 2000.0
+    assert abs(total[at - 5] - 750.0) <= 0.01 * regs.full_scale_kg  # stored once, at the press
+    assert remaining[at - 5] == 2000.0 - total[at - 5]
+    assert remaining[-1] == 1500.0 - total[-1] and total[-1] == total[at - 5]

@@ -96,9 +96,11 @@ def run(
     progress: Callable[[float, float], None] | None = None,
     on_started: Callable[[Scheduler], None] | None = None,
     stop_on_sigint: bool = False,
+    clock: Any = None,
 ) -> RunResult:
     """Run cfg for duration_s of (simulated or wall) time and return traces and the report.
-    stop_on_sigint: Ctrl-C ends the loop like SIGTERM and the report says "interrupted": true."""
+    stop_on_sigint: Ctrl-C ends the loop like SIGTERM and the report says "interrupted": true.
+    clock: what paces the ticks instead of the wall or stepped clock realtime picks (a bench's)."""
     if not duration_s > 0:
         raise UserError(f"duration {duration_s!r} s: expected a positive number of seconds")
     sched = Scheduler(cfg, options)
@@ -130,7 +132,8 @@ def run(
         if on_started is not None:
             on_started(sched)
         restore = _install_stop_handlers(sched, (lambda: interrupted.append(True)) if stop_on_sigint else None)
-        clock = WallClock(sched.period) if realtime else SteppedClock(sched.period)
+        if clock is None:
+            clock = WallClock(sched.period) if realtime else SteppedClock(sched.period)
         wall0 = time.perf_counter()
         sched.run(n_ticks, clock)
     finally:

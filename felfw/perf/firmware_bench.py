@@ -35,6 +35,8 @@ MACHINE = "cab"
 CHANNEL = "can0"
 WATCHDOG_USEC = 1_000_000  # WatchdogSec=1s, as deploy/systemd/felfw-firmware.service
 SAMPLE_PERIOD_S = 0.25  # /proc sampling of the firmware process
+# firmware_stepped_cold's sleep before each tick: a 100 Hz period less about what a tick takes
+COLD_GAP_S = 0.0095
 STEADY_SKIP_S = 2.0  # the CPU share is taken from this long after the first tick
 PROFILE_RATE_HZ = 997  # py-spy samples per second (not a multiple of the tick rate)
 
@@ -347,6 +349,7 @@ def bench_firmware(seconds_100hz: float = 30.0, seconds_1khz: float = 10.0, work
         work = Path(workdir) if workdir else Path(tmp)
         inputs = prepare_inputs(work)
         out = {"firmware_stepped": bench_firmware_stepped(inputs)}
+        out["firmware_stepped_cold"] = bench_firmware_stepped(inputs, repeats=1, gap_s=COLD_GAP_S)
         for key, rate, secs in (("firmware_100hz", 100.0, seconds_100hz), ("firmware_1khz", 1000.0, seconds_1khz)):
             if secs > 0:
                 out[key] = run_firmware(inputs, rate, secs, key.split("_")[1], profile_dir)
@@ -355,17 +358,35 @@ def bench_firmware(seconds_100hz: float = 30.0, seconds_1khz: float = 10.0, work
         return out
 
 
-def bench_firmware_stepped(inputs: FirmwareInputs, repeats: int = 3) -> dict[str, Any]:
+class SleepBeforeTickClock:
+    """The stepped clock with a sleep before every tick: the same ticks and results as a stepped
+    run, but each tick starts after the loop thread slept as the 100 Hz wall-clock loop does, so
+    it runs on caches the rest of the machine has used in between."""
+
+    def __init__(self, period_s: float, gap_s: float) -> None:
+        self.period = period_s
+        self.gap = gap_s
+
+    def start(self) -> None:
+        pass
+
+    def wait_tick(self, k: int, idle=None) -> tuple[int, float]:
+        time.sleep(self.gap)
+        return k, 0.0
+
+
+def bench_firmware_stepped(inputs: FirmwareInputs, repeats: int = 3, gap_s: float = 0.0) -> dict[str, Any]:
     """The standard firmware's plugins (deploy/machines/firmware.yaml, world-frame gamma) and the
     payload estimator in this process on the stepped clock, fed the recording by `perf.recording`
     instead of the drivers, bus off: the plugins' own cost without threads, GIL hand-overs or
     wall-clock stalls. Per plugin the lowest p50 of `repeats` runs (the run least disturbed by
-    the rest of this shared machine) and that run's p99."""
+    the rest of this shared machine) and that run's p99. gap_s > 0 sleeps that long before each
+    tick (`firmware_stepped_cold`): the plugins' cost when each tick starts cold, as at 100 Hz."""
     from felfw.config import load_config
     from felfw.config.loader import layer_path, read_yaml
     from felfw.perf.work_cycle import load_recording, recording_source_type
     from felfw.registry import register_type
-    from felfw.runtime import run_stepped
+    from felfw.runtime import run
 
     register_type("perf.recording", recording_source_type())
     plugins = read_yaml(layer_path("machines", "firmware"))["plugins"]
@@ -377,11 +398,15 @@ def bench_firmware_stepped(inputs: FirmwareInputs, repeats: int = 3) -> dict[str
     best: dict[str, dict[str, Any]] = {}
     ticks = None
     for _ in range(repeats):
-        rep = run_stepped(cfg, seconds).report
+        clock = SleepBeforeTickClock(1.0 / cfg.scheduler.rate_hz, gap_s) if gap_s > 0 else None
+        rep = run(cfg, seconds, realtime=False, bus=False, clock=clock).report
         for name, p in rep["plugins"].items():
             if name not in best or p["p50_us"] < best[name]["p50_us"]:
                 best[name] = {"type": p["type"], "p50_us": p["p50_us"], "p99_us": p["p99_us"]}
         if ticks is None or rep["tick_us"]["p50"] < ticks["p50"]:
             ticks = rep["tick_us"]
-    return {"seconds": seconds, "repeats": repeats, "clock": "stepped", "bus": False, "tick_us": ticks,
-            "plugins": best, "note": "perf.recording stands in for the CAN and IMU drivers"}
+    out = {"seconds": seconds, "repeats": repeats, "clock": "stepped", "bus": False, "tick_us": ticks,
+           "plugins": best, "note": "perf.recording stands in for the CAN and IMU drivers"}
+    if gap_s > 0:
+        out["sleep_before_tick_s"] = gap_s
+    return out

@@ -16,6 +16,9 @@ import can
 from pydantic import Field, field_validator
 
 from felfw.drivers.calibration import IDENTITY, DelayLine, corrections, delays
+from felfw.drivers.zenoh_can import FLAG_ERROR as RAW_FLAG_ERROR
+from felfw.drivers.zenoh_can import FLAG_EXTENDED as RAW_FLAG_EXTENDED
+from felfw.drivers.zenoh_can import FLAG_REMOTE as RAW_FLAG_REMOTE
 from felfw.drivers.can_codec import (
     FAULT_CODES,
     FAULT_RANGE,
@@ -37,6 +40,7 @@ REQUIRED_SENSORS = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "ps", "ppb",
 # unusable (timed out, out of range) is an error: its readers must stop using it.
 FAULT_SEVERITY = {code: "warning" for code in FAULT_CODES} | {FAULT_TIMEOUT: "error", FAULT_RANGE: "error"}
 STATE_FAULTS = frozenset({FAULT_TIMEOUT})  # cleared when the state ends, not after a quiet hold
+RAW_ERROR_OR_REMOTE = RAW_FLAG_ERROR | RAW_FLAG_REMOTE  # the flags of a recv_raw frame that carries no data
 
 
 class CanBusParams(PluginParams):
@@ -149,6 +153,7 @@ class CanSensors(Plugin):
             self.delay = delays(cal, p.signals)
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
         self._prefetch = getattr(self.bus, "prefetch", None) or (lambda: None)
+        self._recv_raw = getattr(self.bus, "recv_raw", None)  # a bus that gives frames without a can.Message
         # the frames decode would only count as `ignored` (the DBC's for other nodes, ignore_ids),
         # dropped where the bus delivers them if it can (zenoh_can.reject_ids): the valves' frame,
         # heard in-process every tick, is then never decoded; the report still counts them
@@ -185,19 +190,32 @@ class CanSensors(Plugin):
         self._prefetch()
 
     def update(self, t, dt):
-        rx, faults, recv = self.rx, self.faults, self.bus.recv
+        rx, faults = self.rx, self.faults
         drained, most = 0, self.params.max_frames_per_tick
-        while drained < most:
-            msg = recv(timeout=0.0)
-            if msg is None:
-                break
-            drained += 1
-            if msg.is_error_frame or msg.is_remote_frame:
-                self.error_frames += msg.is_error_frame
-                continue
-            for f in rx.decode(msg.arbitration_id, msg.data, t, msg.is_extended_id):
-                faults.raise_(f.code, f.message, t)
-        self.max_drained = max(self.max_drained, drained)
+        recv_raw = self._recv_raw
+        if recv_raw is not None:  # the frames recv(timeout=0) would give, read from the payloads (zenoh_can)
+            frames = recv_raw(most)
+            drained = len(frames)
+            for frame_id, flags, data in frames:
+                if flags & RAW_ERROR_OR_REMOTE:
+                    self.error_frames += bool(flags & RAW_FLAG_ERROR)
+                    continue
+                for f in rx.decode(frame_id, data, t, bool(flags & RAW_FLAG_EXTENDED)):
+                    faults.raise_(f.code, f.message, t)
+        else:
+            recv = self.bus.recv
+            while drained < most:
+                msg = recv(timeout=0.0)
+                if msg is None:
+                    break
+                drained += 1
+                if msg.is_error_frame or msg.is_remote_frame:
+                    self.error_frames += msg.is_error_frame
+                    continue
+                for f in rx.decode(msg.arbitration_id, msg.data, t, msg.is_extended_id):
+                    faults.raise_(f.code, f.message, t)
+        if drained > self.max_drained:
+            self.max_drained = drained
         for f in rx.expire(t):
             faults.raise_(f.code, f.message, t)
         for sig, st, gain, offset in self.states:
@@ -309,7 +327,12 @@ class CanValves(Plugin):
             return False
         fid, data = self.tx.encode(self.params.frame, {"u1": u1, "u2": u2}, clamp=True)
         try:
-            bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False), timeout=self.params.send_timeout_s)
+            send_data = getattr(bus, "send_data", None)  # the same frame without a can.Message (zenoh_can)
+            if send_data is not None:
+                send_data(fid, data, timeout=self.params.send_timeout_s)
+            else:
+                bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False),
+                         timeout=self.params.send_timeout_s)
         except Exception as exc:  # can.CanError and the OS errors of a dead interface
             self.send_errors += 1
             self.ctx.fault("can.tx", f"valve command not sent on {self.params.interface}:{self.params.channel}: {exc}")

@@ -62,6 +62,12 @@ The receive queue is a `queue.SimpleQueue` (a put and a get ~0.1 µs, against ~1
 its frames each tick) skips BusABC.recv's clock reads and the queue's Empty exception. A blocking
 `recv` is python-can's loop over a wait that looks at the ring every RX_POLL_S (a frame from
 another process is seen within that; one from this process at once).
+
+The queue holds each frame's payload and arrival time, not a `can.Message`: the message is built
+when it is received (the valves' bus, which only sends, holds 4096 frames of the sensors without
+building one). A driver that polls all of a tick's frames can take them without messages at all:
+`recv_raw(n)` gives what n zero-timeout recvs would (up to the first None) as (id, flags, data)
+from the payloads, and `send_data(id, data)` sends a standard data frame without building one.
 """
 
 from __future__ import annotations
@@ -113,16 +119,19 @@ def is_frame(payload: bytes) -> bool:
     return FRAME_HEADER.size <= len(payload) <= FRAME_HEADER.size + 64
 
 
-def decode_frame(payload: bytes, channel: str) -> can.Message | None:
-    """The message of a payload, None if it is not one (too short, data longer than 64 bytes)."""
+def decode_frame(payload: bytes, channel: str, received_s: float | None = None) -> can.Message | None:
+    """The message of a payload, None if it is not one (too short, data longer than 64 bytes).
+    Its timestamp is `received_s` (time.time() when the payload arrived), now if not given."""
     if not is_frame(payload):
         return None
     stamp, arb_id, flags, dlc = FRAME_HEADER.unpack_from(payload)
     data = payload[FRAME_HEADER.size:]
+    if received_s is None:
+        received_s = time.time()
     if not flags:  # a standard data frame, nearly every frame of the bus: python-can's defaults (False) for the flags
-        return can.Message(timestamp=time.time(), arbitration_id=arb_id, is_extended_id=False, dlc=dlc, data=data,
+        return can.Message(timestamp=received_s, arbitration_id=arb_id, is_extended_id=False, dlc=dlc, data=data,
                            channel=channel, is_rx=True)
-    return can.Message(timestamp=time.time(), arbitration_id=arb_id, is_extended_id=bool(flags & FLAG_EXTENDED),
+    return can.Message(timestamp=received_s, arbitration_id=arb_id, is_extended_id=bool(flags & FLAG_EXTENDED),
                        is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
                        is_fd=bool(flags & FLAG_FD), bitrate_switch=bool(flags & FLAG_BRS),
                        error_state_indicator=bool(flags & FLAG_ESI), dlc=dlc, data=data, channel=channel, is_rx=True)
@@ -315,9 +324,8 @@ class _SharedSession:
                 ch.close()
                 del self.channels[key]
 
-    def send(self, ch: _Channel, sender: "ZenohCanBus", msg: can.Message) -> None:
+    def send(self, ch: _Channel, sender: "ZenohCanBus", payload: bytes) -> None:
         ch.send_drain()  # a bus that only sends keeps the ring from filling
-        payload = encode_frame(msg)
         for bus in ch.buses:
             if bus is not sender or bus.receive_own_messages:
                 bus._deliver_payload(payload)
@@ -352,7 +360,9 @@ class ZenohCanBus(can.BusABC):
         self.rx_overruns = 0
         self.rx_rejected = 0  # frames reject_ids dropped at delivery
         self._reject: frozenset[int] = frozenset()
-        self._rx: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
+        # (payload, time.time() at delivery): the message is built when it is received (a bus that
+        # only sends, as the valves' does, holds its queue's frames without building any)
+        self._rx: queue.SimpleQueue[tuple[bytes, float]] = queue.SimpleQueue()
         self._rx_size = rx_queue_size
         options = {"mode": mode, "listen": _as_list(listen), "connect": _as_list(connect),
                    "multicast_scouting": bool(multicast_scouting), "zenoh_config": zenoh_config}
@@ -383,12 +393,31 @@ class ZenohCanBus(can.BusABC):
                 and FRAME_ID.unpack_from(payload, 8)[0] in self._reject:
             self.rx_rejected += 1
             return
-        if self._rx.qsize() >= self._rx_size:  # full: no message is built for a frame that is dropped
-            self.rx_overruns += is_frame(payload)
+        if not is_frame(payload):  # not a frame: nothing to receive
             return
-        msg = decode_frame(payload, self.channel)
-        if msg is not None:
-            self._rx.put(msg)
+        if self._rx.qsize() >= self._rx_size:  # full: the frame is dropped
+            self.rx_overruns += 1
+            return
+        self._rx.put((payload, time.time()))
+
+    def _refill(self) -> bool:
+        """For a zero-timeout recv that found the queue empty (one reader per bus: nothing takes a
+        frame between the check and the get): the ring's frames to the queue, unless a prefetch
+        drained the ring just before this tick (the poll ends there). True if a frame is queued now."""
+        ch = self._channel
+        if ch.prefetched:
+            ch.prefetched = False
+            return False
+        ch.drain()
+        return not self._rx.empty()
+
+    def _accepted(self, msg: can.Message) -> bool:
+        """BusABC.recv's test of a received message (the filters), and its log line."""
+        if self._matches_filters(msg):
+            if CAN_BUS_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
+                CAN_BUS_LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+            return True
+        return False
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """BusABC.recv; a zero (or negative) timeout returns what BusABC.recv would (the next
@@ -396,20 +425,27 @@ class ZenohCanBus(can.BusABC):
         if timeout is None or timeout > 0:
             return super().recv(timeout)
         rx = self._rx
-        if rx.empty():  # one reader per bus: nothing takes the frame between the check and the get
-            ch = self._channel
-            if ch.prefetched:  # the ring was drained just before this tick: the poll ends here
-                ch.prefetched = False
-                return None
-            ch.drain()
-            if rx.empty():
-                return None
-        msg = rx.get_nowait()
-        if msg and self._matches_filters(msg):  # BusABC's test: a frame whose dlc is 0 is not returned
-            if CAN_BUS_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
-                CAN_BUS_LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
-            return msg
-        return None
+        if rx.empty() and not self._refill():
+            return None
+        payload, received_s = rx.get_nowait()
+        msg = decode_frame(payload, self.channel, received_s)
+        return msg if self._accepted(msg) else None
+
+    def recv_raw(self, most: int) -> list[tuple[int, int, bytes]]:
+        """What up to `most` calls of recv(timeout=0) return before the first None, each as
+        (arbitration id, flags (FLAG_*), data) read from the payload, without a can.Message (a
+        driver that polls every frame of a tick: ~6 a tick). The filters and the log line are
+        recv's; whether the log is on is looked up once per call."""
+        rx, out = self._rx, []
+        check = self._filters is not None or CAN_BUS_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL)
+        while len(out) < most:
+            if rx.empty() and not self._refill():
+                break
+            payload, received_s = rx.get_nowait()
+            if check and not self._accepted(decode_frame(payload, self.channel, received_s)):
+                break
+            out.append((FRAME_ID.unpack_from(payload, 8)[0], payload[12], payload[FRAME_HEADER.size:]))
+        return out
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         """One look (BusABC.recv calls this until its timeout is spent): the ring moved to the
@@ -419,10 +455,12 @@ class ZenohCanBus(can.BusABC):
             self._channel.drain()
         try:
             if timeout is not None and timeout <= 0:
-                return rx.get_nowait(), False
-            return rx.get(timeout=RX_POLL_S if timeout is None else min(timeout, RX_POLL_S)), False
+                item = rx.get_nowait()
+            else:
+                item = rx.get(timeout=RX_POLL_S if timeout is None else min(timeout, RX_POLL_S))
         except queue.Empty:
             return None, False
+        return decode_frame(item[0], self.channel, item[1]), False
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if self._is_shutdown:
@@ -430,7 +468,19 @@ class ZenohCanBus(can.BusABC):
         if len(msg.data or b"") > 64:
             raise can.CanOperationError(f"{self.channel_info}: {len(msg.data)} data bytes, at most 64")
         try:
-            self._shared.send(self._channel, self, msg)
+            self._shared.send(self._channel, self, encode_frame(msg))
+        except Exception as exc:
+            raise can.CanOperationError(f"{self.channel_info}: send failed: {exc}") from None
+
+    def send_data(self, arbitration_id: int, data: bytes, timeout: float | None = None) -> None:
+        """send(can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False)), the
+        same frame and errors, without building the message (a driver's frame every tick)."""
+        if self._is_shutdown:
+            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+        if len(data) > 64:
+            raise can.CanOperationError(f"{self.channel_info}: {len(data)} data bytes, at most 64")
+        try:
+            self._shared.send(self._channel, self, FRAME_HEADER.pack(time.time(), arbitration_id, 0, len(data)) + data)
         except Exception as exc:
             raise can.CanOperationError(f"{self.channel_info}: send failed: {exc}") from None
 

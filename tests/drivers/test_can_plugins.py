@@ -23,9 +23,9 @@ SENSORS = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "ps", "ppb", "joy_boo
 class Machine:
     """The loader's side of the bus: sensor frames out at their DBC rates, valve frames in."""
 
-    def __init__(self, channel: str) -> None:
+    def __init__(self, channel: str, interface: str = "virtual") -> None:
         self.db = CanDatabase()
-        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.bus = can.Bus(interface=interface, channel=channel, **ZENOH_OPTIONS.get(interface, {}))
         self.tx = CanTransmitter(self.db)
         self.valves = CanReceiver(self.db, node="Valves")
         self.commands: list[tuple[float, float]] = []
@@ -56,8 +56,13 @@ class Machine:
         self.bus.shutdown()
 
 
-def make_config(channel: str, **valve_params):
-    bus = {"interface": "virtual", "channel": channel}
+ZENOH_OPTIONS = {"zenoh": {"machine": "rig"}}  # python-can kwargs of the interface, beside the channel
+
+
+def make_config(channel: str, interface: str = "virtual", **valve_params):
+    bus = {"interface": interface, "channel": channel}
+    if interface in ZENOH_OPTIONS:
+        bus["bus_options"] = ZENOH_OPTIONS[interface]
     return load_config("RL-80", "bucket-200", overrides={
         "bus": {"enabled": False},
         "calibration": {"theta1_offset_deg": 2.0, "x1_gain": 1.1, "x1_offset_m": -0.01},
@@ -68,12 +73,15 @@ def make_config(channel: str, **valve_params):
         }})
 
 
-@pytest.fixture
-def rig():
+@pytest.fixture(params=["virtual", "zenoh"])
+def rig(request):
+    """The machine and the firmware on one bus: python-can's virtual one, and the Zenoh one (whose
+    sensors read the frames' payloads without a can.Message, ZenohCanBus.recv_raw)."""
     channel = f"t-{uuid.uuid4().hex[:8]}"
-    machine = Machine(channel)
-    sched = Scheduler(make_config(channel))
+    machine = Machine(channel, request.param)
+    sched = Scheduler(make_config(channel, request.param))
     sched.start()
+    assert (sched.slots["sensors"].plugin._recv_raw is not None) == (request.param == "zenoh")
     yield machine, sched
     sched.stop()
     machine.close()

@@ -320,3 +320,66 @@ def test_rejected_ids_are_dropped_at_delivery_and_the_poll_goes_on():
         assert b.recv(0.0).arbitration_id == 0x201 and b.rx_rejected == 1
     finally:
         a.shutdown(), b.shutdown()
+
+
+def _as_raw(msg):
+    flags = ((zenoh_can.FLAG_EXTENDED if msg.is_extended_id else 0) | (zenoh_can.FLAG_REMOTE if msg.is_remote_frame else 0)
+             | (zenoh_can.FLAG_ERROR if msg.is_error_frame else 0) | (zenoh_can.FLAG_FD if msg.is_fd else 0))
+    return msg.arbitration_id, flags, bytes(msg.data)
+
+
+def test_recv_raw_gives_the_frames_a_zero_timeout_poll_gives_up_to_the_first_none():
+    """The same frames in the same order as recv(0.0) called until it returns None, with the
+    queue's bound, the filters (a filtered frame ends the poll), error, remote and extended frames
+    and the bound on how many; the prefetch's rule holds for both (one poll ends with its frames)."""
+    frames = [can.Message(arbitration_id=0x101, data=b"\x01\x02", is_extended_id=False),
+              can.Message(arbitration_id=0x18FF0102, data=bytes(8), is_extended_id=True),
+              can.Message(arbitration_id=0x102, is_error_frame=True, is_extended_id=False),
+              can.Message(arbitration_id=0x103, is_remote_frame=True, dlc=4, is_extended_id=False),
+              can.Message(arbitration_id=0x104, data=b"", is_extended_id=False),
+              can.Message(arbitration_id=0x201, data=b"\x09", is_extended_id=False),  # filtered below
+              can.Message(arbitration_id=0x105, data=b"\x05" * 8, is_extended_id=False)]
+    flt = [{"can_id": 0x100, "can_mask": 0x700, "extended": False}, {"can_id": 0, "can_mask": 0, "extended": True}]
+    results = {}
+    for how in ("recv", "raw"):
+        a = can.Bus(interface="zenoh", channel=f"raw-{how}", machine="unit")
+        b = can.Bus(interface="zenoh", channel=f"raw-{how}", machine="unit", rx_queue_size=6, can_filters=flt)
+        c = can.Bus(interface="zenoh", channel=f"raw-{how}", machine="unit")  # no filters
+        try:
+            for m in frames:
+                a.send(m)
+            polls = []
+            for bus in (b, b, c, c):
+                if how == "recv":
+                    got = []
+                    while len(got) < 5 and (m := bus.recv(0.0)) is not None:
+                        got.append(_as_raw(m))
+                else:
+                    got = bus.recv_raw(5)
+                polls.append(got)
+            results[how] = (polls, b.rx_overruns, c.rx_overruns)
+        finally:
+            a.shutdown(), b.shutdown(), c.shutdown()
+    polls, b_over, c_over = results["raw"]
+    assert results["raw"] == results["recv"]
+    assert b_over == 1 and c_over == 0  # 7 frames, b holds 6
+    assert [f[0] for f in polls[0]] == [0x101, 0x18FF0102, 0x102, 0x103, 0x104]  # the bound of 5
+    assert polls[1] == []  # 0x201 is filtered: the poll ends there
+    assert [f[0] for f in polls[2]] == [0x101, 0x18FF0102, 0x102, 0x103, 0x104] and [f[0] for f in polls[3]] == [0x201, 0x105]
+    assert polls[0][2][1] == zenoh_can.FLAG_ERROR and polls[0][3][1] == zenoh_can.FLAG_REMOTE
+
+
+def test_send_data_puts_the_payload_send_puts_and_refuses_what_send_refuses():
+    a = can.Bus(interface="zenoh", channel="sd1", machine="unit")
+    b = can.Bus(interface="zenoh", channel="sd1", machine="unit")
+    try:
+        a.send(can.Message(arbitration_id=0x210, data=b"\x01\x02\x03", is_extended_id=False))
+        a.send_data(0x210, b"\x01\x02\x03")
+        first, second = b._rx.get_nowait()[0], b._rx.get_nowait()[0]
+        assert first[8:] == second[8:] and len(first) == len(second)  # all but the send's time stamp
+        with pytest.raises(can.CanOperationError, match="at most 64"):
+            a.send_data(0x210, bytes(65))
+    finally:
+        a.shutdown(), b.shutdown()
+    with pytest.raises(can.CanOperationError, match="shut down"):
+        a.send_data(0x210, b"\x01")

@@ -156,10 +156,18 @@ class FrameLayout:
 
     def decode(self, data: bytes | bytearray) -> list[float | int]:
         """Physical values in the DBC's units, in the order of `names`; data has `length` bytes."""
+        return self.decode_fields(data, self._decode)
+
+    def fields_decoder(self, names: Sequence[str]) -> tuple:
+        """What decode_fields needs to decode only these fields, in this order (compiled once)."""
+        return tuple(self._decode[self.names.index(n)] for n in names)
+
+    def decode_fields(self, data: bytes | bytearray, fields: tuple) -> list[float | int]:
+        """decode's values of the fields `fields_decoder` compiled, in its order."""
         little = int.from_bytes(data, "little") if self._any_little else 0
         big = int.from_bytes(data, "big") if self._any_big else 0
         out = []
-        for big_endian, shift, mask, sign, float_format, nbytes, scale, offset, identity in self._decode:
+        for big_endian, shift, mask, sign, float_format, nbytes, scale, offset, identity in fields:
             raw = ((big if big_endian else little) >> shift) & mask
             if float_format is not None:
                 raw = struct.unpack(float_format, raw.to_bytes(nbytes, "big"))[0]
@@ -309,7 +317,7 @@ class CanDatabase:
         return [s.name for f in frames for s in f.signals]
 
 
-@dataclass
+@dataclass(slots=True)
 class SignalState:
     spec: SignalSpec
     value: float = math.nan  # SI
@@ -343,13 +351,16 @@ class CanReceiver:
         # the signals whose timeouts count: a sensor that is not fitted (x1, rpm) is not missing
         self.watched = [self.signals[n] for n in (watch if watch is not None else self.signals)]
         # per frame, what decode looks up for every frame (~600 a second): its length, checksum
-        # byte and the id's CRC state, its layout's decoder, where its counter sits among the
-        # decoded values, and per signal where it sits, its scale to SI and its range
+        # byte and the id's CRC state, its layout's decoder of the signals and the counter (last, if
+        # any; not the checksum: it is checked over the bytes), and per signal its state, where
+        # it sits among the decoded values, its scale to SI and its range
         self._decoders = {fid: (f, f.length, f.checksum_byte,
-                                _id_crc_state(fid) if f.checksum_byte is not None else None, f.layout.decode,
-                                f.layout.names.index(COUNTER_SIGNAL) if f.has_counter else -1,
-                                tuple((s, self.signals[s.name], f.layout.names.index(s.name), s.to_si, s.minimum_si, s.maximum_si)
-                                      for s in f.signals))
+                                _id_crc_state(fid) if f.checksum_byte is not None else None, f.layout.decode_fields,
+                                f.layout.fields_decoder([s.name for s in f.signals]
+                                                        + ([COUNTER_SIGNAL] if f.has_counter else [])),
+                                f.has_counter,
+                                tuple((s, self.signals[s.name], at, s.to_si, s.minimum_si, s.maximum_si)
+                                      for at, s in enumerate(f.signals)))
                           for fid, f in self.frames.items()}
         self._last_counter: dict[int, int] = {}
         self.counts = ReceiverCounts()
@@ -367,7 +378,7 @@ class CanReceiver:
                 return []
             kind = "extended" if is_extended else "standard"
             return self._fault(FAULT_UNKNOWN_ID, f"frame id 0x{frame_id:X} ({kind}) is not in {self.db.path.name}")
-        spec, length, checksum_byte, id_crc, layout_decode, counter_at, signals = decoder
+        spec, length, checksum_byte, id_crc, decode_fields, fields, has_counter, signals = decoder
         if len(data) != length:
             return self._fault(FAULT_LENGTH, f"{spec.name} (0x{frame_id:X}): {len(data)} bytes, expected {length}")
         if checksum_byte is not None:
@@ -375,10 +386,10 @@ class CanReceiver:
             got = data[checksum_byte]
             if got != want:
                 return self._fault(FAULT_CHECKSUM, f"{spec.name} (0x{frame_id:X}): checksum 0x{got:02X}, expected 0x{want:02X}")
-        raw = layout_decode(data)  # the length is checked: shifts and masks cannot fail
+        raw = decode_fields(data, fields)  # the length is checked: shifts and masks cannot fail
         faults: list[FrameFault] = []
-        if counter_at >= 0:
-            counter = int(raw[counter_at])
+        if has_counter:
+            counter = int(raw[-1])
             last = self._last_counter.get(frame_id)
             if last is not None:
                 step = (counter - last) % COUNTER_MODULO

@@ -2,9 +2,10 @@
 
 Per tick: read phase (drivers) -> update phase (estimators, controllers, safety) -> write
 phase (actuators), each phase in data-flow order; then every signal is handed to the bus.
-On the wall clock, a plugin's optional `between_ticks()` runs in the loop thread just before each
-deadline (felfw.clock.WallClock's spin): a driver's work that is ready before the tick (a CAN
-bus decoding the frames that arrived while the loop slept), timed apart (`between_ticks_stats`).
+On the wall clock, a plugin's optional `between_ticks(t)` runs in the loop thread just before each
+deadline (felfw.clock.WallClock's spin), t the time of the tick that follows: a driver's work that
+is ready before the tick (a CAN bus decoding the frames that arrived while the loop slept), timed
+apart (`between_ticks_stats`).
 On the wall clock the garbage collector runs after a tick, never inside one: automatic collection
 is off while the loop runs, and the loop collects the generation CPython's thresholds call for
 once the tick is done (timed apart, `gc_stats`), where the loop would otherwise sleep.
@@ -87,7 +88,8 @@ class Scheduler:
         self.lateness_stats = TimingStats()
         self.between_ticks_stats = TimingStats()
         self.gc_stats = TimingStats()  # the collections the wall-clock loop made after its ticks
-        self._between: list[Slot] = []  # the slots whose plugin has between_ticks()
+        self._between: list[Slot] = []  # the slots whose plugin has between_ticks(t)
+        self._next_tick = 0  # the tick the wall clock waits for (between_ticks runs before it)
         self.overruns = 0
         self.skipped = 0
         self.bus = None  # felfw.bus.session.FirmwareBus, attached by the runtime
@@ -404,6 +406,7 @@ class Scheduler:
             clock.start()
             k = 0
             while k < n_ticks and not self._stop:
+                self._next_tick = k  # between_ticks' tick to come
                 k2, late = clock.wait_tick(k, idle)
                 if k2 != k:
                     self.overruns += 1
@@ -437,13 +440,15 @@ class Scheduler:
         self.gc_stats.add(time.perf_counter_ns() - start)
 
     def _between_ticks(self) -> None:
-        """Every active plugin's between_ticks(); one that raises fails as in update()."""
+        """Every active plugin's between_ticks(t), t the time of the tick that follows (the clock
+        runs this only when that tick comes next); one that raises fails as in update()."""
         clock_ns = time.perf_counter_ns
         t0 = clock_ns()
+        t = self._next_tick * self.period  # as step() computes it
         for slot in self._between:
             if slot.active:
                 try:
-                    slot.plugin.between_ticks()
+                    slot.plugin.between_ticks(t)
                 except Exception as exc:
                     self._fail(slot, "plugin.exception", exc)
         self.between_ticks_stats.add(clock_ns() - t0)

@@ -152,7 +152,8 @@ class CanSensors(Plugin):
             self.calib.update(corrections(cal, p.signals))
             self.delay = delays(cal, p.signals)
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
-        self._prefetch = getattr(self.bus, "prefetch", None) or (lambda: None)
+        self._prefetch = getattr(self.bus, "prefetch", None)  # a bus whose frames wait outside it (zenoh_can)
+        self._taken = None  # (t, faults) of the frames between_ticks took for the tick at t
         self._recv_raw = getattr(self.bus, "recv_raw", None)  # a bus that gives frames without a can.Message
         # the frames decode would only count as `ignored` (the DBC's for other nodes, ignore_ids),
         # dropped where the bus delivers them if it can (zenoh_can.reject_ids): the valves' frame,
@@ -174,6 +175,7 @@ class CanSensors(Plugin):
         self.delayed = [(self.out[name], self.rx.signals[name], *self.calib[name], DelayLine(self.delay[name]))
                         for name in self.params.signals if name in self.delay]
         self.faults = FaultHold(self.ctx, self.params.fault_hold_s)
+        self._taken = None
         self._rejected_at_start = self._rejected()
         for sig in self.out.values():
             sig.invalidate(self._now())
@@ -184,13 +186,20 @@ class CanSensors(Plugin):
     def _now(self) -> float:
         return self.ctx.faults.t
 
-    def between_ticks(self):
-        """Frames that arrived from other processes while the loop slept, into the bus's queue
-        before the tick (a bus without such a step, socketcan's, has its kernel queue)."""
-        self._prefetch()
+    def between_ticks(self, t):
+        """The frames that arrived from other processes while the loop slept, taken into the bus's
+        queue and decoded now, for the tick at t that follows (its update raises their faults): the
+        tick's poll would end with what the prefetch took (zenoh_can), so the tick sees the same
+        values, stamps and faults, without the decode's cost in it. A bus without such a step
+        (socketcan's, with its kernel queue) is read in the tick."""
+        if self._prefetch is not None:
+            self._prefetch()
+            self._taken = (t, self._take_frames(t))
 
-    def update(self, t, dt):
-        rx, faults = self.rx, self.faults
+    def _take_frames(self, t) -> list:
+        """Poll the bus (at most max_frames_per_tick) and decode what it gives as received at t:
+        the frames' faults, in order."""
+        rx, found = self.rx, []
         drained, most = 0, self.params.max_frames_per_tick
         recv_raw = self._recv_raw
         if recv_raw is not None:  # the frames recv(timeout=0) would give, read from the payloads (zenoh_can)
@@ -200,8 +209,7 @@ class CanSensors(Plugin):
                 if flags & RAW_ERROR_OR_REMOTE:
                     self.error_frames += bool(flags & RAW_FLAG_ERROR)
                     continue
-                for f in rx.decode(frame_id, data, t, bool(flags & RAW_FLAG_EXTENDED)):
-                    faults.raise_(f.code, f.message, t)
+                found += rx.decode(frame_id, data, t, bool(flags & RAW_FLAG_EXTENDED))
         else:
             recv = self.bus.recv
             while drained < most:
@@ -212,10 +220,20 @@ class CanSensors(Plugin):
                 if msg.is_error_frame or msg.is_remote_frame:
                     self.error_frames += msg.is_error_frame
                     continue
-                for f in rx.decode(msg.arbitration_id, msg.data, t, msg.is_extended_id):
-                    faults.raise_(f.code, f.message, t)
+                found += rx.decode(msg.arbitration_id, msg.data, t, msg.is_extended_id)
         if drained > self.max_drained:
             self.max_drained = drained
+        return found
+
+    def update(self, t, dt):
+        rx, faults = self.rx, self.faults
+        taken, self._taken = self._taken, None
+        if taken is not None:
+            for f in taken[1]:
+                faults.raise_(f.code, f.message, t)
+        if taken is None or taken[0] != t:  # no between_ticks before this tick (stepped, an overrun)
+            for f in self._take_frames(t):
+                faults.raise_(f.code, f.message, t)
         for f in rx.expire(t):
             faults.raise_(f.code, f.message, t)
         for sig, st, gain, offset in self.states:

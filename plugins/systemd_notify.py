@@ -9,7 +9,7 @@ sd_notify is a datagram on the unix socket named by $NOTIFY_SOCKET (a path, or a
 name starting with '@'); pure Python, no libsystemd. Without $NOTIFY_SOCKET (a run outside
 systemd, a test, the simulator) every call is a no-op.
 
-On the wall clock the ping an update asks for is sent by between_ticks(), in the loop thread
+On the wall clock the ping an update asks for is sent by between_ticks(t), in the loop thread
 while it waits for the next deadline, not in the tick: the send (~20-45 µs, most of it the GIL
 handed to another thread while the socket call runs) no longer lands in every 10th tick. It is
 still the loop that sends, so a loop that stops sends no more pings. The first ping (tick 0: no
@@ -142,7 +142,7 @@ class SystemdNotify(Plugin):
             return
         self._ping()
 
-    def between_ticks(self) -> None:
+    def between_ticks(self, t: float) -> None:
         self._waits = True
         if self._ping_due:
             self._ping()

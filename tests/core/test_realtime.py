@@ -60,7 +60,7 @@ class _Prefetcher:
                 self.prepared = self.calls = 0
                 self.per_tick = []
 
-            def between_ticks(self):
+            def between_ticks(self, t):
                 self.calls += 1
                 if self.calls == self.params.fail_after:
                     self.updates_at_failure = len(self.per_tick)

@@ -259,3 +259,50 @@ def test_on_zenoh_the_valves_frame_heard_in_process_is_rejected_before_decoding_
         assert sensors.report()["ignored"] == sent
     finally:
         sched.stop()
+
+
+def _wall_clock_like_run(decode_between_ticks: bool):
+    """The rig over zenoh for 60 ticks with bad frames and a silent joystick; with
+    decode_between_ticks the scheduler's between_ticks runs before each tick, as the wall clock
+    does (the frames are taken and decoded there)."""
+    channel = f"bt-{uuid.uuid4().hex[:8]}"
+    machine = Machine(channel, "zenoh")
+    sched = Scheduler(make_config(channel, "zenoh"))
+    sched.start()
+    sigs = [sched.signals[n] for n in sched.signals.names()]
+    trace = []
+    try:
+        for k in range(60):
+            machine.tick(k)
+            if k == 10:
+                fid, data = machine.tx.encode("LiftPressures", {"p1a": 1e5, "p1b": 1e5})
+                machine.bus.send(can.Message(arbitration_id=fid, data=bytes([data[0] ^ 1]) + data[1:], is_extended_id=False))
+            if k == 20:
+                machine.bus.send(can.Message(arbitration_id=0x555, data=bytes(8), is_extended_id=False))
+                machine.bus.send(can.Message(arbitration_id=0x101, is_error_frame=True, is_extended_id=False))
+            if k == 30:
+                machine.silent.add("JoystickState")
+            if k == 45:
+                machine.silent.clear()
+            if decode_between_ticks:
+                sched._next_tick = k
+                sched._between_ticks()
+                assert sched.slots["sensors"].plugin._taken[0] == k * sched.period  # taken for this tick
+            sched.step(k)
+            machine.drain_commands()
+            trace.append([(s.value, s.stamp, s.valid, s.seq) for s in sigs])
+        faults = [(f.tick, f.t, f.plugin, f.code, f.message, f.active) for f in sched.faults.records]
+        reports = {n: sched.slots[n].plugin.report() for n in ("sensors", "valves")}
+        return trace, faults, reports, machine.commands
+    finally:
+        sched.stop()
+        machine.close()
+
+
+def test_frames_decoded_between_ticks_give_the_tick_what_decoding_in_it_gives():
+    """Values, stamps, validity, faults (tick, time, message), counts and the valve commands."""
+    between = _wall_clock_like_run(True)
+    assert between == _wall_clock_like_run(False)
+    trace, faults, reports, _ = between
+    assert {code for _, _, _, code, _, _ in faults} >= {"can.checksum", "can.unknown_id", "can.timeout"}
+    assert reports["sensors"]["error_frames"] == 1 and reports["sensors"]["faults"]["can.checksum"] == 1

@@ -301,6 +301,8 @@ class CanValves(Plugin):
         if {s.name for s in spec.signals} != {"u1", "u2"}:
             raise ConfigError(f"plugins.{self.name}.params.frame: {p.frame} must carry exactly u1 and u2")
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
+        self._send_data = getattr(self.bus, "send_data", None)  # the same frame without a can.Message (zenoh_can)
+        self._tx_fault = False  # can.tx raised and not cleared since: only then is there one to clear
         self.sent = self.send_errors = self.neutral_ticks = self.limited_ticks = 0
         self.out = [0.0, 0.0]
         self._atexit_registered = False
@@ -336,7 +338,8 @@ class CanValves(Plugin):
                     limited = True
                 self.out[i] += delta
             self.limited_ticks += limited
-        if self._send(*self.out):
+        if self._send(*self.out) and self._tx_fault:
+            self._tx_fault = False
             self.ctx.clear_fault("can.tx")
 
     def _send(self, u1: float, u2: float) -> bool:
@@ -345,14 +348,14 @@ class CanValves(Plugin):
             return False
         fid, data = self.tx.encode(self.params.frame, {"u1": u1, "u2": u2}, clamp=True)
         try:
-            send_data = getattr(bus, "send_data", None)  # the same frame without a can.Message (zenoh_can)
-            if send_data is not None:
-                send_data(fid, data, timeout=self.params.send_timeout_s)
+            if self._send_data is not None:
+                self._send_data(fid, data, timeout=self.params.send_timeout_s)
             else:
                 bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False),
                          timeout=self.params.send_timeout_s)
         except Exception as exc:  # can.CanError and the OS errors of a dead interface
             self.send_errors += 1
+            self._tx_fault = True
             self.ctx.fault("can.tx", f"valve command not sent on {self.params.interface}:{self.params.channel}: {exc}")
             return False
         self.sent += 1

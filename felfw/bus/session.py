@@ -213,6 +213,9 @@ class FirmwareBus:
         self.backlog_waits = 0  # times the loop waited for the put thread (MAX_PUT_BACKLOG_TICKS behind)
         self.put_errors = 0
         self._putter = threading.Thread(target=self._put_batches, name="felfw-bus-put", daemon=True)
+        # whether the put thread takes the batches: read every tick, so not Thread.is_alive() (four
+        # Python calls and a lock); the thread clears it when it ends
+        self._putting = put_thread
         if put_thread:
             self._putter.start()
         self._lock = threading.Lock()
@@ -243,7 +246,7 @@ class FirmwareBus:
                     continue
             if e.matched:
                 batch.append((e.put, pack(sig.stamp, sig.value, seq, sig.valid)))
-        if batch and not self._putter.is_alive():  # no put thread (or it died): put here
+        if batch and not self._putting:  # no put thread (or it ended): put here
             for put, payload in batch:
                 put(payload)
         elif batch:
@@ -257,20 +260,23 @@ class FirmwareBus:
     def _wait_for_puts(self) -> None:
         """Until the put thread is half-way through its backlog (sleeping lets it have the GIL)."""
         self.backlog_waits += 1
-        while self.queued_ticks - self.put_ticks > MAX_PUT_BACKLOG_TICKS // 2 and self._putter.is_alive():
+        while self.queued_ticks - self.put_ticks > MAX_PUT_BACKLOG_TICKS // 2 and self._putting:
             time.sleep(BACKLOG_POLL_S)
 
     def _put_batches(self) -> None:
         """The put thread: every batch in order, until close() queues None."""
-        while (batch := self._outbox.get()) is not None:
-            for put, payload in batch:
-                try:
-                    put(payload)
-                except Exception as exc:  # a closed session at shutdown, a transport error: counted, never fatal
-                    if not self.put_errors:
-                        log.warning("bus: put failed: %s", exc)
-                    self.put_errors += 1
-            self.put_ticks += 1
+        try:
+            while (batch := self._outbox.get()) is not None:
+                for put, payload in batch:
+                    try:
+                        put(payload)
+                    except Exception as exc:  # a closed session at shutdown, a transport error: counted, never fatal
+                        if not self.put_errors:
+                            log.warning("bus: put failed: %s", exc)
+                        self.put_errors += 1
+                self.put_ticks += 1
+        finally:
+            self._putting = False
 
     def publish_stats(self, k: int, t: float) -> None:
         s = self.sched

@@ -434,12 +434,13 @@ class CanTransmitter:
         self.frames = {f.name: f for f in (db.frames_from(node) if node else db.by_id.values())}
         self._counter: dict[int, int] = {}
         # per frame, what encode looks up: the signals' (name, range, unit), which of (its signals...,
-        # the counter, the checksum) each layout field takes, and the checksum's id state
+        # the counter, the checksum) each layout field takes (None: in that order), and the checksum's id state
         self._plans = {}
         for f in self.frames.values():
             names = [s.name for s in f.signals] + [COUNTER_SIGNAL, CHECKSUM_SIGNAL]
+            order = tuple(names.index(n) for n in f.layout.names)
             self._plans[f.name] = (f, tuple((s.name, s.minimum_si, s.maximum_si, s.to_si) for s in f.signals),
-                                   tuple(names.index(n) for n in f.layout.names), f.layout.encode,
+                                   None if order == tuple(range(len(names))) else order, f.layout.encode,
                                    _id_crc_state(f.frame_id) if f.checksum_byte is not None else None)
 
     def encode(self, frame_name: str, values_si: dict[str, float], clamp: bool = False) -> tuple[int, bytes]:
@@ -466,7 +467,7 @@ class CanTransmitter:
             c = (self._counter.get(spec.frame_id, -1) + 1) % COUNTER_MODULO
             self._counter[spec.frame_id] = c
         phys += (c, 0)  # the counter, and the checksum as 0 until it is computed over the frame
-        data = layout_encode([phys[i] for i in order])
+        data = layout_encode(phys if order is None else [phys[i] for i in order])  # None: the layout's order
         if id_crc is None:
             return spec.frame_id, data
         at = spec.checksum_byte

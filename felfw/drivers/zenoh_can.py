@@ -146,6 +146,9 @@ class _Transmitter:
         self._remote = remote
         self._queue: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
         self.error: str | None = None  # the last failed put, until a send reports it
+        # Thread.is_alive() is four Python calls and a lock: read for every send, so the thread
+        # says itself when it ends
+        self._running = True
         self._thread = threading.Thread(target=self._run, name=f"felfw-can-tx-{name}", daemon=True)
         self._thread.start()
 
@@ -156,21 +159,24 @@ class _Transmitter:
         if error is not None:
             self.error = None
             raise can.CanOperationError(f"an earlier frame was not sent: {error}")
-        if not self._thread.is_alive():
+        if not self._running:
             raise can.CanOperationError("the channel is closed")
         if self._remote is not None and not self._remote.matched and self._queue.empty():
             self._put(payload)
             return
-        while self._queue.qsize() >= TX_QUEUE_FRAMES and self._thread.is_alive():
+        while self._queue.qsize() >= TX_QUEUE_FRAMES and self._running:
             time.sleep(TX_WAIT_POLL_S)  # lets the transmit thread have the GIL
         self._queue.put(payload)
 
     def _run(self) -> None:
-        while (payload := self._queue.get()) is not None:
-            try:
-                self._put(payload)
-            except Exception as exc:  # a closed session, a transport error: reported by the next send
-                self.error = str(exc) or type(exc).__name__
+        try:
+            while (payload := self._queue.get()) is not None:
+                try:
+                    self._put(payload)
+                except Exception as exc:  # a closed session, a transport error: reported by the next send
+                    self.error = str(exc) or type(exc).__name__
+        finally:
+            self._running = False
 
     def close(self) -> None:
         """Put what is queued, then stop (at most TX_FLUSH_S); never raises."""

@@ -306,3 +306,23 @@ def test_frames_decoded_between_ticks_give_the_tick_what_decoding_in_it_gives():
     trace, faults, reports, _ = between
     assert {code for _, _, _, code, _, _ in faults} >= {"can.checksum", "can.unknown_id", "can.timeout"}
     assert reports["sensors"]["error_frames"] == 1 and reports["sensors"]["faults"]["can.checksum"] == 1
+
+
+def test_a_failed_valve_send_raises_can_tx_and_the_next_good_send_clears_it(rig):
+    machine, sched = rig
+    k = run(machine, sched, 3, 0)
+    valves = sched.slots["valves"].plugin
+
+    def broken(*args, **kwargs):
+        raise can.CanOperationError("interface down")
+
+    real_bus_send, real_send_data = valves.bus.send, valves._send_data
+    valves.bus.send = broken
+    if real_send_data is not None:
+        valves._send_data = broken
+    k = run(machine, sched, 2, k)
+    assert "can.tx" in active_codes(sched) and valves.report()["send_errors"] == 2
+    valves.bus.send, valves._send_data = real_bus_send, real_send_data
+    run(machine, sched, 2, k)
+    assert "can.tx" not in active_codes(sched)
+    assert [(f.code, f.active) for f in sched.faults.records if f.code == "can.tx"] == [("can.tx", True), ("can.tx", False)]

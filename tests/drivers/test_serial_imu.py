@@ -89,6 +89,15 @@ def test_imu_plugin_publishes_pitch_roll_rates_and_invalidates_when_the_stream_s
         sched.step(1)
         assert not sig["pitch"].valid and not sig["imu_wx"].valid
         assert any(f.code == "imu.timeout" for f in sched.faults.active())
+        seq = plugin.reader.latest().seq
+        os.write(master, encode_mtdata2(imu_sample(4)))  # the stream is back: the fault clears, once
+        deadline = time.monotonic() + 5.0
+        while plugin.reader.latest().seq == seq and time.monotonic() < deadline:
+            time.sleep(0.005)
+        sched.step(2)
+        assert sig["imu_wx"].valid and not sched.faults.active()
+        assert [(f.code, f.active) for f in sched.faults.records if f.plugin == "imu"] == [("imu.timeout", True),
+                                                                                          ("imu.timeout", False)]
     finally:
         sched.stop()
         os.close(master)

@@ -18,7 +18,7 @@ from pydantic import Field
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
 from felfw.safety.attitude import StuckAgainstRate
-from felfw.safety.watchdog import Debounce, MonitorLimits, SignalMonitor, disagreement
+from felfw.safety.watchdog import NO_FAULTS, Debounce, MonitorLimits, SignalMonitors
 from felfw.ports import In, Out, param
 
 BAR = 1e5
@@ -90,12 +90,13 @@ class SafetyWatchdog(Plugin):
             if io[n].connected:
                 r = p.pitch_range_deg * DEG
                 limits[n] = MonitorLimits(p.timeout_s, math.inf, -r, r, p.angle_noise_max_deg * DEG)
-        self.rate_stuck = {n: (StuckAgainstRate(p.pitch_rotation_min_deg * DEG), self.imu_wy) for n in ATTITUDE if n in limits}
-        # per watched signal, what update() needs every tick, looked up once here: its monitor, its
-        # fault codes, and its check against the gyro (None for the signals without one)
-        self.watch = [(n, io[n].signal, SignalMonitor(lim), [(k, f"sensor.{k}.{n}") for k in FAULT_KINDS], self.rate_stuck.get(n))
-                      for n, lim in limits.items()]
-        self._seq = {n: -1 for n in limits}
+        names = list(limits)
+        # per watched signal, in one monitor for all (one call a tick): its fault codes, and the
+        # signal's check against the gyro for those with one (the pitch)
+        self.monitors = SignalMonitors([io[n].signal for n in names], limits.values())
+        self.watch = [(n, io[n].signal, [(k, f"sensor.{k}.{n}") for k in FAULT_KINDS]) for n in names]
+        self.rate_stuck = [[i, io[n].signal, StuckAgainstRate(p.pitch_rotation_min_deg * DEG), self.imu_wy, -1]
+                           for i, n in enumerate(names) if n in ATTITUDE]  # the last field: the last seq seen
         self.pairs = [(a, x, io[a].signal, io[x].signal, stroke[x], f"sensor.disagree.{a}")
                       for a, x in (("theta1", "x1"), ("theta2", "x2")) if x in xs]
         self.debounce: dict[str, Debounce] = {}
@@ -105,10 +106,9 @@ class SafetyWatchdog(Plugin):
         self.counts: dict[str, int] = {}
 
     def activate(self):
-        for _, _, mon, _, _ in self.watch:
-            mon.reset()
-        for det, _ in self.rate_stuck.values():
-            det.reset()
+        self.monitors.reset()
+        for rate_check in self.rate_stuck:
+            rate_check[2].reset()
         self.debounce.clear()
         self.judged.clear()
         self.active_codes.clear()
@@ -130,23 +130,27 @@ class SafetyWatchdog(Plugin):
             self.ctx.clear_fault(code)
 
     def update(self, t, dt):
-        for name, s, mon, codes, rate_stuck in self.watch:
-            kinds = mon.check(t, s.value, s.stamp, s.valid, s.seq)
-            if rate_stuck is not None:
-                det, rate = rate_stuck
-                new_sample, self._seq[name] = s.seq != self._seq[name], s.seq
-                gyro = rate.value if rate.fresh else None
-                if det.check(s.value, new_sample and s.valid, gyro, dt) and "stale" not in kinds:
-                    kinds = [*kinds, "stuck"]
-            if not kinds and name not in self.judged:
-                continue  # healthy, and no fault of it to clear
-            for kind, code in codes:
-                present = kind in kinds
-                if present or code in self.debounce:
-                    self._judge(t, code, name, present, f"{name} {kind}: value {s.value:.6g} {s.unit} at t={s.stamp:.3f} s")
+        faulty = self.monitors.check(t)  # {index: kinds}: empty (and shared) while all are healthy
+        for rate_check in self.rate_stuck:
+            i, s, det, rate, last_seq = rate_check
+            rate_check[4] = s.seq
+            gyro = rate.value if rate.fresh else None
+            if det.check(s.value, s.seq != last_seq and s.valid, gyro, dt):
+                kinds = faulty.get(i, NO_FAULTS)
+                if "stale" not in kinds:
+                    faulty = {**faulty, i: [*kinds, "stuck"]}
+        if faulty or self.judged:
+            for i, (name, s, codes) in enumerate(self.watch):
+                kinds = faulty.get(i, NO_FAULTS)
+                if not kinds and name not in self.judged:
+                    continue  # healthy, and no fault of it to clear
+                for kind, code in codes:
+                    present = kind in kinds
+                    if present or code in self.debounce:
+                        self._judge(t, code, name, present, f"{name} {kind}: value {s.value:.6g} {s.unit} at t={s.stamp:.3f} s")
         for a, x, sa, sx, cyl, code in self.pairs:
             ok = sa.valid and sx.valid
-            err = disagreement(float(cyl.position(sa.value)), sx.value) if ok else 0.0
+            err = abs(cyl.position(sa.value) - sx.value) if ok else 0.0  # |h(theta) - x|, m
             present = ok and err > self.params.disagreement_max_m
             if present or code in self.debounce:
                 self._judge(t, code, a, present, f"{a} and {x} disagree by {err * 1000:.1f} mm through h{a[-1]}")

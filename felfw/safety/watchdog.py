@@ -1,16 +1,20 @@
 """Sensor watchdogs (issue 8): stale, stuck, out of range, noisy, and redundant disagreement.
 
-Each monitor sees one signal's (t, value, stamp, valid) every tick and says which fault kind,
-if any, holds now. A fault is raised in the tick it is detected and cleared only after the
-condition has been absent for ``clear_s`` (so a flickering sensor doesn't toggle the machine).
-Thresholds are in the signal's SI unit.
+The monitors see each watched signal's (value, stamp, valid, seq) every tick, at time t, and say
+which fault kinds, if any, hold now. A fault is raised in the tick it is detected and cleared
+only after the condition has been absent for ``clear_s`` (so a flickering sensor doesn't toggle
+the machine). Thresholds are in the signal's SI unit.
 """
 
 from __future__ import annotations
 
+import sys
 from collections import deque
 from dataclasses import dataclass
-from math import inf, isfinite
+from math import inf
+from types import MappingProxyType
+
+BIGGEST = sys.float_info.max
 
 
 @dataclass(frozen=True)
@@ -25,12 +29,45 @@ class MonitorLimits:
     window: int = 20  # samples for the noise estimate
 
 
-NO_FAULTS: tuple[str, ...] = ()  # what check() returns for a healthy signal (shared, never mutated)
+NO_FAULTS: tuple[str, ...] = ()  # a healthy signal's fault kinds (shared, never mutated)
+NONE_FAULTY = MappingProxyType({})  # what SignalMonitors.check returns when every signal is healthy
 
 
-class SignalMonitor:
-    """Watches one signal; ``check`` returns the fault kinds present now (a new list, or the
-    shared empty NO_FAULTS when there are none).
+class _Watched:
+    """One watched signal's limits and state (SignalMonitors' hot loop reads them as slots)."""
+
+    __slots__ = ("signal", "index", "lim", "stale_after", "lo", "hi", "stuck_s", "noise_max", "window",
+                 "last_value", "same_since", "last_seq", "prev", "prev2", "diffs", "above", "full")
+
+    def __init__(self, signal, index: int, limits: MonitorLimits) -> None:
+        if limits.window < 1:
+            raise ValueError(f"noise window of {limits.window} samples: expected at least 1")
+        self.signal, self.index, self.lim = signal, index, limits
+        self.stale_after = limits.timeout_s + 1e-9
+        # the range as one chained comparison: not lo <= value <= hi holds exactly when the value
+        # is not finite or outside [limits.lo, limits.hi] (an infinite or NaN limit is no bound)
+        self.lo = limits.lo if limits.lo >= -BIGGEST else -BIGGEST
+        self.hi = limits.hi if limits.hi <= BIGGEST else BIGGEST
+        self.stuck_s, self.noise_max, self.window = limits.stuck_s, limits.noise_max, limits.window
+        self.diffs: deque[float] = deque()  # |second differences| of the fresh samples, oldest first
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_value: float | None = None
+        self.same_since: float | None = None
+        self.last_seq = -1
+        self.prev: float | None = None  # the last two fresh values, newest first
+        self.prev2: float | None = None
+        self.diffs.clear()
+        self.above = 0  # how many of diffs exceed noise_max
+        self.full = False  # diffs holds a whole window
+
+
+class SignalMonitors:
+    """Watches several signals in one call a tick. signals: objects with value, stamp, valid and
+    seq (felfw.signals.Signal); limits: one MonitorLimits each. ``check(t)`` returns {index:
+    fault kinds} of the signals with a fault now, in their order (the shared, read-only
+    NONE_FAULTY when all are healthy, the usual tick: nothing is allocated then).
 
     The noise check is incremental: each fresh sample adds one |second difference| to a window
     of the last ``limits.window`` and drops the oldest, and a count of the differences above
@@ -41,73 +78,110 @@ class SignalMonitor:
     A non-finite sample, which is a range fault anyway, counts as an infinite difference.
     """
 
-    __slots__ = ("lim", "last_value", "same_since", "last_seq", "_prev", "_prev2", "_diffs", "_above",
-                 "_stale_after", "_lo", "_hi", "_stuck_s", "_noise_max", "_window")
+    def __init__(self, signals, limits) -> None:
+        signals, limits = list(signals), list(limits)
+        if len(signals) != len(limits):
+            raise ValueError(f"{len(signals)} signals and {len(limits)} limits: expected one limit per signal")
+        self._watched = [_Watched(s, i, lim) for i, (s, lim) in enumerate(zip(signals, limits))]
 
-    def __init__(self, limits: MonitorLimits) -> None:
-        if limits.window < 1:
-            raise ValueError(f"noise window of {limits.window} samples: expected at least 1")
-        self.lim = limits
-        # the limits as plain attributes: check() runs for every watched signal every tick
-        self._stale_after = limits.timeout_s + 1e-9
-        self._lo, self._hi, self._stuck_s = limits.lo, limits.hi, limits.stuck_s
-        self._noise_max, self._window = limits.noise_max, limits.window
-        self._diffs: deque[float] = deque()  # |second differences| of the fresh samples, oldest first
-        self.reset()
+    def __len__(self) -> int:
+        return len(self._watched)
+
+    def limits(self, index: int) -> MonitorLimits:
+        return self._watched[index].lim
 
     def reset(self) -> None:
-        self.last_value: float | None = None
-        self.same_since: float | None = None
-        self.last_seq = -1
-        self._prev: float | None = None  # the last two fresh values, newest first
-        self._prev2: float | None = None
-        self._diffs.clear()
-        self._above = 0  # how many of _diffs exceed noise_max
+        for w in self._watched:
+            w.reset()
 
-    def check(self, t: float, value: float, stamp: float, valid: bool, seq: int) -> list[str] | tuple[str, ...]:
-        fresh = seq != self.last_seq
-        self.last_seq = seq
-        if not valid or not isfinite(stamp) or t - stamp > self._stale_after:
-            return ["stale"]  # nothing else can be judged on an old or invalid value
-        kinds: list[str] | tuple[str, ...] = NO_FAULTS
-        if not isfinite(value) or value < self._lo or value > self._hi:
-            kinds = ["range"]
-        if fresh:
-            if value == self.last_value:
-                if self.same_since is None:
-                    self.same_since = stamp
+    def check(self, t: float):
+        """t: now (s, finite). {index: [kinds]} of the signals with a fault now: "stale" alone
+        (nothing else can be judged on an old or invalid value), else of "range", "stuck", "noisy"."""
+        faulty = NONE_FAULTY
+        for w in self._watched:  # one loop, no call per signal: this runs every tick
+            s = w.signal
+            seq, value, stamp = s.seq, s.value, s.stamp
+            fresh = seq != w.last_seq
+            w.last_seq = seq
+            # stale: invalid, a stamp that is not finite, or older than the timeout
+            if not (s.valid and t - stamp <= w.stale_after and stamp < inf):
+                kinds = ["stale"]
             else:
-                self.same_since = None
-            self.last_value = value
-            h1, h2 = self._prev, self._prev2
-            self._prev2, self._prev = h1, value
-            if h2 is not None:
-                d = abs(value - 2.0 * h1 + h2)  # written as the sorted-window form was, so the same float
-                if d != d:
-                    d = inf  # NaN: a non-finite sample
-                diffs = self._diffs
-                if len(diffs) == self._window and diffs.popleft() > self._noise_max:
-                    self._above -= 1
-                diffs.append(d)
-                if d > self._noise_max:
-                    self._above += 1
-        if self.same_since is not None and stamp - self.same_since >= self._stuck_s:
-            kinds = [*kinds, "stuck"]
-        if len(self._diffs) == self._window:
-            twice = 2 * self._above  # more than half above: the median is; exactly half: the middle two decide
-            if twice > self._window or (twice == self._window and self.noise_level() > self._noise_max):
-                kinds = [*kinds, "noisy"]
-        return kinds
+                kinds = NO_FAULTS
+                if not w.lo <= value <= w.hi:
+                    kinds = ["range"]
+                if fresh:
+                    if value == w.last_value:
+                        if w.same_since is None:
+                            w.same_since = stamp
+                    else:
+                        w.same_since = None
+                    w.last_value = value
+                    h1, h2 = w.prev, w.prev2
+                    w.prev2, w.prev = h1, value
+                    if h2 is not None:
+                        d = abs(value - 2.0 * h1 + h2)  # written as the sorted-window form was, so the same float
+                        if d != d:
+                            d = inf  # NaN: a non-finite sample
+                        diffs = w.diffs
+                        if w.full:
+                            if diffs.popleft() > w.noise_max:
+                                w.above -= 1
+                            diffs.append(d)
+                        else:
+                            diffs.append(d)
+                            w.full = len(diffs) == w.window
+                        if d > w.noise_max:
+                            w.above += 1
+                if w.same_since is not None and stamp - w.same_since >= w.stuck_s:
+                    kinds = [*kinds, "stuck"]
+                if w.full:
+                    twice = 2 * w.above  # more than half above: the median is; exactly half: the middle two decide
+                    if twice > w.window or (twice == w.window and self.noise_level(w.index) > w.noise_max):
+                        kinds = [*kinds, "noisy"]
+                if not kinds:
+                    continue
+            if faulty is NONE_FAULTY:
+                faulty = {}
+            faulty[w.index] = kinds
+        return faulty
 
-    def noise_level(self) -> float:
-        """Median |second difference| over the window. A smooth motion contributes ~a dt^2 and a
-        hydraulic transient only a few samples, which the median ignores; white noise of std
-        sigma gives 0.674 x sqrt(6) sigma = 1.65 sigma."""
-        d = sorted(self._diffs)
+    def noise_level(self, index: int) -> float:
+        """Median |second difference| over signal `index`'s window. A smooth motion contributes
+        ~a dt^2 and a hydraulic transient only a few samples, which the median ignores; white
+        noise of std sigma gives 0.674 x sqrt(6) sigma = 1.65 sigma."""
+        d = sorted(self._watched[index].diffs)
         m = len(d)
         if m == 0:
             return 0.0
         return d[m // 2] if m % 2 else 0.5 * (d[m // 2 - 1] + d[m // 2])
+
+
+class _Sample:
+    """One reading handed to SignalMonitor (the fields of felfw.signals.Signal that the monitors read)."""
+
+    __slots__ = ("value", "stamp", "valid", "seq")
+
+
+class SignalMonitor:
+    """One signal's monitor, fed its readings by hand: SignalMonitors of one signal. ``check``
+    returns the fault kinds present now (a new list, or the shared empty NO_FAULTS)."""
+
+    def __init__(self, limits: MonitorLimits) -> None:
+        self._sample = _Sample()
+        self._monitors = SignalMonitors([self._sample], [limits])
+        self.lim = limits
+
+    def reset(self) -> None:
+        self._monitors.reset()
+
+    def check(self, t: float, value: float, stamp: float, valid: bool, seq: int) -> list[str] | tuple[str, ...]:
+        s = self._sample
+        s.value, s.stamp, s.valid, s.seq = value, stamp, valid, seq
+        return self._monitors.check(t).get(0, NO_FAULTS)
+
+    def noise_level(self) -> float:
+        return self._monitors.noise_level(0)
 
 
 class Debounce:
@@ -134,8 +208,3 @@ class Debounce:
                 self.absent_since = None
                 return False, True
         return False, False
-
-
-def disagreement(position_from_angle: float, measured_position: float) -> float:
-    """|h(theta) - x|: the angle sensor against the cylinder-extension sensor, in metres."""
-    return abs(position_from_angle - measured_position)

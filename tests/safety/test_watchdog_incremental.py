@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import plugins.safety as safety_plugin
-from felfw.safety.watchdog import MonitorLimits, SignalMonitor
+from felfw.safety.watchdog import MonitorLimits, SignalMonitor, SignalMonitors
 from tests.safety.helpers import firmware, run_recorded
 
 
@@ -60,6 +60,21 @@ class SortedWindowMonitor:
         d = sorted(abs(h[i] - 2.0 * h[i - 1] + h[i - 2]) for i in range(2, len(h)))
         m = len(d)
         return d[m // 2] if m % 2 else 0.5 * (d[m // 2 - 1] + d[m // 2])
+
+
+class SortedWindowMonitors:
+    """SignalMonitors' interface over one reference monitor per signal (the plugin's oracle)."""
+
+    def __init__(self, signals, limits) -> None:
+        self.watched = [(s, SortedWindowMonitor(lim)) for s, lim in zip(signals, limits, strict=True)]
+
+    def reset(self) -> None:
+        for _, mon in self.watched:
+            mon.reset()
+
+    def check(self, t) -> dict[int, list[str]]:
+        kinds = {i: mon.check(t, s.value, s.stamp, s.valid, s.seq) for i, (s, mon) in enumerate(self.watched)}
+        return {i: k for i, k in kinds.items() if k}
 
 
 def stream(rng: random.Random, n: int, noise_max: float, dt: float = 0.01):
@@ -147,8 +162,8 @@ FLAGS = ["safety_esl_ok", "safety_payload_ok", "u1"]
 @pytest.mark.parametrize("scenario", FAULT_RUNS)
 def test_stepped_firmware_runs_are_bit_identical_with_the_sorted_window(scenario, monkeypatch):
     runs = {}
-    for name, cls in (("incremental", SignalMonitor), ("sorted", SortedWindowMonitor)):
-        monkeypatch.setattr(safety_plugin, "SignalMonitor", cls)
+    for name, cls in (("incremental", SignalMonitors), ("sorted", SortedWindowMonitors)):
+        monkeypatch.setattr(safety_plugin, "SignalMonitors", cls)
         # ESL off: the watchdog is what is compared, and ESL's start-up tuning would be most of the time
         runs[name] = run_recorded(firmware(scenario, seed=2, plugins={"esl": {"enabled": False}}), 8.0, FLAGS)
     fast, ref = runs["incremental"], runs["sorted"]

@@ -142,11 +142,20 @@ class FlowLimit(Plugin):
         if self.soft_stop is not None and th1.fresh:  # last: it only lowers |u1|, whatever the limiter gave
             u1 = self.soft_stop.limit(u1, th1.value)
         self.u1.set(u1, t)
-        for sig, v in ((self.r_ref, lim.r_ref), (self.r_act, lim.r_act), (self.r_difference, lim.r_difference)):
-            if v == v:
-                sig.set(v, t)
-            else:
-                sig.invalidate(t)
+        if lim.r_difference == lim.r_difference:  # the three ratios are judged together (NaN together)
+            self.r_ref.set(lim.r_ref, t)
+            self.r_act.set(lim.r_act, t)
+            self.r_difference.set(lim.r_difference, t)
+        elif lim.r_ref != lim.r_ref and lim.r_act != lim.r_act:  # not judged (a slow boom): none
+            self.r_ref.invalidate(t)
+            self.r_act.invalidate(t)
+            self.r_difference.invalidate(t)
+        else:
+            for sig, v in ((self.r_ref, lim.r_ref), (self.r_act, lim.r_act), (self.r_difference, lim.r_difference)):
+                if v == v:
+                    sig.set(v, t)
+                else:
+                    sig.invalidate(t)
         short, follow = lim.limits() if p.mitigation else (False, False)
         self.flow_limited.set(float(short), t)
         self.follow_capped.set(float(follow), t)

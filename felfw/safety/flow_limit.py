@@ -219,6 +219,10 @@ class PumpSupply:
     stack: ValveStack
     lift: LiftMetering
 
+    def __post_init__(self) -> None:
+        # |x1'| supply-fed at full opening per direction: config alone, asked every tick the caps run
+        object.__setattr__(self, "_fed_speed", {d: abs(self.lift.supply_fed_speed(float(d))) for d in (-1, 1)})
+
     def full_opening_flow(self, d: int) -> float:
         """m^3/s the lift section takes from the supply at full opening (3.1 with the compensated drop)."""
         return self.lift.inflow(float(d))
@@ -251,7 +255,7 @@ class PumpSupply:
         than the meter-out orifice holds (a full bucket lowering), the faster speed the drain
         orifice lets through at the draining chamber's pressure p_drain (Pa; the filling side
         cavitates and the pump's flow no longer sets the speed: 3.1-3.4)."""
-        fed = abs(self.lift.supply_fed_speed(float(d)))
+        fed = self._fed_speed[d] if d in self._fed_speed else abs(self.lift.supply_fed_speed(float(d)))
         return fed if p_drain is None else max(fed, abs(self.lift.drained_speed(float(d), p_drain)))
 
     def pump_flow(self, rpm: float) -> float:
@@ -311,6 +315,11 @@ class FlowRatioLimiter:
         tl, th = tilt_dead_zone if tilt_dead_zone is not None else (bl, br)
         self.tilt_dz = {-1: -float(tl), 1: float(th)}  # the tilt section's dead-zone edge per command sign
         self.tilt_spool = 0.0  # the tilt spool's modelled position (normalised current), from u2
+        if supply is not None:  # per boom direction d: (filling area, lift inflow, tilt flow) at full opening (4.4, 3.1)
+            self._full_opening = {d: (supply.lift.area_b if d < 0 else supply.lift.area_a, supply.full_opening_flow(d),
+                                      supply.tilt_full_opening_flow(d)) for d in (-1, 1)}
+            self._spool_gain = min(1.0, self.dt / supply.stack.spool_time_constant)  # the tilt spool's first order
+        self._derive()
         self.x1_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.x2_rate = HighGainObserver(settings.differentiator_k1, dt)
         self.lift_pressures: tuple[float, float] | None = None  # (p1a, p1b) low-passed, Pa; kept across motions
@@ -331,6 +340,16 @@ class FlowRatioLimiter:
             raise ValueError("differentiator_k1 is taken at construction")
         self.s = settings
         self.margin_low = float(margin_low)
+        self._derive()
+
+    def _derive(self) -> None:
+        """What step() reads of the settings every tick, in radians and per tick, once (as their
+        properties compute it: the same floats)."""
+        s = self.s
+        self._min_rate, self._lag_on = s.min_boom_rate, s.lag_on
+        self._catchup_start, self._catchup_span = s.catchup_start, s.catchup_span
+        self._drain_gain = min(1.0, self.dt / s.drain_tau_s)  # the lift pressures' and a falling tilt force's low-pass
+        self._force_rise_gain = min(1.0, self.dt / s.tilt_force_rise_s)
 
     def reset(self) -> None:
         """Forget the motion: no limit."""
@@ -357,11 +376,13 @@ class FlowRatioLimiter:
     def _ratios(self, theta1: float, theta2: float) -> None:
         x1_dot = self.x1_rate.update(float(self.lift.position(theta1)))  # m/s
         x2_dot = self.x2_rate.update(float(self.tilt.position(theta2)))
-        self.theta1_dot = x1_dot / self.lift.lever(theta1)  # rad/s
-        if abs(self.theta1_dot) < self.s.min_boom_rate:
+        self._lever1 = self.lift.lever(theta1)
+        self.theta1_dot = x1_dot / self._lever1  # rad/s
+        if abs(self.theta1_dot) < self._min_rate:
             self.r_ref = self.r_act = self.r_difference = math.nan
             return
         flows = self.ff.flows(theta1, theta2, self.theta1_dot)
+        self._ratio_side = self._lever1 * self.theta1_dot <= 0.0  # flows' branch: lowering's 4.4 or lifting's
         if x1_dot < 0.0:  # lowering: the rod sides fill (4.4)
             area1, area2 = self.lift.area_b, self.tilt.area_a
         else:  # lifting: the piston sides fill
@@ -393,13 +414,14 @@ class FlowRatioLimiter:
         s = self.s
         joy = min(1.0, max(-1.0, joy_boom))
         d = 1 if joy > s.lever_deadband else (-1 if joy < -s.lever_deadband else 0)
+        self._ratio_side = None  # no ratio of 4.4 taken this tick yet
         if theta1 is not None and theta2 is not None:
             self._ratios(theta1, theta2)
         else:
             self.r_ref = self.r_act = self.r_difference = math.nan
         self.judged = False
         if self.supply is not None:  # the tilt spool: first order at the config's time constant
-            self.tilt_spool += min(1.0, self.dt / self.supply.stack.spool_time_constant) * (u2 - self.tilt_spool)
+            self.tilt_spool += self._spool_gain * (u2 - self.tilt_spool)
         if pressures is not None:
             self._filter_lift_pressures(pressures[1], pressures[2])
             self._filter_tilt_force(pressures[3], pressures[4])
@@ -420,20 +442,24 @@ class FlowRatioLimiter:
         self._asked = magnitude
         levelling = not overriding
         if self.mitigation and levelling and self.supply is not None and theta1 is not None and theta2 is not None:
-            ratio = self.ff.flows(theta1, theta2, d * s.min_boom_rate).ratio
+            rate = d * self._min_rate
+            # r_ref depends on the side of 4.4 alone (lowering or lifting), not on the rate: the one
+            # judged above serves when it was taken on the same side
+            side = self._ratio_side
+            ratio = self.r_ref if side is not None and side == (self._lever1 * rate <= 0.0) else self.ff.flows(theta1, theta2, rate).ratio
             if ratio == ratio and ratio > 0.0:
                 p_drain = self._drain_pressure(d, pressures is not None)
                 speed = self.supply.full_opening_speed(d, p_drain)  # both caps' v_full
                 if rpm is not None and rpm > 0 and not self.releasing:
                     self._supply_cap(ratio, d, magnitude, rpm, speed)
                 self._follow_cap(ratio, theta1, theta2, d, magnitude, p_drain, speed, pressures is not None)
-        moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= s.min_boom_rate
+        moving = levelling and self.r_difference == self.r_difference and d * self.theta1_dot >= self._min_rate
         pinned = -d * u2 >= s.tilt_open  # the tilt at full opening in the levelling direction
         self.judged = judged = moving and pinned
         lag = d * error  # > 0: the bucket has fallen behind the boom's motion
         # a shortage: the tilt, fully open, gets clearly less than it needs (thesis), or a small
         # deficit has already cost more than lag_on of levelling (it integrates into the lag)
-        short = judged and (self.r_difference > s.short_on or lag > s.lag_on)
+        short = judged and (self.r_difference > s.short_on or lag > self._lag_on)
         if not short:
             self.short_since = None
         elif self.short_since is None:
@@ -460,7 +486,7 @@ class FlowRatioLimiter:
             self._rescale(rpm, magnitude, d)
         target = 1.0
         if (self.limited or self.follow < magnitude) and levelling and lag == lag:
-            target = min(1.0, max(0.0, 1.0 - (lag - s.catchup_start) / s.catchup_span))
+            target = min(1.0, max(0.0, 1.0 - (lag - self._catchup_start) / self._catchup_span))
         # quick attack, slow release: the boom slows within ~1/catchup_attack s (no jerk on the load)
         # and speeds up again gradually, so the catch-up loop (boom rate -> ESL error -> boom rate)
         # cannot ring through the valve and boom lags
@@ -539,7 +565,7 @@ class FlowRatioLimiter:
         if self.lift_pressures is None:
             self.lift_pressures = (p1a, p1b)
             return
-        a = min(1.0, self.dt / self.s.drain_tau_s)
+        a = self._drain_gain
         fa, fb = self.lift_pressures
         self.lift_pressures = (fa + a * (p1a - fa), fb + a * (p1b - fb))
 
@@ -548,7 +574,7 @@ class FlowRatioLimiter:
         if self.tilt_force_in != self.tilt_force_in:
             self.tilt_force_in, self.tilt_force_out = f_in, -f_in
             return
-        rise, fall = min(1.0, self.dt / self.s.tilt_force_rise_s), min(1.0, self.dt / self.s.drain_tau_s)
+        rise, fall = self._force_rise_gain, self._drain_gain
         old = self.tilt_force_in
         self.tilt_force_in = old + (rise if f_in > old else fall) * (f_in - old)
         f_out, old = -f_in, self.tilt_force_out
@@ -574,10 +600,9 @@ class FlowRatioLimiter:
         inflow. No headroom here: a lever that the pump can follow passes untouched, and a
         shortage the estimate misses is still found (and given its headroom) by the ratio test.
         This is the pump's shortage: it sets the level, which an rpm rise releases (5.)."""
-        sup = self.supply
-        area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a  # lowering fills the rod side (4.4)
+        area_fill, lift_flow, _ = self._full_opening[d]  # lowering fills the rod side (4.4)
         tilt_need = ratio * area_fill * speed  # m^3/s at S = 1; speed: full_opening_speed(d, p_drain)
-        opening = sup.pump_flow(rpm) / (sup.full_opening_flow(d) + tilt_need)
+        opening = self.supply.stack.pump_flow(rpm) / (lift_flow + tilt_need)
         cap = self._magnitude(max(opening, self.s.floor_opening), d)
         if cap < min(magnitude, self.level):
             if not self.limited:
@@ -601,8 +626,7 @@ class FlowRatioLimiter:
         pump's flow, so it has its own state, is not the saturation level and no rpm rise
         releases it. It only lowers within a motion, like the level."""
         sup = self.supply
-        area_fill = sup.lift.area_b if d < 0 else sup.lift.area_a
-        tilt_flow = sup.tilt_full_opening_flow(d)
+        area_fill, _, tilt_flow = self._full_opening[d]
         if d < 0 and p_drain is not None:
             # lowering only (lifting is fed, at most the pump's), on a measured drain, and growing
             # with the load: the overshoot is a heavy load's
@@ -649,20 +673,17 @@ class FlowRatioLimiter:
         self.reset()
         self.saturation_level, self.finds, self.predictions, self.follow_caps, self.releases = keep
 
-    def _binding(self) -> str | None:
-        """Which limit holds the command below the driver's now: "follow", "short" or None."""
+    def limits(self) -> tuple[bool, bool]:
+        """(short_limiting, follow_limiting) with one look at which limit binds: the follow cap
+        when it holds the command below the driver's and the level, else the level when it
+        holds it below the driver's, else the catch-up (short with the level limited)."""
         level = self.level if self.limited else 1.0
         if self.follow < min(self._asked, level):
-            return "follow"
+            return False, True
         if self.limited and self.level < self._asked:
-            return "short"
-        return None
-
-    def limits(self) -> tuple[bool, bool]:
-        """(short_limiting, follow_limiting) with one look at which limit binds."""
-        b = self._binding()
-        catching_up = b is None and self.catchup < 1.0
-        return b == "short" or (catching_up and self.limited), b == "follow" or (catching_up and not self.limited)
+            return True, False
+        catching_up = self.catchup < 1.0
+        return catching_up and self.limited, catching_up and not self.limited
 
     @property
     def short_limiting(self) -> bool:

@@ -423,8 +423,7 @@ class FlowRatioLimiter:
         if self.supply is not None:  # the tilt spool: first order at the config's time constant
             self.tilt_spool += self._spool_gain * (u2 - self.tilt_spool)
         if pressures is not None:
-            self._filter_lift_pressures(pressures[1], pressures[2])
-            self._filter_tilt_force(pressures[3], pressures[4])
+            self._filter_pressures(pressures)
         if not engaged:
             self._forget()
             return joy
@@ -561,15 +560,15 @@ class FlowRatioLimiter:
         at_relief = ps >= self.supply.stack.relief_pressure - self.margin_low
         return not at_relief and self._tilt_open(d)
 
-    def _filter_lift_pressures(self, p1a: float, p1b: float) -> None:
+    def _filter_pressures(self, pressures: tuple[float, float, float, float, float]) -> None:
+        """The low-passed lift chamber pressures and tilt forces, from (ps, p1a, p1b, p2a, p2b) in Pa."""
+        _, p1a, p1b, p2a, p2b = pressures
         if self.lift_pressures is None:
             self.lift_pressures = (p1a, p1b)
-            return
-        a = self._drain_gain
-        fa, fb = self.lift_pressures
-        self.lift_pressures = (fa + a * (p1a - fa), fb + a * (p1b - fb))
-
-    def _filter_tilt_force(self, p2a: float, p2b: float) -> None:
+        else:
+            a = self._drain_gain
+            fa, fb = self.lift_pressures
+            self.lift_pressures = (fa + a * (p1a - fa), fb + a * (p1b - fb))
         f_in = p2a * self.tilt.area_a - p2b * self.tilt.area_b  # N, the force balance of 3.4
         if self.tilt_force_in != self.tilt_force_in:
             self.tilt_force_in, self.tilt_force_out = f_in, -f_in

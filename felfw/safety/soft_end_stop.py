@@ -46,6 +46,10 @@ class SoftEndStop:
         self.band = float(band)
         self.creep = float(creep)
         self.scale = 1.0  # the last ramp value (1 = free)
+        # angles this far inside both stops are farther than the band from either, with room for
+        # the rounding of distance() / band: the ramp is 1 there whatever the command (no position)
+        room = self.band * (1.0 + 1e-9)
+        self._free = (cylinder.angle_min + room, cylinder.angle_max - room)
 
     def limit(self, command: float, angle: float | None, position: float | None = None) -> float:
         """The command with its opening ramped down near the stop it drives towards. An unknown
@@ -56,6 +60,8 @@ class SoftEndStop:
         self.scale = 1.0
         if command == 0.0 or angle is None or not math.isfinite(angle):
             return command
+        if position is None and self._free[0] < angle < self._free[1]:
+            return command  # the common case, far from both stops: s = 1
         g = self.guard
         d = g.distance(angle, command > 0.0, position)
         if d < -self.band:  # farther past the stop than the band: a faulty sensor's reading, not the boom's

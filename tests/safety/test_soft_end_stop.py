@@ -49,6 +49,31 @@ def test_the_ramp_slows_the_lift_towards_each_stop_only(rl60):
     assert soft.limit(1.0, hi + 1.5 * BAND) == 1.0 and soft.limit(-1.0, lo - 1.5 * BAND) == -1.0
 
 
+def test_the_free_range_short_cut_gives_what_the_distance_to_the_stop_gives(rl60):
+    """limit() returns the command without computing the distance far from both stops; the
+    ramp computed through the end-stop guard gives the same command, bit for bit, there and on
+    both sides of the short cut's edges (a few ulps either way)."""
+    lift, dz = rl60
+    soft = SoftEndStop(lift, dz, BAND, CREEP)
+    lo, hi = lift.angle_min, lift.angle_max
+    edges = [lo + BAND, hi - BAND, *soft._free]
+    angles = [a for e in edges for a in (e, *(math.nextafter(e, k) for k in (-math.inf, math.inf)))]
+    angles += list(np.linspace(lo - 0.05, hi + 0.05, 401).tolist())
+    for u in np.linspace(-1.0, 1.0, 41).tolist():
+        for a in angles:
+            d = soft.guard.distance(a, u > 0.0)  # what limit() computes outside the short cut
+            ramp = min(1.0, max(0.0, d / BAND))
+            edge = dz[1] if u > 0.0 else -dz[0]
+            opening = abs(u) - edge
+            if u == 0.0 or d < -BAND or ramp >= 1.0 or opening <= CREEP:
+                want = u
+            else:
+                want = math.copysign(edge + CREEP + (opening - CREEP) * ramp, u)
+            assert soft.limit(u, a) == want, (u, a)
+    # the short cut covers the free range of the stroke, all but the two bands (and its room)
+    assert soft._free[0] - lo == pytest.approx(BAND) and hi - soft._free[1] == pytest.approx(BAND)
+
+
 def test_the_ramp_only_ever_lowers_the_command(rl60):
     lift, dz = rl60
     soft = SoftEndStop(lift, dz, BAND, CREEP)

@@ -152,6 +152,33 @@ def test_a_non_finite_sample_is_a_range_fault_and_counts_as_the_largest_differen
     assert "noisy" in kinds[4] and mon.noise_level() == math.inf
 
 
+class Reading:
+    def __init__(self, value: float, stamp: float, valid: bool = True, seq: int = 1) -> None:
+        self.value, self.stamp, self.valid, self.seq = value, stamp, valid, seq
+
+
+def test_several_signals_in_one_check_report_only_the_faulty_ones_by_index():
+    lim = MonitorLimits(timeout_s=0.05, stuck_s=0.5, lo=-1.0, hi=1.0, noise_max=0.1, window=4)
+    sigs = [Reading(0.0, 1.0), Reading(0.5, 1.0), Reading(0.2, 1.0)]
+    mons = SignalMonitors(sigs, [lim] * 3)
+    healthy = mons.check(1.0)
+    assert not healthy and healthy is mons.check(1.0)  # the shared empty answer: nothing allocated
+    sigs[0].stamp, sigs[2].value = 0.9, 2.0  # an old sample, an out-of-range one
+    for s in sigs:
+        s.seq += 1
+    assert mons.check(1.0) == {0: ["stale"], 2: ["range"]}
+    # the range test is a chained comparison: a non-finite value is out of any range, and an
+    # infinite or NaN limit is no bound (as isfinite() and the two comparisons had it)
+    for lo, hi in ((-math.inf, math.inf), (math.nan, math.nan), (-1.0, math.inf)):
+        one = SignalMonitors([Reading(0.0, 1.0)], [MonitorLimits(1.0, 10.0, lo, hi, 1.0, 3)])
+        for k, v in enumerate([1e308, -1e308, math.inf, -math.inf, math.nan, 0.5, -2.0]):
+            sample = one._watched[0].signal
+            sample.value, sample.seq = v, k + 2
+            got = "range" in one.check(1.0).get(0, ())
+            want = not math.isfinite(v) or v < lo or v > hi
+            assert got == want, (lo, hi, v)
+
+
 # faults from 5 s: noise on an angle and a pressure, a dropout (which clears), a stuck and an
 # out-of-range sensor; the noisy ones are where the noise window decides
 FAULT_RUNS = ["fault-theta1-noisy", "fault-p1a-noisy", "fault-theta2-dropout", "fault-p2b-out-of-range",

@@ -36,8 +36,8 @@ NONE_FAULTY = MappingProxyType({})  # what SignalMonitors.check returns when eve
 class _Watched:
     """One watched signal's limits and state (SignalMonitors' hot loop reads them as slots)."""
 
-    __slots__ = ("signal", "index", "lim", "stale_after", "lo", "hi", "stuck_s", "noise_max", "window",
-                 "last_value", "same_since", "last_seq", "prev", "prev2", "diffs", "above", "full")
+    __slots__ = ("signal", "index", "lim", "stale_after", "lo", "hi", "stuck_s", "noise_max", "window", "tie_at",
+                 "same_since", "last_seq", "prev", "prev2", "diffs", "above", "full")
 
     def __init__(self, signal, index: int, limits: MonitorLimits) -> None:
         if limits.window < 1:
@@ -49,14 +49,14 @@ class _Watched:
         self.lo = limits.lo if limits.lo >= -BIGGEST else -BIGGEST
         self.hi = limits.hi if limits.hi <= BIGGEST else BIGGEST
         self.stuck_s, self.noise_max, self.window = limits.stuck_s, limits.noise_max, limits.window
+        self.tie_at = (limits.window + 1) // 2  # fewer differences above noise_max than this: not noisy
         self.diffs: deque[float] = deque()  # |second differences| of the fresh samples, oldest first
         self.reset()
 
     def reset(self) -> None:
-        self.last_value: float | None = None
         self.same_since: float | None = None
         self.last_seq = -1
-        self.prev: float | None = None  # the last two fresh values, newest first
+        self.prev: float | None = None  # the last two fresh values, newest first (prev: the last value)
         self.prev2: float | None = None
         self.diffs.clear()
         self.above = 0  # how many of diffs exceed noise_max
@@ -111,13 +111,12 @@ class SignalMonitors:
                 if not w.lo <= value <= w.hi:
                     kinds = ["range"]
                 if fresh:
-                    if value == w.last_value:
+                    h1, h2 = w.prev, w.prev2
+                    if value == h1:
                         if w.same_since is None:
                             w.same_since = stamp
                     else:
                         w.same_since = None
-                    w.last_value = value
-                    h1, h2 = w.prev, w.prev2
                     w.prev2, w.prev = h1, value
                     if h2 is not None:
                         d = abs(value - 2.0 * h1 + h2)  # written as the sorted-window form was, so the same float
@@ -135,9 +134,9 @@ class SignalMonitors:
                             w.above += 1
                 if w.same_since is not None and stamp - w.same_since >= w.stuck_s:
                     kinds = [*kinds, "stuck"]
-                if w.full:
+                if w.full and w.above >= w.tie_at:
                     twice = 2 * w.above  # more than half above: the median is; exactly half: the middle two decide
-                    if twice > w.window or (twice == w.window and self.noise_level(w.index) > w.noise_max):
+                    if twice > w.window or self.noise_level(w.index) > w.noise_max:
                         kinds = [*kinds, "noisy"]
                 if not kinds:
                     continue

@@ -157,8 +157,8 @@ class FlowLimit(Plugin):
                 else:
                     sig.invalidate(t)
         short, follow = lim.limits() if p.mitigation else (False, False)
-        self.flow_limited.set(float(short), t)
-        self.follow_capped.set(float(follow), t)
+        self.flow_limited.set(1.0 if short else 0.0, t)
+        self.follow_capped.set(1.0 if follow else 0.0, t)
         self.limited_ticks += short or follow
         self.follow_ticks += follow
         if lim.judged:

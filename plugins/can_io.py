@@ -16,6 +16,9 @@ import can
 from pydantic import Field, field_validator
 
 from felfw.drivers.calibration import IDENTITY, DelayLine, corrections, delays
+from felfw.drivers.zenoh_can import FLAG_ERROR as RAW_FLAG_ERROR
+from felfw.drivers.zenoh_can import FLAG_EXTENDED as RAW_FLAG_EXTENDED
+from felfw.drivers.zenoh_can import FLAG_REMOTE as RAW_FLAG_REMOTE
 from felfw.drivers.can_codec import (
     FAULT_CODES,
     FAULT_RANGE,
@@ -37,6 +40,7 @@ REQUIRED_SENSORS = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "ps", "ppb",
 # unusable (timed out, out of range) is an error: its readers must stop using it.
 FAULT_SEVERITY = {code: "warning" for code in FAULT_CODES} | {FAULT_TIMEOUT: "error", FAULT_RANGE: "error"}
 STATE_FAULTS = frozenset({FAULT_TIMEOUT})  # cleared when the state ends, not after a quiet hold
+RAW_ERROR_OR_REMOTE = RAW_FLAG_ERROR | RAW_FLAG_REMOTE  # the flags of a recv_raw frame that carries no data
 
 
 class CanBusParams(PluginParams):
@@ -148,7 +152,9 @@ class CanSensors(Plugin):
             self.calib.update(corrections(cal, p.signals))
             self.delay = delays(cal, p.signals)
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
-        self._prefetch = getattr(self.bus, "prefetch", None) or (lambda: None)
+        self._prefetch = getattr(self.bus, "prefetch", None)  # a bus whose frames wait outside it (zenoh_can)
+        self._taken = None  # (t, faults) of the frames between_ticks took for the tick at t
+        self._recv_raw = getattr(self.bus, "recv_raw", None)  # a bus that gives frames without a can.Message
         # the frames decode would only count as `ignored` (the DBC's for other nodes, ignore_ids),
         # dropped where the bus delivers them if it can (zenoh_can.reject_ids): the valves' frame,
         # heard in-process every tick, is then never decoded; the report still counts them
@@ -169,6 +175,7 @@ class CanSensors(Plugin):
         self.delayed = [(self.out[name], self.rx.signals[name], *self.calib[name], DelayLine(self.delay[name]))
                         for name in self.params.signals if name in self.delay]
         self.faults = FaultHold(self.ctx, self.params.fault_hold_s)
+        self._taken = None
         self._rejected_at_start = self._rejected()
         for sig in self.out.values():
             sig.invalidate(self._now())
@@ -179,25 +186,54 @@ class CanSensors(Plugin):
     def _now(self) -> float:
         return self.ctx.faults.t
 
-    def between_ticks(self):
-        """Frames that arrived from other processes while the loop slept, into the bus's queue
-        before the tick (a bus without such a step, socketcan's, has its kernel queue)."""
-        self._prefetch()
+    def between_ticks(self, t):
+        """The frames that arrived from other processes while the loop slept, taken into the bus's
+        queue and decoded now, for the tick at t that follows (its update raises their faults): the
+        tick's poll would end with what the prefetch took (zenoh_can), so the tick sees the same
+        values, stamps and faults, without the decode's cost in it. A bus without such a step
+        (socketcan's, with its kernel queue) is read in the tick."""
+        if self._prefetch is not None:
+            self._prefetch()
+            self._taken = (t, self._take_frames(t))
+
+    def _take_frames(self, t) -> list:
+        """Poll the bus (at most max_frames_per_tick) and decode what it gives as received at t:
+        the frames' faults, in order."""
+        rx, found = self.rx, []
+        drained, most = 0, self.params.max_frames_per_tick
+        recv_raw = self._recv_raw
+        if recv_raw is not None:  # the frames recv(timeout=0) would give, read from the payloads (zenoh_can)
+            frames = recv_raw(most)
+            drained = len(frames)
+            for frame_id, flags, data in frames:
+                if flags & RAW_ERROR_OR_REMOTE:
+                    self.error_frames += bool(flags & RAW_FLAG_ERROR)
+                    continue
+                found += rx.decode(frame_id, data, t, bool(flags & RAW_FLAG_EXTENDED))
+        else:
+            recv = self.bus.recv
+            while drained < most:
+                msg = recv(timeout=0.0)
+                if msg is None:
+                    break
+                drained += 1
+                if msg.is_error_frame or msg.is_remote_frame:
+                    self.error_frames += msg.is_error_frame
+                    continue
+                found += rx.decode(msg.arbitration_id, msg.data, t, msg.is_extended_id)
+        if drained > self.max_drained:
+            self.max_drained = drained
+        return found
 
     def update(self, t, dt):
-        rx, faults, recv = self.rx, self.faults, self.bus.recv
-        drained, most = 0, self.params.max_frames_per_tick
-        while drained < most:
-            msg = recv(timeout=0.0)
-            if msg is None:
-                break
-            drained += 1
-            if msg.is_error_frame or msg.is_remote_frame:
-                self.error_frames += msg.is_error_frame
-                continue
-            for f in rx.decode(msg.arbitration_id, msg.data, t, msg.is_extended_id):
+        rx, faults = self.rx, self.faults
+        taken, self._taken = self._taken, None
+        if taken is not None:
+            for f in taken[1]:
                 faults.raise_(f.code, f.message, t)
-        self.max_drained = max(self.max_drained, drained)
+        if taken is None or taken[0] != t:  # no between_ticks before this tick (stepped, an overrun)
+            for f in self._take_frames(t):
+                faults.raise_(f.code, f.message, t)
         for f in rx.expire(t):
             faults.raise_(f.code, f.message, t)
         for sig, st, gain, offset in self.states:
@@ -265,6 +301,8 @@ class CanValves(Plugin):
         if {s.name for s in spec.signals} != {"u1", "u2"}:
             raise ConfigError(f"plugins.{self.name}.params.frame: {p.frame} must carry exactly u1 and u2")
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
+        self._send_data = getattr(self.bus, "send_data", None)  # the same frame without a can.Message (zenoh_can)
+        self._tx_fault = False  # can.tx raised and not cleared since: only then is there one to clear
         self.sent = self.send_errors = self.neutral_ticks = self.limited_ticks = 0
         self.out = [0.0, 0.0]
         self._atexit_registered = False
@@ -300,7 +338,8 @@ class CanValves(Plugin):
                     limited = True
                 self.out[i] += delta
             self.limited_ticks += limited
-        if self._send(*self.out):
+        if self._send(*self.out) and self._tx_fault:
+            self._tx_fault = False
             self.ctx.clear_fault("can.tx")
 
     def _send(self, u1: float, u2: float) -> bool:
@@ -309,9 +348,14 @@ class CanValves(Plugin):
             return False
         fid, data = self.tx.encode(self.params.frame, {"u1": u1, "u2": u2}, clamp=True)
         try:
-            bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False), timeout=self.params.send_timeout_s)
+            if self._send_data is not None:
+                self._send_data(fid, data, timeout=self.params.send_timeout_s)
+            else:
+                bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False),
+                         timeout=self.params.send_timeout_s)
         except Exception as exc:  # can.CanError and the OS errors of a dead interface
             self.send_errors += 1
+            self._tx_fault = True
             self.ctx.fault("can.tx", f"valve command not sent on {self.params.interface}:{self.params.channel}: {exc}")
             return False
         self.sent += 1

@@ -131,7 +131,8 @@ class ValveFlowBoomRate:
         that chamber a's oil spring takes at the measured p1a's rate (eq. 3.5), whether the spool
         is open or not (felfw.control.boom_damping)."""
         spring = self._oil_spring(theta1, p1a)
-        self.spring_rate = spring / self.lever(theta1)
+        lever = self.lever(theta1)
+        self.spring_rate = spring / lever
         if u1 is None or not u1 == u1:
             w = ahead = 0.0
             self.spool = 0.0
@@ -139,12 +140,12 @@ class ValveFlowBoomRate:
         else:
             u1 = min(1.0, max(-1.0, u1))
             self._u1 = u1
-            self.spool += (u1 - self.spool) * self._follow
-            S = self.metering.opening(self.spool)
+            spool = self.spool = self.spool + (u1 - self.spool) * self._follow
+            S = self.metering.opening(spool)
             self.driving = (S < 0.0 and theta1 > self.lo) or (S > 0.0 and theta1 < self.hi)
-            w = self._model_rate(theta1, self.spool, p1a, q_pump, spring)
-            ahead = self._model_rate(theta1, self.spool + (u1 - self.spool) * self._ahead, p1a, q_pump, spring) \
-                if self._ahead else w
+            w = self._model_rate(theta1, lever, S, p1a, q_pump, spring)
+            ahead = self._model_rate(theta1, lever, self.metering.opening(spool + (u1 - spool) * self._ahead), p1a,
+                                     q_pump, spring) if self._ahead else w
         self.model_angle += 0.5 * (self.model_rate + w) * self.dt  # trapezoid: the angle the model moved
         self.model_rate = w
         now = ahead + self.observer.update(theta1 - self.model_angle)
@@ -162,13 +163,14 @@ class ValveFlowBoomRate:
         ahead = now + self.accel_lead_s * self.accel  # first-order extrapolation of the rate
         return ahead if ahead * now > 0.0 else 0.0
 
-    def _model_rate(self, theta1: float, spool: float, p1a: float | None, q_pump: float, spring: float) -> float:
-        """w_model (rad/s) at a spool position: the orifices' flow less the oil spring's share
-        (the latter only with the spool open, see the module text)."""
-        S = self.metering.opening(spool)
+    def _model_rate(self, theta1: float, lever: float, S: float, p1a: float | None, q_pump: float,
+                    spring: float) -> float:
+        """w_model (rad/s) at the spool opening S, the lift's lever(theta1) given (m/rad): the
+        orifices' flow less the oil spring's share (the latter only with the spool open, see the
+        module text)."""
         if S == 0.0:
             return 0.0
-        w = (self.metering.speed(S, p1a, q_pump) + spring) / self.lever(theta1)
+        w = (self.metering.speed(S, p1a, q_pump) + spring) / lever
         if (w < 0.0 and theta1 <= self.lo) or (w > 0.0 and theta1 >= self.hi):
             return 0.0
         return w

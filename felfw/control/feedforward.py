@@ -38,21 +38,27 @@ class FlowRatioFeedForward:
 
     def flows(self, theta1: float, theta2: float, theta1_dot: float) -> EslFlows:
         """Flows that keep gamma while the boom moves at theta1_dot (rad/s)."""
-        lift, tilt = self.geometry.lift, self.geometry.tilt
-        arm1, arm2 = lift.lever(theta1), abs(tilt.lever(theta2))
-        x1_dot = arm1 * theta1_dot  # m/s, + = lift cylinder extending (lifting)
+        return EslFlows._make(self._flows(theta1, theta2, theta1_dot))
+
+    def rate(self, theta1: float, theta2: float, theta1_dot: float) -> float:
+        """Feed-forward tilt rate, rad/s (+ = tilt in)."""
+        return self.gain * self._flows(theta1, theta2, theta1_dot)[3]
+
+    def _flows(self, theta1: float, theta2: float, theta1_dot: float) -> tuple[float, float, float, float]:
+        """EslFlows' fields as a plain tuple (ESL's tick needs only the rate: no record built)."""
+        geometry = self.geometry
+        lift, tilt = geometry.lift, geometry.tilt
+        lever1, lever2 = lift.lever(theta1), tilt.lever(theta2)
+        arm2 = abs(lever2)
+        x1_dot = lever1 * theta1_dot  # m/s, + = lift cylinder extending (lifting)
         if x1_dot <= 0.0:  # lowering: rod side b fills; ESL tilts in, filling tilt chamber a (4.4)
-            ratio = self.required_flow_ratio(theta1, theta2)
+            ratio = geometry.flow_ratio_at(lever1, lever2)
             q1 = -x1_dot * lift.area_b
             q2 = ratio * q1
             rate = q2 / tilt.area_a / arm2
         else:  # lifting: piston side a fills; ESL tilts out, filling tilt chamber b (4.4 with those areas)
-            ratio = (tilt.area_b / lift.area_a) * arm2 / arm1
+            ratio = (tilt.area_b / lift.area_a) * arm2 / lever1
             q1 = x1_dot * lift.area_a
             q2 = ratio * q1
             rate = -q2 / tilt.area_b / arm2
-        return EslFlows(q1, q2, ratio, rate)
-
-    def rate(self, theta1: float, theta2: float, theta1_dot: float) -> float:
-        """Feed-forward tilt rate, rad/s (+ = tilt in)."""
-        return self.gain * self.flows(theta1, theta2, theta1_dot).tilt_rate
+        return q1, q2, ratio, rate

@@ -83,7 +83,11 @@ class ModeSchedule:
     blend_s: float = 0.2  # s
 
     def law_for(self, motion: BoomMotion) -> str:
-        return {BoomMotion.LOWERING: self.lowering, BoomMotion.LIFTING: self.lifting}.get(motion, self.stationary)
+        if motion == BoomMotion.LOWERING:
+            return self.lowering
+        if motion == BoomMotion.LIFTING:
+            return self.lifting
+        return self.stationary
 
     def names(self) -> list[str]:
         return list(dict.fromkeys([self.lowering, self.lifting, self.stationary]))
@@ -182,26 +186,31 @@ class SelfLevelling:
         target = self.schedule.law_for(motion)
         if target != self.active:
             self._previous, self.active, self._blend = self.active, target, 0.0
-        demands = {name: law.step(gamma, self.gamma_ref, self.r_ff) for name, law in self.laws.items()}
+        active, previous, gamma_ref, r_ff = self.active, self._previous, self.gamma_ref, self.r_ff
+        for name, law in self.laws.items():  # every law steps (they all track); the active one's demand goes out
+            d = law.step(gamma, gamma_ref, r_ff)
+            if name == active:
+                demand = d
+            if name == previous:
+                outgoing = d
         if self._blend < 1.0:
             self._blend = min(1.0, self._blend + self.dt / self.schedule.blend_s) if self.schedule.blend_s > 0 else 1.0
-            demand = (1.0 - self._blend) * demands[self._previous] + self._blend * demands[self.active]
-        else:
-            demand = demands[self.active]
-        g_in, g_out = self.valve.rate_gains(theta2)
+            demand = (1.0 - self._blend) * outgoing + self._blend * demand
+        valve = self.valve
+        g_in, g_out = valve.rate_gains(theta2)
         self._update_hold(gamma, motion, lift_driven)
         own = 0.0  # rad/s: the part of the applied rate that is not the laws' (damping_rate)
         if self.overriding:
             u2 = joy
-            applied = delivered = self.valve.rate_of_current(u2, theta2)
+            applied = delivered = valve.rate_at(u2, g_in, g_out)
         elif self.holding:
             u2, applied, delivered = 0.0, 0.0, 0.0
         else:
             if damping_rate:
                 demand, own = demand + damping_rate, damping_rate
             applied = min(g_in, max(-g_out, demand))  # full opening is all the valve can do
-            u2 = self.valve.command(applied, theta2)
-            delivered = self.valve.rate_of_current(u2, theta2)
+            u2 = valve.command_at(applied, g_in, g_out)
+            delivered = valve.rate_at(u2, g_in, g_out)
         for law in self.laws.values():
             law.track(applied - own, delivered)
         self.rate = applied

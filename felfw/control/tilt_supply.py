@@ -73,11 +73,11 @@ class TiltSupplySpeed:
         v_in = self._speed(st.supply_to_a, self.area_a, p2a, st.b_to_tank, self.area_b, p2b, ps)  # a fills, b drains
         v_out = self._speed(st.supply_to_b, self.area_b, p2b, st.a_to_tank, self.area_a, p2a, ps)  # b fills, a drains
         lo, hi = self.band
-        for name, v, nominal in (("scale_in", v_in, self.nominal_in), ("scale_out", v_out, self.nominal_out)):
-            target = min(hi, max(lo, v / nominal))
-            old = getattr(self, name)
-            setattr(self, name, old + self.alpha * (target - old))
-        return (self.scale_in if self.tilt_in else 1.0), self.scale_out
+        alpha = self.alpha
+        scale_in, scale_out = self.scale_in, self.scale_out
+        self.scale_in = scale_in + alpha * (min(hi, max(lo, v_in / self.nominal_in)) - scale_in)
+        self.scale_out = scale_out = scale_out + alpha * (min(hi, max(lo, v_out / self.nominal_out)) - scale_out)
+        return (self.scale_in if self.tilt_in else 1.0), scale_out
 
 
 __all__ = ["TiltSupplySpeed"]

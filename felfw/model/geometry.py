@@ -127,4 +127,8 @@ class LoaderGeometry:
     def required_flow_ratio(self, theta1, theta2):
         """r_ref = Q2a / Q1b of eq. 4.4: tilt rod-side inflow per lift rod-side inflow that keeps
         dtheta2 = -dtheta1 (self-levelling), dimensionless and positive."""
-        return -(self.tilt.area_a / self.lift.area_b) * self.tilt.lever(theta2) / self.lift.lever(theta1)
+        return self.flow_ratio_at(self.lift.lever(theta1), self.tilt.lever(theta2))
+
+    def flow_ratio_at(self, lift_lever, tilt_lever):
+        """required_flow_ratio() from the levers at hand, lift.lever(theta1) and tilt.lever(theta2) (m/rad)."""
+        return -(self.tilt.area_a / self.lift.area_b) * tilt_lever / lift_lever

@@ -343,7 +343,7 @@ class EslController(Plugin):
         # answer lag with the fork on its oil spring (felfw.control.boom_rate)
         lift = self.model.lift
         return ValveFlowBoomRate(self.metering, lift.lever, k1, dt, self.model.boom_range,
-                                 volume_a=lambda theta1: lift.chamber_volumes(lift.position(theta1))[0],
+                                 volume_a=lift.volume_a,
                                  lead_s=self.metering.spool_time_constant + dt,
                                  accel_lead_s=self.params.boom_rate_accel_lead_s)
 

@@ -65,6 +65,7 @@ from typing import Callable
 
 from felfw.control.differentiators import HighGainObserver
 from felfw.control.lift_metering import LiftMetering
+from felfw.control.valve import spool_opening
 
 
 # the spool within this of the lift command (normalised): its path is over, what the boom still does
@@ -95,6 +96,7 @@ class ValveFlowBoomRate:
         if not accel_filter_s > 0:
             raise ValueError(f"boom-rate slope filter {accel_filter_s!r}: expected > 0 s")
         self.metering = metering
+        self._bl, self._br = metering.dead_zone  # metering.opening()'s (frozen): Psi called directly twice a tick
         self.lever = lever
         self.dt = float(dt)
         self.observer = HighGainObserver(k1, dt)
@@ -141,10 +143,11 @@ class ValveFlowBoomRate:
             u1 = min(1.0, max(-1.0, u1))
             self._u1 = u1
             spool = self.spool = self.spool + (u1 - self.spool) * self._follow
-            S = self.metering.opening(spool)
+            bl, br = self._bl, self._br
+            S = spool_opening(spool, bl, br)
             self.driving = (S < 0.0 and theta1 > self.lo) or (S > 0.0 and theta1 < self.hi)
             w = self._model_rate(theta1, lever, S, p1a, q_pump, spring)
-            ahead = self._model_rate(theta1, lever, self.metering.opening(spool + (u1 - spool) * self._ahead), p1a,
+            ahead = self._model_rate(theta1, lever, spool_opening(spool + (u1 - spool) * self._ahead, bl, br), p1a,
                                      q_pump, spring) if self._ahead else w
         self.model_angle += 0.5 * (self.model_rate + w) * self.dt  # trapezoid: the angle the model moved
         self.model_rate = w

@@ -32,10 +32,6 @@ DIRECTIONS = ("lowering", "lifting", "standstill")
 STEADY_SETTLE_S = 2.0
 
 
-def _direction(joy: float, deadband: float) -> str:
-    return "lifting" if joy > deadband else ("lowering" if joy < -deadband else "standstill")
-
-
 @dataclass
 class SteadyErrorTracker:
     settle_s: float = STEADY_SETTLE_S  # s after the last command change (or engagement) before a window counts
@@ -55,7 +51,8 @@ class SteadyErrorTracker:
         if not engaged or not tool_free or not math.isfinite(error) or not math.isfinite(joy_boom):
             self._since = math.nan
             return
-        direction = _direction(joy_boom, self.deadband)
+        deadband = self.deadband
+        direction = "lifting" if joy_boom > deadband else ("lowering" if joy_boom < -deadband else "standstill")
         if boom_rate == boom_rate and direction != "standstill":
             consistent = abs(boom_rate) >= self.min_rate and (boom_rate > 0) == (joy_boom > 0)
         else:  # standstill windows follow the command: the boom may still ring after a stop

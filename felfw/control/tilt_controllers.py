@@ -187,7 +187,8 @@ class _ObserverBased(TiltController):
         # boom rate feed-forward knew about
         self.eso.update(gamma, self.actuator.rate + self._known)
         self._known = -r_ff
-        return super().step(gamma, gamma_ref, r_ff)
+        self.output = self._law(gamma, gamma_ref, r_ff)  # TiltController.step's, one call fewer a tick
+        return self.output
 
     def track(self, applied, delivered):
         self.actuator.push(delivered)

@@ -103,6 +103,14 @@ class CylinderGeometry:
         v_rod = self.dead_volume + self.area_rod_side * (self.stroke - x)
         return (v_piston, v_rod) if self.a_is_piston else (v_rod, v_piston)
 
+    def volume_a(self, angle: float) -> float:
+        """V_a (m^3) at one float joint angle: chamber_volumes(position(angle))[0] without the pair
+        (ESL's boom rate asks it every tick for chamber a's oil spring)."""
+        x = self.length(angle) - self.length_retracted
+        if self.a_is_piston:
+            return self.dead_volume + self.area_piston * x
+        return self.dead_volume + self.area_rod_side * (self.stroke - x)
+
     def extending_force(self, p_a, p_b):
         """Hydraulic force pushing the cylinder longer, N (loaders.md: f1 = p1a A1a - p1b A1b;
         for the tilt group -fh2 with fh2 = p2a A2a - p2b A2b of eq. 3.7)."""

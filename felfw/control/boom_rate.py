@@ -140,7 +140,7 @@ class ValveFlowBoomRate:
             self.spool = 0.0
             self.driving = False
         else:
-            u1 = min(1.0, max(-1.0, u1))
+            u1 = (u1 if u1 < 1.0 else 1.0) if u1 > -1.0 else -1.0  # clamped (felfw.control.valve)
             self._u1 = u1
             spool = self.spool = self.spool + (u1 - self.spool) * self._follow
             bl, br = self._bl, self._br

@@ -163,7 +163,7 @@ class SelfLevelling:
         damping_rate: a tilt rate (rad/s) added to the law's demand that no law owns (the boom
         mode's damping, felfw.control.boom_damping): the laws' anti-windup tracks their own part
         of what was applied, their observers the whole delivered rate."""
-        joy = min(1.0, max(-1.0, joy_tool))
+        joy = (joy_tool if joy_tool < 1.0 else 1.0) if joy_tool > -1.0 else -1.0  # clamped (felfw.control.valve)
         if not enabled:
             self.engaged = False
             self.faulted = False
@@ -208,7 +208,8 @@ class SelfLevelling:
         else:
             if damping_rate:
                 demand, own = demand + damping_rate, damping_rate
-            applied = min(g_in, max(-g_out, demand))  # full opening is all the valve can do
+            lowest = -g_out  # full opening is all the valve can do: demand clamped (felfw.control.valve)
+            applied = (demand if demand < g_in else g_in) if demand > lowest else (lowest if lowest < g_in else g_in)
             u2 = valve.command_at(applied, g_in, g_out)
             delivered = valve.rate_at(u2, g_in, g_out)
         for law in self.laws.values():

@@ -62,10 +62,15 @@ class TiltSupplySpeed:
 
     def _speed(self, c_in: float, a_in: float, p_in: float, c_out: float, a_out: float, p_out: float, ps: float) -> float:
         """m/s at full opening: meter-in across ps - p_in, or meter-out when the filling side cavitates."""
+        # max() spelled as conditionals, the same value (felfw.control.valve)
         pt = self.stack.tank_pressure
+        drop = ps - p_in
+        meter_in = c_in * math.sqrt(drop if drop > 0.0 else 0.0) / a_in
         if p_in < pt + CAVITATING_PA:
-            return max(c_in * math.sqrt(max(0.0, ps - p_in)) / a_in, c_out * math.sqrt(max(0.0, p_out - pt)) / a_out)
-        return c_in * math.sqrt(max(0.0, ps - p_in)) / a_in
+            drop = p_out - pt
+            meter_out = c_out * math.sqrt(drop if drop > 0.0 else 0.0) / a_out
+            return meter_out if meter_out > meter_in else meter_in
+        return meter_in
 
     def update(self, ps: float, p2a: float, p2b: float) -> tuple[float, float]:
         """Measured ps, p2a, p2b (Pa): the (tilt in, tilt out) scale of the nominal speed per opening."""
@@ -74,10 +79,13 @@ class TiltSupplySpeed:
         v_out = self._speed(st.supply_to_b, self.area_b, p2b, st.a_to_tank, self.area_a, p2a, ps)  # b fills, a drains
         lo, hi = self.band
         alpha = self.alpha
-        scale_in, scale_out = self.scale_in, self.scale_out
-        self.scale_in = scale_in + alpha * (min(hi, max(lo, v_in / self.nominal_in)) - scale_in)
-        self.scale_out = scale_out = scale_out + alpha * (min(hi, max(lo, v_out / self.nominal_out)) - scale_out)
-        return (self.scale_in if self.tilt_in else 1.0), scale_out
+        r = v_in / self.nominal_in  # the target scale, kept within the band (clamps as in felfw.control.valve)
+        r = r if r > lo else lo
+        self.scale_in += alpha * ((r if r < hi else hi) - self.scale_in)
+        r = v_out / self.nominal_out
+        r = r if r > lo else lo
+        self.scale_out += alpha * ((r if r < hi else hi) - self.scale_out)
+        return (self.scale_in if self.tilt_in else 1.0), self.scale_out
 
 
 __all__ = ["TiltSupplySpeed"]

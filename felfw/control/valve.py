@@ -20,14 +20,20 @@ from __future__ import annotations
 
 from typing import Callable
 
+# The tick's clamps are spelled as conditionals, not min()/max(): the same value in every case
+# (max(a, b) is `b if b > a else a`, ties and NaN included) without a builtin call and its
+# argument tuple (~0.15 us each, ~20 a tick in ESL's path).
+
 
 def spool_opening(u: float, bl: float, br: float) -> float:
     """Psi of Fig. 3.1: the spool opening (-1..1) at normalised current (or spool position) u,
     no opening inside the dead zone [bl, br], then linear to full opening at +-1."""
     if u > br:
-        return min(1.0, (u - br) / (1.0 - br))
+        v = (u - br) / (1.0 - br)
+        return v if v < 1.0 else 1.0
     if u < bl:
-        return max(-1.0, (u - bl) / (1.0 + bl))
+        v = (u - bl) / (1.0 + bl)
+        return v if v > -1.0 else -1.0
     return 0.0
 
 
@@ -72,7 +78,7 @@ class TiltValveMap:
 
     def current(self, v: float) -> float:
         """Normalised current for a demanded opening v (-1..1)."""
-        v = min(1.0, max(-1.0, v))
+        v = (v if v < 1.0 else 1.0) if v > -1.0 else -1.0  # clamped to -1..1 (module text)
         if not self.compensate:
             return v
         b = self.bridge

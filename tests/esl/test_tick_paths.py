@@ -67,3 +67,39 @@ def test_valve_map_at_given_gains_is_the_map_at_the_angle():
                 assert u == valve.command_at(rate, g_in, g_out) or (u != u and rate != rate)
             for u in (-1.0, -0.5, -0.22, -0.1, 0.0, 0.1, 0.25, 0.6, 1.0):
                 assert valve.rate_of_current(u, th2) == valve.rate_at(u, g_in, g_out)
+
+
+SPECIAL = [-math.inf, -2.0, -1.0, -0.999, -0.3, -1e-300, -0.0, 0.0, 1e-300, 0.3, 0.999, 1.0, 2.0, math.inf, math.nan]
+
+
+def same(a, b):
+    """The same float: value, sign of zero, NaN."""
+    return (a != a and b != b) or (a == b and math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+def test_the_clamps_spelled_as_conditionals_are_min_and_max():
+    # the valve's Psi and current, the tilt supply's band: what min/max gave, for every special float
+    from felfw.control.tilt_supply import TiltSupplySpeed
+    from felfw.control.operating_point import ValveStack
+    from felfw.control.valve import spool_opening
+
+    for bl, br in ((-0.22, 0.25), (0.0, 0.0)):
+        for u in SPECIAL:
+            ref = min(1.0, (u - br) / (1.0 - br)) if u > br else (max(-1.0, (u - bl) / (1.0 + bl)) if u < bl else 0.0)
+            assert same(spool_opening(u, bl, br), ref)
+    m = model("RL-80", "bucket-200")
+    valve = TiltValveMap(m.tilt.lever, 0.12, 0.09, (-0.22, 0.25), compensate_dead_zone=False)
+    for v in SPECIAL:
+        assert same(valve.current(v), min(1.0, max(-1.0, v)))
+    cfg = load_config(loader="RL-80", implement="bucket-200")
+    stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
+    supply = TiltSupplySpeed(stack, m.tilt.area_a, m.tilt.area_b, (0.05, 0.04), 0.01)
+    for ps, p2a, p2b in ((200e5, 10e5, 50e5), (30e5, 1e5, 150e5), (100e5, 120e5, 2e5), (math.nan, 5e5, 5e5)):
+        scale_out = supply.scale_out
+        v_out = supply._speed(stack.supply_to_b, m.tilt.area_b, p2b, stack.a_to_tank, m.tilt.area_a, p2a, ps)
+        target = min(3.0, max(1.0, v_out / 0.04))
+        assert same(supply.update(ps, p2a, p2b)[1], scale_out + supply.alpha * (target - scale_out))
+        pt, drop_in, drop_out = stack.tank_pressure, ps - p2b, p2a - stack.tank_pressure
+        meter_in = stack.supply_to_b * math.sqrt(max(0.0, drop_in)) / m.tilt.area_b
+        ref = max(meter_in, stack.a_to_tank * math.sqrt(max(0.0, drop_out)) / m.tilt.area_a) if p2b < pt + 3e5 else meter_in
+        assert same(v_out, ref)

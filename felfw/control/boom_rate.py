@@ -147,8 +147,10 @@ class ValveFlowBoomRate:
             S = spool_opening(spool, bl, br)
             self.driving = (S < 0.0 and theta1 > self.lo) or (S > 0.0 and theta1 < self.hi)
             w = self._model_rate(theta1, lever, S, p1a, q_pump, spring)
-            ahead = self._model_rate(theta1, lever, spool_opening(spool + (u1 - spool) * self._ahead, bl, br), p1a,
-                                     q_pump, spring) if self._ahead else w
+            # w_model depends on the spool through S alone: the same opening ahead (the spool at the
+            # command, both in the dead zone or both at full opening) is the same rate
+            S_ahead = spool_opening(spool + (u1 - spool) * self._ahead, bl, br) if self._ahead else S
+            ahead = w if S_ahead == S else self._model_rate(theta1, lever, S_ahead, p1a, q_pump, spring)
         self.model_angle += 0.5 * (self.model_rate + w) * self.dt  # trapezoid: the angle the model moved
         self.model_rate = w
         now = ahead + self.observer.update(theta1 - self.model_angle)

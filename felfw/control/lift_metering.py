@@ -70,7 +70,8 @@ class LiftMetering:
         """m^3/s the supply gives the filling chamber at opening S (>= 0): eq. 3.1 / 3.3 with the
         compensated drop, at most the pump's flow."""
         c = self.supply_to_a if S > 0.0 else self.supply_to_b
-        return min(c * abs(S) * math.sqrt(self.margin), q_pump)
+        q = c * abs(S) * math.sqrt(self.margin)
+        return q_pump if q_pump < q else q  # min(q, q_pump), the same value (felfw.control.valve)
 
     def supply_fed_speed(self, S: float, q_pump: float = math.inf) -> float:
         """Signed x1' (m/s, + = extending, lifting) when the inflow sets the speed."""

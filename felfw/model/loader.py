@@ -13,6 +13,10 @@ if TYPE_CHECKING:  # pragma: no cover
     from felfw.config.schema import MachineConfig
 
 
+SHARED_MODELS = 8  # parameter sets kept (a fleet campaign samples many machines, one at a time)
+_SHARED: dict[tuple, "LoaderModel"] = {}
+
+
 class LoaderModel:
     """The pure loader model shared by the simulator, ESL, payload estimation and calibration.
 
@@ -38,8 +42,19 @@ class LoaderModel:
 
     @classmethod
     def from_sections(cls, loader: Mapping[str, Any], implement: Mapping[str, Any]) -> "LoaderModel":
-        """From plain dicts with the YAML key names (angles in degrees in `_deg` keys)."""
-        return cls(loader_params(loader), implement_params(implement))
+        """From plain dicts with the YAML key names (angles in degrees in `_deg` keys).
+
+        One instance per parameter set in a process (the last SHARED_MODELS sets): the model is
+        not changed after construction, so the firmware's plugins (ESL, the flow limiter, the
+        watchdog, payload) share one, and with it the cylinders' lever memo and the memory a
+        tick touches (issue 17: the wall-clock tick runs cold)."""
+        lp, ip = loader_params(loader), implement_params(implement)
+        key = (cls, repr(lp), repr(ip))  # repr: every field, -0.0 and NaN told apart
+        model = _SHARED.pop(key, None) or cls(lp, ip)
+        _SHARED[key] = model  # the newest last
+        if len(_SHARED) > SHARED_MODELS:
+            del _SHARED[next(iter(_SHARED))]
+        return model
 
     @classmethod
     def from_config(cls, cfg: "MachineConfig") -> "LoaderModel":

@@ -103,3 +103,24 @@ def test_the_clamps_spelled_as_conditionals_are_min_and_max():
         meter_in = stack.supply_to_b * math.sqrt(max(0.0, drop_in)) / m.tilt.area_b
         ref = max(meter_in, stack.a_to_tank * math.sqrt(max(0.0, drop_out)) / m.tilt.area_a) if p2b < pt + 3e5 else meter_in
         assert same(v_out, ref)
+
+
+def test_one_model_per_parameter_set_shared_by_the_plugins():
+    from felfw.model import loader as loader_module
+
+    cfg = load_config(loader="RL-80", implement="bucket-200")
+    a, b = LoaderModel.from_config(cfg), LoaderModel.from_config(load_config(loader="RL-80", implement="bucket-200"))
+    assert a is b  # ESL, the flow limiter, the watchdog and payload touch one set of cylinders a tick
+    other = LoaderModel.from_config(load_config(loader="RL-80", implement="pallet-fork"))
+    assert other is not a and other.implement != a.implement
+    # the shared model is the model: the same figures as one built on its own
+    own = LoaderModel(a.loader, a.implement)
+    for th1 in angles(*a.boom_range, 7):
+        assert own.lift.lever(th1) == a.lift.lever(th1) and own.lift.position(th1) == a.lift.position(th1)
+    # bounded: a fleet campaign's machines do not pile up
+    sections = cfg.section_dict("loader"), cfg.section_dict("implement")
+    for k in range(loader_module.SHARED_MODELS + 3):
+        lo = dict(sections[0], rated_payload_kg=1000.0 + k)
+        LoaderModel.from_sections(lo, sections[1])
+    assert len(loader_module._SHARED) == loader_module.SHARED_MODELS
+    assert LoaderModel.from_config(cfg) is not a  # pushed out by the newer ones, built again

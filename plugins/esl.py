@@ -434,7 +434,8 @@ class EslController(Plugin):
                 self.valve.scale_in = self.valve.scale_out = 1.0
         damping_rate = 0.0
         if inputs_ok:
-            self.theta1_dot = self.boom_rate.update(self.theta1.value, *self._valve_inputs(t))
+            u1, p1a, q_pump = self._valve_inputs(t)  # positional, not a star call: CPython's fast call path
+            self.theta1_dot = self.boom_rate.update(self.theta1.value, u1, p1a, q_pump)
             if self.damping is not None:
                 damping_rate = self.damping.update(self.theta1.value, self.boom_rate.spring_rate)
         else:
@@ -462,8 +463,9 @@ class EslController(Plugin):
                 self._faulted = False
             if enabled and not esl.engaged and not esl.faulted:
                 self._pick_row(t)
+            # positional (lift_driven, damping_rate): a keyword call takes CPython's slow path
             u2 = esl.step(self.gamma.value, self.theta1.value, self.theta2.value, self.theta1_dot, enabled, joy,
-                          lift_driven=self.boom_rate.driving, damping_rate=damping_rate)
+                          self.boom_rate.driving, damping_rate)
             if p.end_stop_guard and esl.engaged and not esl.overriding:  # ESL's own command: never into a stop
                 x2 = self.x2.value if self.x2.fresh else None
                 u2 = self.end_stop.limit(u2, self.theta2.value, x2)

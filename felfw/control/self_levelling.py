@@ -46,6 +46,10 @@ class BoomMotion(enum.IntEnum):
     LOWERING = -1
 
 
+# the members as module names: an Enum class attribute costs ~50 ns a look-up, ~6 a tick
+STATIONARY, LIFTING, LOWERING = BoomMotion.STATIONARY, BoomMotion.LIFTING, BoomMotion.LOWERING
+
+
 class MotionDetector:
     """Boom motion from the estimated boom rate (rad/s) with hysteresis, so that noise on a
     standing boom or a slow creep never toggles the law."""
@@ -54,20 +58,20 @@ class MotionDetector:
         if not 0.0 < off_rate < on_rate:
             raise ValueError(f"boom motion thresholds: expected 0 < off ({off_rate!r}) < on ({on_rate!r}) rad/s")
         self.on_rate, self.off_rate = on_rate, off_rate
-        self.state = BoomMotion.STATIONARY
+        self.state = STATIONARY
 
     def update(self, theta1_dot: float) -> BoomMotion:
-        if self.state == BoomMotion.STATIONARY:
+        if self.state == STATIONARY:
             if theta1_dot > self.on_rate:
-                self.state = BoomMotion.LIFTING
+                self.state = LIFTING
             elif theta1_dot < -self.on_rate:
-                self.state = BoomMotion.LOWERING
+                self.state = LOWERING
         elif abs(theta1_dot) < self.off_rate:
-            self.state = BoomMotion.STATIONARY
-        elif self.state == BoomMotion.LIFTING and theta1_dot < -self.on_rate:
-            self.state = BoomMotion.LOWERING
-        elif self.state == BoomMotion.LOWERING and theta1_dot > self.on_rate:
-            self.state = BoomMotion.LIFTING
+            self.state = STATIONARY
+        elif self.state == LIFTING and theta1_dot < -self.on_rate:
+            self.state = LOWERING
+        elif self.state == LOWERING and theta1_dot > self.on_rate:
+            self.state = LIFTING
         return self.state
 
 
@@ -83,9 +87,9 @@ class ModeSchedule:
     blend_s: float = 0.2  # s
 
     def law_for(self, motion: BoomMotion) -> str:
-        if motion == BoomMotion.LOWERING:
+        if motion == LOWERING:
             return self.lowering
-        if motion == BoomMotion.LIFTING:
+        if motion == LIFTING:
             return self.lifting
         return self.stationary
 
@@ -225,7 +229,7 @@ class SelfLevelling:
         # STATIONARY; a hold there let the error run to the exit band and back, +-0.2 deg at ~1 Hz
         # (RL-80 machine 2, lift-slow full). The lift valve open towards a free boom says it is driven
         # (not the model rate's sign: at an end stop the oil spring's noise flickers it off zero).
-        still = motion == BoomMotion.STATIONARY and not lift_driven and not self.overriding
+        still = motion == STATIONARY and not lift_driven and not self.overriding
         self._still_s = self._still_s + self.dt if still else 0.0
         if self.hold_band is None or self._still_s < self.hold_settle_s:
             self.holding = False

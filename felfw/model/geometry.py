@@ -29,6 +29,7 @@ class CylinderGeometry:
         self.count = p.count
         self.sense = float(sense)
         self.delta = p.delta_rad
+        self._length_memo = (math.nan, math.nan)  # (float angle, length): the last one asked for
         self._rr = p.r_near_m * p.r_far_m
         self._r2 = p.r_near_m**2 + p.r_far_m**2
         piston = p.count * math.pi * p.bore_m**2 / 4.0
@@ -57,8 +58,15 @@ class CylinderGeometry:
     # -- h: angle -> length --------------------------------------------------------------
     def length(self, angle):
         """Cylinder length l(angle), m."""
-        if type(angle) is float:  # the firmware's ~4 calls a tick (watchdog, flow limit): math without ops()' look-up
-            return math.sqrt(self._r2 - 2.0 * self._rr * math.cos(self.delta + self.sense * angle))
+        if type(angle) is float:
+            # the firmware's 5 calls a tick (watchdog, ESL's oil spring, flow limit; one shared model,
+            # LoaderModel.from_sections) at 2 angles: math without ops()' look-up, the last one kept
+            at, value = self._length_memo
+            if angle == at:
+                return value
+            value = math.sqrt(self._r2 - 2.0 * self._rr * math.cos(self.delta + self.sense * angle))
+            self._length_memo = (angle, value)
+            return value
         m = ops(angle)
         return m.sqrt(self._r2 - 2.0 * self._rr * m.cos(self.delta + self.sense * angle))
 

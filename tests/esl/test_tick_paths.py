@@ -124,3 +124,15 @@ def test_one_model_per_parameter_set_shared_by_the_plugins():
         LoaderModel.from_sections(lo, sections[1])
     assert len(loader_module._SHARED) == loader_module.SHARED_MODELS
     assert LoaderModel.from_config(cfg) is not a  # pushed out by the newer ones, built again
+
+
+def test_the_length_memo_is_the_length():
+    # the last angle's length is kept (five calls a tick at two angles): any order of angles, ±0
+    # and NaN give what the formula gives
+    m = model("RL-60", "pallet-fork")
+    fresh = LoaderModel(m.loader, m.implement)
+    cyl, ref = m.lift, fresh.lift
+    seq = angles(*m.boom_range, 5) + [0.0, -0.0, math.nan, math.nan, 1.0, 1.0]
+    for a in seq + seq[::-1]:
+        formula = math.sqrt(ref._r2 - 2.0 * ref._rr * math.cos(ref.delta + ref.sense * a))
+        assert same(cyl.length(a), formula) and same(cyl.position(a), formula - ref.length_retracted)

@@ -73,19 +73,21 @@ class TiltSupplySpeed:
         return meter_in
 
     def update(self, ps: float, p2a: float, p2b: float) -> tuple[float, float]:
-        """Measured ps, p2a, p2b (Pa): the (tilt in, tilt out) scale of the nominal speed per opening."""
+        """Measured ps, p2a, p2b (Pa): the (tilt in, tilt out) scale of the nominal speed per opening.
+        Without tilt_in the tilt-in scale is not followed at all (it stays 1: nothing reads it)."""
         st = self.stack
-        v_in = self._speed(st.supply_to_a, self.area_a, p2a, st.b_to_tank, self.area_b, p2b, ps)  # a fills, b drains
-        v_out = self._speed(st.supply_to_b, self.area_b, p2b, st.a_to_tank, self.area_a, p2a, ps)  # b fills, a drains
         lo, hi = self.band
         alpha = self.alpha
-        r = v_in / self.nominal_in  # the target scale, kept within the band (clamps as in felfw.control.valve)
-        r = r if r > lo else lo
-        self.scale_in += alpha * ((r if r < hi else hi) - self.scale_in)
+        if self.tilt_in:
+            v_in = self._speed(st.supply_to_a, self.area_a, p2a, st.b_to_tank, self.area_b, p2b, ps)  # a fills, b drains
+            r = v_in / self.nominal_in  # the target scale, kept within the band (clamps as in felfw.control.valve)
+            r = r if r > lo else lo
+            self.scale_in += alpha * ((r if r < hi else hi) - self.scale_in)
+        v_out = self._speed(st.supply_to_b, self.area_b, p2b, st.a_to_tank, self.area_a, p2a, ps)  # b fills, a drains
         r = v_out / self.nominal_out
         r = r if r > lo else lo
         self.scale_out += alpha * ((r if r < hi else hi) - self.scale_out)
-        return (self.scale_in if self.tilt_in else 1.0), self.scale_out
+        return self.scale_in, self.scale_out
 
 
 __all__ = ["TiltSupplySpeed"]

@@ -103,6 +103,8 @@ def test_the_clamps_spelled_as_conditionals_are_min_and_max():
         meter_in = stack.supply_to_b * math.sqrt(max(0.0, drop_in)) / m.tilt.area_b
         ref = max(meter_in, stack.a_to_tank * math.sqrt(max(0.0, drop_out)) / m.tilt.area_a) if p2b < pt + 3e5 else meter_in
         assert same(v_out, ref)
+    # tilt-in not scaled (the default): 1 whatever the pressures, though they would scale it x3
+    assert supply.update(300e5, 1e5, 1e5)[0] == 1.0 and supply.scale_in == 1.0
 
 
 def test_one_model_per_parameter_set_shared_by_the_plugins():

@@ -154,7 +154,8 @@ class ValveFlowBoomRate:
         self.model_angle += 0.5 * (self.model_rate + w) * self.dt  # trapezoid: the angle the model moved
         self.model_rate = w
         now = ahead + self.observer.update(theta1 - self.model_angle)
-        self.rate = self._slope_lead(theta1, now)
+        # without a slope lead (the default) its slope is not followed: nothing else reads it
+        self.rate = self._slope_lead(theta1, now) if self.accel_lead_s else now
         return self.rate
 
     def _slope_lead(self, theta1: float, now: float) -> float:

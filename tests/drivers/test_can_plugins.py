@@ -23,9 +23,9 @@ SENSORS = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "ps", "ppb", "joy_boo
 class Machine:
     """The loader's side of the bus: sensor frames out at their DBC rates, valve frames in."""
 
-    def __init__(self, channel: str) -> None:
+    def __init__(self, channel: str, interface: str = "virtual") -> None:
         self.db = CanDatabase()
-        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.bus = can.Bus(interface=interface, channel=channel, **ZENOH_OPTIONS.get(interface, {}))
         self.tx = CanTransmitter(self.db)
         self.valves = CanReceiver(self.db, node="Valves")
         self.commands: list[tuple[float, float]] = []
@@ -56,8 +56,13 @@ class Machine:
         self.bus.shutdown()
 
 
-def make_config(channel: str, **valve_params):
-    bus = {"interface": "virtual", "channel": channel}
+ZENOH_OPTIONS = {"zenoh": {"machine": "rig"}}  # python-can kwargs of the interface, beside the channel
+
+
+def make_config(channel: str, interface: str = "virtual", **valve_params):
+    bus = {"interface": interface, "channel": channel}
+    if interface in ZENOH_OPTIONS:
+        bus["bus_options"] = ZENOH_OPTIONS[interface]
     return load_config("RL-80", "bucket-200", overrides={
         "bus": {"enabled": False},
         "calibration": {"theta1_offset_deg": 2.0, "x1_gain": 1.1, "x1_offset_m": -0.01},
@@ -68,12 +73,15 @@ def make_config(channel: str, **valve_params):
         }})
 
 
-@pytest.fixture
-def rig():
+@pytest.fixture(params=["virtual", "zenoh"])
+def rig(request):
+    """The machine and the firmware on one bus: python-can's virtual one, and the Zenoh one (whose
+    sensors read the frames' payloads without a can.Message, ZenohCanBus.recv_raw)."""
     channel = f"t-{uuid.uuid4().hex[:8]}"
-    machine = Machine(channel)
-    sched = Scheduler(make_config(channel))
+    machine = Machine(channel, request.param)
+    sched = Scheduler(make_config(channel, request.param))
     sched.start()
+    assert (sched.slots["sensors"].plugin._recv_raw is not None) == (request.param == "zenoh")
     yield machine, sched
     sched.stop()
     machine.close()
@@ -251,3 +259,70 @@ def test_on_zenoh_the_valves_frame_heard_in_process_is_rejected_before_decoding_
         assert sensors.report()["ignored"] == sent
     finally:
         sched.stop()
+
+
+def _wall_clock_like_run(decode_between_ticks: bool):
+    """The rig over zenoh for 60 ticks with bad frames and a silent joystick; with
+    decode_between_ticks the scheduler's between_ticks runs before each tick, as the wall clock
+    does (the frames are taken and decoded there)."""
+    channel = f"bt-{uuid.uuid4().hex[:8]}"
+    machine = Machine(channel, "zenoh")
+    sched = Scheduler(make_config(channel, "zenoh"))
+    sched.start()
+    sigs = [sched.signals[n] for n in sched.signals.names()]
+    trace = []
+    try:
+        for k in range(60):
+            machine.tick(k)
+            if k == 10:
+                fid, data = machine.tx.encode("LiftPressures", {"p1a": 1e5, "p1b": 1e5})
+                machine.bus.send(can.Message(arbitration_id=fid, data=bytes([data[0] ^ 1]) + data[1:], is_extended_id=False))
+            if k == 20:
+                machine.bus.send(can.Message(arbitration_id=0x555, data=bytes(8), is_extended_id=False))
+                machine.bus.send(can.Message(arbitration_id=0x101, is_error_frame=True, is_extended_id=False))
+            if k == 30:
+                machine.silent.add("JoystickState")
+            if k == 45:
+                machine.silent.clear()
+            if decode_between_ticks:
+                sched._next_tick = k
+                sched._between_ticks()
+                assert sched.slots["sensors"].plugin._taken[0] == k * sched.period  # taken for this tick
+            sched.step(k)
+            machine.drain_commands()
+            trace.append([(s.value, s.stamp, s.valid, s.seq) for s in sigs])
+        faults = [(f.tick, f.t, f.plugin, f.code, f.message, f.active) for f in sched.faults.records]
+        reports = {n: sched.slots[n].plugin.report() for n in ("sensors", "valves")}
+        return trace, faults, reports, machine.commands
+    finally:
+        sched.stop()
+        machine.close()
+
+
+def test_frames_decoded_between_ticks_give_the_tick_what_decoding_in_it_gives():
+    """Values, stamps, validity, faults (tick, time, message), counts and the valve commands."""
+    between = _wall_clock_like_run(True)
+    assert between == _wall_clock_like_run(False)
+    trace, faults, reports, _ = between
+    assert {code for _, _, _, code, _, _ in faults} >= {"can.checksum", "can.unknown_id", "can.timeout"}
+    assert reports["sensors"]["error_frames"] == 1 and reports["sensors"]["faults"]["can.checksum"] == 1
+
+
+def test_a_failed_valve_send_raises_can_tx_and_the_next_good_send_clears_it(rig):
+    machine, sched = rig
+    k = run(machine, sched, 3, 0)
+    valves = sched.slots["valves"].plugin
+
+    def broken(*args, **kwargs):
+        raise can.CanOperationError("interface down")
+
+    real_bus_send, real_send_data = valves.bus.send, valves._send_data
+    valves.bus.send = broken
+    if real_send_data is not None:
+        valves._send_data = broken
+    k = run(machine, sched, 2, k)
+    assert "can.tx" in active_codes(sched) and valves.report()["send_errors"] == 2
+    valves.bus.send, valves._send_data = real_bus_send, real_send_data
+    run(machine, sched, 2, k)
+    assert "can.tx" not in active_codes(sched)
+    assert [(f.code, f.active) for f in sched.faults.records if f.code == "can.tx"] == [("can.tx", True), ("can.tx", False)]

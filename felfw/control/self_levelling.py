@@ -46,6 +46,10 @@ class BoomMotion(enum.IntEnum):
     LOWERING = -1
 
 
+# the members as module names: an Enum class attribute costs ~50 ns a look-up, ~6 a tick
+STATIONARY, LIFTING, LOWERING = BoomMotion.STATIONARY, BoomMotion.LIFTING, BoomMotion.LOWERING
+
+
 class MotionDetector:
     """Boom motion from the estimated boom rate (rad/s) with hysteresis, so that noise on a
     standing boom or a slow creep never toggles the law."""
@@ -54,20 +58,20 @@ class MotionDetector:
         if not 0.0 < off_rate < on_rate:
             raise ValueError(f"boom motion thresholds: expected 0 < off ({off_rate!r}) < on ({on_rate!r}) rad/s")
         self.on_rate, self.off_rate = on_rate, off_rate
-        self.state = BoomMotion.STATIONARY
+        self.state = STATIONARY
 
     def update(self, theta1_dot: float) -> BoomMotion:
-        if self.state == BoomMotion.STATIONARY:
+        if self.state == STATIONARY:
             if theta1_dot > self.on_rate:
-                self.state = BoomMotion.LIFTING
+                self.state = LIFTING
             elif theta1_dot < -self.on_rate:
-                self.state = BoomMotion.LOWERING
+                self.state = LOWERING
         elif abs(theta1_dot) < self.off_rate:
-            self.state = BoomMotion.STATIONARY
-        elif self.state == BoomMotion.LIFTING and theta1_dot < -self.on_rate:
-            self.state = BoomMotion.LOWERING
-        elif self.state == BoomMotion.LOWERING and theta1_dot > self.on_rate:
-            self.state = BoomMotion.LIFTING
+            self.state = STATIONARY
+        elif self.state == LIFTING and theta1_dot < -self.on_rate:
+            self.state = LOWERING
+        elif self.state == LOWERING and theta1_dot > self.on_rate:
+            self.state = LIFTING
         return self.state
 
 
@@ -83,7 +87,11 @@ class ModeSchedule:
     blend_s: float = 0.2  # s
 
     def law_for(self, motion: BoomMotion) -> str:
-        return {BoomMotion.LOWERING: self.lowering, BoomMotion.LIFTING: self.lifting}.get(motion, self.stationary)
+        if motion == LOWERING:
+            return self.lowering
+        if motion == LIFTING:
+            return self.lifting
+        return self.stationary
 
     def names(self) -> list[str]:
         return list(dict.fromkeys([self.lowering, self.lifting, self.stationary]))
@@ -159,7 +167,7 @@ class SelfLevelling:
         damping_rate: a tilt rate (rad/s) added to the law's demand that no law owns (the boom
         mode's damping, felfw.control.boom_damping): the laws' anti-windup tracks their own part
         of what was applied, their observers the whole delivered rate."""
-        joy = min(1.0, max(-1.0, joy_tool))
+        joy = (joy_tool if joy_tool < 1.0 else 1.0) if joy_tool > -1.0 else -1.0  # clamped (felfw.control.valve)
         if not enabled:
             self.engaged = False
             self.faulted = False
@@ -182,26 +190,32 @@ class SelfLevelling:
         target = self.schedule.law_for(motion)
         if target != self.active:
             self._previous, self.active, self._blend = self.active, target, 0.0
-        demands = {name: law.step(gamma, self.gamma_ref, self.r_ff) for name, law in self.laws.items()}
+        active, previous, gamma_ref, r_ff = self.active, self._previous, self.gamma_ref, self.r_ff
+        for name, law in self.laws.items():  # every law steps (they all track); the active one's demand goes out
+            d = law.step(gamma, gamma_ref, r_ff)
+            if name == active:
+                demand = d
+            if name == previous:
+                outgoing = d
         if self._blend < 1.0:
             self._blend = min(1.0, self._blend + self.dt / self.schedule.blend_s) if self.schedule.blend_s > 0 else 1.0
-            demand = (1.0 - self._blend) * demands[self._previous] + self._blend * demands[self.active]
-        else:
-            demand = demands[self.active]
-        g_in, g_out = self.valve.rate_gains(theta2)
+            demand = (1.0 - self._blend) * outgoing + self._blend * demand
+        valve = self.valve
+        g_in, g_out = valve.rate_gains(theta2)
         self._update_hold(gamma, motion, lift_driven)
         own = 0.0  # rad/s: the part of the applied rate that is not the laws' (damping_rate)
         if self.overriding:
             u2 = joy
-            applied = delivered = self.valve.rate_of_current(u2, theta2)
+            applied = delivered = valve.rate_at(u2, g_in, g_out)
         elif self.holding:
             u2, applied, delivered = 0.0, 0.0, 0.0
         else:
             if damping_rate:
                 demand, own = demand + damping_rate, damping_rate
-            applied = min(g_in, max(-g_out, demand))  # full opening is all the valve can do
-            u2 = self.valve.command(applied, theta2)
-            delivered = self.valve.rate_of_current(u2, theta2)
+            lowest = -g_out  # full opening is all the valve can do: demand clamped (felfw.control.valve)
+            applied = (demand if demand < g_in else g_in) if demand > lowest else (lowest if lowest < g_in else g_in)
+            u2 = valve.command_at(applied, g_in, g_out)
+            delivered = valve.rate_at(u2, g_in, g_out)
         for law in self.laws.values():
             law.track(applied - own, delivered)
         self.rate = applied
@@ -215,7 +229,7 @@ class SelfLevelling:
         # STATIONARY; a hold there let the error run to the exit band and back, +-0.2 deg at ~1 Hz
         # (RL-80 machine 2, lift-slow full). The lift valve open towards a free boom says it is driven
         # (not the model rate's sign: at an end stop the oil spring's noise flickers it off zero).
-        still = motion == BoomMotion.STATIONARY and not lift_driven and not self.overriding
+        still = motion == STATIONARY and not lift_driven and not self.overriding
         self._still_s = self._still_s + self.dt if still else 0.0
         if self.hold_band is None or self._still_s < self.hold_settle_s:
             self.holding = False

@@ -20,14 +20,20 @@ from __future__ import annotations
 
 from typing import Callable
 
+# The tick's clamps are spelled as conditionals, not min()/max(): the same value in every case
+# (max(a, b) is `b if b > a else a`, ties and NaN included) without a builtin call and its
+# argument tuple (~0.15 us each, ~20 a tick in ESL's path).
+
 
 def spool_opening(u: float, bl: float, br: float) -> float:
     """Psi of Fig. 3.1: the spool opening (-1..1) at normalised current (or spool position) u,
     no opening inside the dead zone [bl, br], then linear to full opening at +-1."""
     if u > br:
-        return min(1.0, (u - br) / (1.0 - br))
+        v = (u - br) / (1.0 - br)
+        return v if v < 1.0 else 1.0
     if u < bl:
-        return max(-1.0, (u - bl) / (1.0 + bl))
+        v = (u - bl) / (1.0 + bl)
+        return v if v > -1.0 else -1.0
     return 0.0
 
 
@@ -72,7 +78,7 @@ class TiltValveMap:
 
     def current(self, v: float) -> float:
         """Normalised current for a demanded opening v (-1..1)."""
-        v = min(1.0, max(-1.0, v))
+        v = (v if v < 1.0 else 1.0) if v > -1.0 else -1.0  # clamped to -1..1 (module text)
         if not self.compensate:
             return v
         b = self.bridge
@@ -88,10 +94,19 @@ class TiltValveMap:
     def command(self, rate: float, theta2: float) -> float:
         """Normalised current u2 for a demanded tilt rate (rad/s, + = tilt in)."""
         g_in, g_out = self.rate_gains(theta2)
-        return self.current(rate / g_in if rate >= 0.0 else rate / g_out)
+        return self.command_at(rate, g_in, g_out)
 
     def rate_of_current(self, u: float, theta2: float) -> float:
         """Nominal tilt rate (rad/s) that the current u gives: what the observers are told."""
         g_in, g_out = self.rate_gains(theta2)
-        v = self.opening(u)
+        return self.rate_at(u, g_in, g_out)
+
+    # the same with rate_gains() already at hand: ESL's tick asks them once for its three uses
+    def command_at(self, rate: float, g_in: float, g_out: float) -> float:
+        """command() at the rate gains (g_in, g_out) of rate_gains(), rad/s."""
+        return self.current(rate / g_in if rate >= 0.0 else rate / g_out)
+
+    def rate_at(self, u: float, g_in: float, g_out: float) -> float:
+        """rate_of_current() at the rate gains (g_in, g_out) of rate_gains(), rad/s."""
+        v = spool_opening(u, self.bl, self.br)
         return v * (g_in if v >= 0.0 else g_out)

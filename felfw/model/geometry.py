@@ -29,6 +29,7 @@ class CylinderGeometry:
         self.count = p.count
         self.sense = float(sense)
         self.delta = p.delta_rad
+        self._length_memo = (math.nan, math.nan)  # (float angle, length): the last one asked for
         self._rr = p.r_near_m * p.r_far_m
         self._r2 = p.r_near_m**2 + p.r_far_m**2
         piston = p.count * math.pi * p.bore_m**2 / 4.0
@@ -57,8 +58,15 @@ class CylinderGeometry:
     # -- h: angle -> length --------------------------------------------------------------
     def length(self, angle):
         """Cylinder length l(angle), m."""
-        if type(angle) is float:  # the firmware's ~4 calls a tick (watchdog, flow limit): math without ops()' look-up
-            return math.sqrt(self._r2 - 2.0 * self._rr * math.cos(self.delta + self.sense * angle))
+        if type(angle) is float:
+            # the firmware's 5 calls a tick (watchdog, ESL's oil spring, flow limit; one shared model,
+            # LoaderModel.from_sections) at 2 angles: math without ops()' look-up, the last one kept
+            at, value = self._length_memo
+            if angle == at:
+                return value
+            value = math.sqrt(self._r2 - 2.0 * self._rr * math.cos(self.delta + self.sense * angle))
+            self._length_memo = (angle, value)
+            return value
         m = ops(angle)
         return m.sqrt(self._r2 - 2.0 * self._rr * m.cos(self.delta + self.sense * angle))
 
@@ -103,6 +111,14 @@ class CylinderGeometry:
         v_rod = self.dead_volume + self.area_rod_side * (self.stroke - x)
         return (v_piston, v_rod) if self.a_is_piston else (v_rod, v_piston)
 
+    def volume_a(self, angle: float) -> float:
+        """V_a (m^3) at one float joint angle: chamber_volumes(position(angle))[0] without the pair
+        (ESL's boom rate asks it every tick for chamber a's oil spring)."""
+        x = self.length(angle) - self.length_retracted
+        if self.a_is_piston:
+            return self.dead_volume + self.area_piston * x
+        return self.dead_volume + self.area_rod_side * (self.stroke - x)
+
     def extending_force(self, p_a, p_b):
         """Hydraulic force pushing the cylinder longer, N (loaders.md: f1 = p1a A1a - p1b A1b;
         for the tilt group -fh2 with fh2 = p2a A2a - p2b A2b of eq. 3.7)."""
@@ -127,4 +143,8 @@ class LoaderGeometry:
     def required_flow_ratio(self, theta1, theta2):
         """r_ref = Q2a / Q1b of eq. 4.4: tilt rod-side inflow per lift rod-side inflow that keeps
         dtheta2 = -dtheta1 (self-levelling), dimensionless and positive."""
-        return -(self.tilt.area_a / self.lift.area_b) * self.tilt.lever(theta2) / self.lift.lever(theta1)
+        return self.flow_ratio_at(self.lift.lever(theta1), self.tilt.lever(theta2))
+
+    def flow_ratio_at(self, lift_lever, tilt_lever):
+        """required_flow_ratio() from the levers at hand, lift.lever(theta1) and tilt.lever(theta2) (m/rad)."""
+        return -(self.tilt.area_a / self.lift.area_b) * tilt_lever / lift_lever

@@ -1,0 +1,140 @@
+"""The tick's shortcuts give the bits of the calls they stand for (issue 17): ESL's tick asks the
+valve's rate gains, the levers and chamber a's volume once and hands them on; each shortcut must
+return exactly (==, not approx) what the general call returns, over both loaders' working ranges,
+their end stops and both signs of every rate."""
+
+import math
+
+import numpy as np
+import pytest
+
+from felfw.config import load_config
+from felfw.control.feedforward import FlowRatioFeedForward
+from felfw.control.valve import TiltValveMap
+from felfw.model import LoaderModel
+
+LOADERS = [("RL-80", "bucket-200"), ("RL-60", "pallet-fork")]
+
+
+def model(loader, implement):
+    return LoaderModel.from_config(load_config(loader=loader, implement=implement))
+
+
+def angles(lo, hi, n=41):
+    return [float(a) for a in np.linspace(lo, hi, n)]
+
+
+@pytest.mark.parametrize("loader,implement", LOADERS)
+def test_chamber_a_volume_of_one_angle_is_the_pair_of_its_position(loader, implement):
+    m = model(loader, implement)
+    for cyl, (lo, hi) in ((m.lift, m.boom_range), (m.tilt, m.tool_range)):
+        for a in angles(lo, hi):
+            assert cyl.volume_a(a) == cyl.chamber_volumes(cyl.position(a))[0]
+        # a physical figure, so a wrong chamber cannot pass: at full retraction V_a is the dead
+        # volume plus the piston side's nothing (lift) or the rod side's full stroke (tilt)
+        full = cyl.area_rod_side * cyl.stroke if not cyl.a_is_piston else 0.0
+        assert cyl.volume_a(cyl.angle_retracted) == pytest.approx(cyl.dead_volume + full, rel=1e-9)
+
+
+@pytest.mark.parametrize("loader,implement", LOADERS)
+def test_feed_forward_rate_and_flow_ratio_from_the_levers_at_hand(loader, implement):
+    m = model(loader, implement)
+    ff = FlowRatioFeedForward(m.geometry, gain=0.8)
+    for th1 in angles(*m.boom_range, 9):
+        for th2 in angles(*m.tool_range, 9):
+            ratio = m.geometry.required_flow_ratio(th1, th2)
+            assert ratio == m.geometry.flow_ratio_at(m.lift.lever(th1), m.tilt.lever(th2))
+            assert ratio == -(m.tilt.area_a / m.lift.area_b) * m.tilt.lever(th2) / m.lift.lever(th1)
+            for w in (-0.3, -0.0, 0.0, 1e-9, 0.3):
+                f = ff.flows(th1, th2, w)
+                assert ff.rate(th1, th2, w) == 0.8 * f.tilt_rate
+                if w < 0.0:
+                    assert f.ratio == ratio
+    # the record is the record: named fields, a tuple of four
+    f = ff.flows(1.2, 0.1, -0.2)
+    assert type(f).__name__ == "EslFlows" and len(f) == 4 and f.tilt_rate == f[3]
+
+
+def test_valve_map_at_given_gains_is_the_map_at_the_angle():
+    m = model("RL-80", "bucket-200")
+    for compensate in (True, False):
+        valve = TiltValveMap(m.tilt.lever, 0.12, 0.09, (-0.22, 0.25), compensate_dead_zone=compensate)
+        valve.scale_in, valve.scale_out = 1.0, 1.7
+        for th2 in angles(*m.tool_range, 13):
+            g_in, g_out = valve.rate_gains(th2)
+            for rate in (-5.0, -0.3, -1e-4, -0.0, 0.0, 1e-4, 0.3, 5.0, math.nan):
+                u = valve.command(rate, th2)
+                assert u == valve.command_at(rate, g_in, g_out) or (u != u and rate != rate)
+            for u in (-1.0, -0.5, -0.22, -0.1, 0.0, 0.1, 0.25, 0.6, 1.0):
+                assert valve.rate_of_current(u, th2) == valve.rate_at(u, g_in, g_out)
+
+
+SPECIAL = [-math.inf, -2.0, -1.0, -0.999, -0.3, -1e-300, -0.0, 0.0, 1e-300, 0.3, 0.999, 1.0, 2.0, math.inf, math.nan]
+
+
+def same(a, b):
+    """The same float: value, sign of zero, NaN."""
+    return (a != a and b != b) or (a == b and math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+def test_the_clamps_spelled_as_conditionals_are_min_and_max():
+    # the valve's Psi and current, the tilt supply's band: what min/max gave, for every special float
+    from felfw.control.tilt_supply import TiltSupplySpeed
+    from felfw.control.operating_point import ValveStack
+    from felfw.control.valve import spool_opening
+
+    for bl, br in ((-0.22, 0.25), (0.0, 0.0)):
+        for u in SPECIAL:
+            ref = min(1.0, (u - br) / (1.0 - br)) if u > br else (max(-1.0, (u - bl) / (1.0 + bl)) if u < bl else 0.0)
+            assert same(spool_opening(u, bl, br), ref)
+    m = model("RL-80", "bucket-200")
+    valve = TiltValveMap(m.tilt.lever, 0.12, 0.09, (-0.22, 0.25), compensate_dead_zone=False)
+    for v in SPECIAL:
+        assert same(valve.current(v), min(1.0, max(-1.0, v)))
+    cfg = load_config(loader="RL-80", implement="bucket-200")
+    stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
+    supply = TiltSupplySpeed(stack, m.tilt.area_a, m.tilt.area_b, (0.05, 0.04), 0.01)
+    for ps, p2a, p2b in ((200e5, 10e5, 50e5), (30e5, 1e5, 150e5), (100e5, 120e5, 2e5), (math.nan, 5e5, 5e5)):
+        scale_out = supply.scale_out
+        v_out = supply._speed(stack.supply_to_b, m.tilt.area_b, p2b, stack.a_to_tank, m.tilt.area_a, p2a, ps)
+        target = min(3.0, max(1.0, v_out / 0.04))
+        assert same(supply.update(ps, p2a, p2b)[1], scale_out + supply.alpha * (target - scale_out))
+        pt, drop_in, drop_out = stack.tank_pressure, ps - p2b, p2a - stack.tank_pressure
+        meter_in = stack.supply_to_b * math.sqrt(max(0.0, drop_in)) / m.tilt.area_b
+        ref = max(meter_in, stack.a_to_tank * math.sqrt(max(0.0, drop_out)) / m.tilt.area_a) if p2b < pt + 3e5 else meter_in
+        assert same(v_out, ref)
+    # tilt-in not scaled (the default): 1 whatever the pressures, though they would scale it x3
+    assert supply.update(300e5, 1e5, 1e5)[0] == 1.0 and supply.scale_in == 1.0
+
+
+def test_one_model_per_parameter_set_shared_by_the_plugins():
+    from felfw.model import loader as loader_module
+
+    cfg = load_config(loader="RL-80", implement="bucket-200")
+    a, b = LoaderModel.from_config(cfg), LoaderModel.from_config(load_config(loader="RL-80", implement="bucket-200"))
+    assert a is b  # ESL, the flow limiter, the watchdog and payload touch one set of cylinders a tick
+    other = LoaderModel.from_config(load_config(loader="RL-80", implement="pallet-fork"))
+    assert other is not a and other.implement != a.implement
+    # the shared model is the model: the same figures as one built on its own
+    own = LoaderModel(a.loader, a.implement)
+    for th1 in angles(*a.boom_range, 7):
+        assert own.lift.lever(th1) == a.lift.lever(th1) and own.lift.position(th1) == a.lift.position(th1)
+    # bounded: a fleet campaign's machines do not pile up
+    sections = cfg.section_dict("loader"), cfg.section_dict("implement")
+    for k in range(loader_module.SHARED_MODELS + 3):
+        lo = dict(sections[0], rated_payload_kg=1000.0 + k)
+        LoaderModel.from_sections(lo, sections[1])
+    assert len(loader_module._SHARED) == loader_module.SHARED_MODELS
+    assert LoaderModel.from_config(cfg) is not a  # pushed out by the newer ones, built again
+
+
+def test_the_length_memo_is_the_length():
+    # the last angle's length is kept (five calls a tick at two angles): any order of angles, ±0
+    # and NaN give what the formula gives
+    m = model("RL-60", "pallet-fork")
+    fresh = LoaderModel(m.loader, m.implement)
+    cyl, ref = m.lift, fresh.lift
+    seq = angles(*m.boom_range, 5) + [0.0, -0.0, math.nan, math.nan, 1.0, 1.0]
+    for a in seq + seq[::-1]:
+        formula = math.sqrt(ref._r2 - 2.0 * ref._rr * math.cos(ref.delta + ref.sense * a))
+        assert same(cyl.length(a), formula) and same(cyl.position(a), formula - ref.length_retracted)

@@ -306,7 +306,7 @@ class QuasiStaticModel:
         if saturated:  # read_pressures
             p1a, p1b, p2a, p2b = (CAVITATION_PRESSURE_PA if saturated.get(c) else p
                                   for c, p in zip(CHAMBERS, (p1a, p1b, p2a, p2b)))
-        phi = t.gravity_columns(theta1, theta2, pitch, roll).tolist()
+        phi = t.gravity_columns_one(theta1, theta2, pitch, roll)
         g_tool, r, g_tool_tool, r_tool = t.gravity_weightings(phi)
         tau1, lever1 = t.lift_torque_and_arm(theta1, p1a, p1b)
         y = tau1 - g_tool

@@ -22,7 +22,7 @@ class GravityWeights:
 
     def of(self, phi):
         """w . phi, N m (or N m/kg): a float for one sample's phi of shape (5,) or its list of
-        floats (phi.tolist(), the online regression's: one conversion for four weightings), else
+        floats (gravity_columns_one, the online regression's: one list for four weightings), else
         an array. One sample in floats, summed left to right as numpy's dot of five elements
         sums them (the same bits, tests/perf/test_payload_fast_path.py): `@` on five elements
         costs ~1 us, four of them a payload tick."""
@@ -69,6 +69,9 @@ class PayloadRegressors:
         self._per_kg_tool = GravityWeights([0.0, cx, cy, 0.0, 0.0])
         self._tool_tool = GravityWeights([0.0, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
         self._one_sample = tuple(w._floats for w in (self._tool, self._per_kg, self._tool_tool, self._per_kg_tool))
+        # gravity_columns of one sample as a list of five floats (the online regression's every
+        # steady tick): the model's own, bound here so the tick makes no call on the way to it
+        self.gravity_columns_one = model.dynamics.gravity_regressor_one
 
     @classmethod
     def from_config(cls, cfg) -> "PayloadRegressors":
@@ -127,7 +130,7 @@ class PayloadRegressors:
 
     def gravity_weightings(self, phi: list) -> list[float]:
         """[tool_gravity, payload_regressor, tool_gravity_tool, payload_regressor_tool] of one
-        sample's phi as a list of five floats (phi.tolist()), in one call: the online regression's."""
+        sample's phi as a list of five floats (gravity_columns_one), in one call: the online regression's."""
         return [_weigh(w, phi) for w in self._one_sample]
 
     @staticmethod
@@ -142,6 +145,6 @@ class PayloadRegressors:
         payload enters A and C linearly)."""
         # the change per kg as the difference of 1 kg and none: a closed form of dD/dm would round
         # differently, and the online estimate is held bit for bit (tests/payload)
-        (d1, d2), (e1, e2) = self.model.dynamics.inertia_coriolis_torques(
-            theta2, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot, (0.0, 1.0))
+        d1, d2, e1, e2 = self.model.dynamics.inertia_coriolis_torques_pair(
+            theta2, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot, 0.0, 1.0)
         return d1, d2, e1 - d1, e2 - d2

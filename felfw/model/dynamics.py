@@ -192,3 +192,35 @@ class LoaderDynamics:
         """theta0 of eq. 5.2 for this model: [M2, M2 MX2, M2 MY2, M1 MX1, M1 MY1]."""
         b, t = self.boom, self.tool_mass(payload_kg)
         return np.array([t.M, t.M * t.MX, t.M * t.MY, b.M * b.MX, b.M * b.MY])
+
+    # -- one sample in floats (the online payload regression's every steady tick) ------------
+    def gravity_regressor_one(self, theta1: float, theta2: float, pitch: float = 0.0, roll: float = 0.0) -> list[float]:
+        """gravity_regressor() of one sample as a list of five floats: the same arithmetic in
+        the same order (the same bits, tests/perf/test_payload_fast_path.py), without building
+        a numpy array of five floats (7-10 % of the payload plugin's cold tick)."""
+        gz, gx = gravity_components(pitch, roll)
+        theta12 = theta1 + theta2
+        s1, c1, s12, c12 = math.sin(theta1), math.cos(theta1), math.sin(theta12), math.cos(theta12)
+        return [
+            _moment(1.0, self.FM, 0.0, s1, c1, gz, gx),
+            _moment(1.0, 1.0, 0.0, s12, c12, gz, gx),
+            _moment(1.0, 0.0, 1.0, s12, c12, gz, gx),
+            _moment(1.0, 1.0, 0.0, s1, c1, gz, gx),
+            _moment(1.0, 0.0, 1.0, s1, c1, gz, gx),
+        ]
+
+    def inertia_coriolis_torques_pair(self, theta2, dtheta1, dtheta2, ddtheta1, ddtheta2, payload_a_kg: float,
+                                      payload_b_kg: float):
+        """inertia_coriolis_torques() for the two payloads as one flat (D1a, D2a, D1b, D2b): the
+        same arithmetic term for term, without the loop and the list of tuples."""
+        c2, s2 = self._cos_sin(theta2)
+        d1a, d2a = self._inertia_coriolis(c2, s2, self.tool_mass(payload_a_kg), dtheta1, dtheta2, ddtheta1, ddtheta2)
+        d1b, d2b = self._inertia_coriolis(c2, s2, self.tool_mass(payload_b_kg), dtheta1, dtheta2, ddtheta1, ddtheta2)
+        return d1a, d2a, d1b, d2b
+
+    def _inertia_coriolis(self, c2, s2, tool: LinkMass, dtheta1, dtheta2, ddtheta1, ddtheta2):
+        """(D1, D2) of one implement+payload, as inertia_coriolis_torques() computes them."""
+        a11, a12, a22 = self._inertia(c2, s2, tool)
+        h = self._coriolis_h(c2, s2, tool)
+        c1 = (h * dtheta2) * dtheta1 + (h * (dtheta1 + dtheta2)) * dtheta2
+        return a11 * ddtheta1 + a12 * ddtheta2 + c1, a12 * ddtheta1 + a22 * ddtheta2 + (-h * dtheta1) * dtheta1

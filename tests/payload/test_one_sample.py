@@ -129,3 +129,33 @@ def test_the_std_quadratic_form_by_dot_is_matmuls_bit_for_bit():
                 a = rng.standard_normal((n, n)) * 10.0 ** rng.integers(-4, 5, (n, n))
                 cov, g = layout(a @ a.T), rng.standard_normal(n) * 10.0 ** rng.integers(-4, 5, n)
                 assert _same(float(np.dot(np.dot(g, cov), g)), float(g @ cov @ g)), (n, layout)
+
+
+def test_gravity_columns_one_and_the_dynamics_pair_are_the_general_paths_bit_for_bit():
+    """LoaderDynamics.gravity_regressor_one (a list of floats) against gravity_regressor's array
+    of one sample and of all samples at once, and inertia_coriolis_torques_pair against
+    inertia_coriolis_torques, for Python floats and numpy scalars, zeros of either sign and
+    non-finite rates included."""
+    regs = PayloadRegressors.from_config(load_config("RL-80", "bucket-200"))
+    dyn = regs.model.dynamics
+    rng = np.random.default_rng(41)
+    n = 3000
+    th1, th2, v1, v2, a1, a2, pitch, roll = (_samples(rng, n).T[i] for i in (0, 1, 6, 7, 8, 9, 10, 11))
+    for x in (v1, v2, a1, a2):
+        x[rng.integers(0, n, n // 50)] = rng.choice([0.0, -0.0, math.nan, math.inf, -math.inf], n // 50)
+    th1[rng.integers(0, n, n // 50)] = -0.0
+    every = dyn.gravity_regressor(th1, th2, pitch, roll)
+    moving = 0
+    for i in range(n):
+        for scalar in (float, np.float64):
+            angles = [scalar(x[i]) for x in (th1, th2, pitch, roll)]
+            got = regs.gravity_columns_one(*angles)
+            assert type(got) is list and len(got) == 5
+            want = dyn.gravity_regressor(*angles)
+            assert all(_same(a, b) and _same(a, c) for a, b, c in zip(got, want, every[:, i])), i
+            state = [scalar(x[i]) for x in (th2, v1, v2, a1, a2)]
+            (d1, d2), (e1, e2) = dyn.inertia_coriolis_torques(*state, (0.0, 1.0))
+            pair = dyn.inertia_coriolis_torques_pair(*state, 0.0, 1.0)
+            assert all(_same(a, b) for a, b in zip(pair, (d1, d2, e1, e2))), i
+        moving += abs(d1) > 1e3  # N m: inertia torques that are physically there
+    assert moving > n // 100  # ~2 % of these states

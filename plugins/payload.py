@@ -138,18 +138,30 @@ class PayloadRls(Plugin):
         pitch, roll = self.pitch.value, self.roll.value  # stale or absent: level ground
         temp = self.temperature.value  # stale or absent: NaN, the estimator's unknown
         st = self.estimator.step(th1, th2, p1a, p1b, p2a, p2b, v1, v2, pitch, roll, temp)
-        self.state = st
-        w = self.weigher
-        if math.isfinite(st.estimate_kg):
-            self.out_est.set(w.net(st.estimate_kg), t)
-            self.out_std.set(w.net_std(st.std_kg), t)
-        else:
+        if st is not self.state:  # the estimator's state object is the same while its fields are
+            self.state = st
+            self._show(st)
+        est, std, valid = self._shown
+        if est is None:
             self.out_est.invalidate(t)
             self.out_std.invalidate(t)
-        self.out_valid.set(1.0 if st.valid else 0.0, t)
+        else:
+            self.out_est.set(est, t)
+            self.out_std.set(std, t)
+        self.out_valid.set(valid, t)
         if self.commands:  # none wired: most machines
             self._commands(st)
         self._publish_totals(t)
+
+    def _show(self, st) -> None:
+        """What the estimate outputs publish for the estimator's state st: (net estimate, its
+        std, valid), the estimate None where it has none. A function of st and the tare, so
+        counted when either changes, not per tick."""
+        w = self.weigher
+        if math.isfinite(st.estimate_kg):
+            self._shown = w.net(st.estimate_kg), w.net_std(st.std_kg), 1.0 if st.valid else 0.0
+        else:
+            self._shown = None, None, 1.0 if st.valid else 0.0
 
     def _commands(self, st) -> None:
         for name, sig in self.commands.items():
@@ -157,6 +169,7 @@ class PayloadRls(Plugin):
             if on and not self._last_cmd[name]:
                 if self._act(name, st):
                     self._count_totals()
+                    self._show(st)  # a tare changes the net estimate from the next tick
                 else:
                     why = "no stored load to undo" if name == "weigh_undo" else "the estimate is not trusted now"
                     self.ctx.fault("payload.refused", f"{name}: refused, {why}", severity="warning")

@@ -137,8 +137,11 @@ def _dot(x: list, w: list) -> float:
     return acc
 
 
-@dataclass(slots=True)  # one a tick: slots build faster and touch no instance dict
+@dataclass(slots=True)  # slots build faster and touch no instance dict
 class OnlineState:
+    """The estimator's outputs after a step. Read-only: step() returns the same object for as
+    long as none of its fields changes (a hold, a non-steady motion), so a caller can tell an
+    unchanged state by identity."""
     estimate_kg: float
     std_kg: float
     valid: bool
@@ -232,6 +235,7 @@ class OnlinePayloadEstimator:
         self._std_now = std = self._std()
         self._estimate = self.rls.x if self.steady_updates else math.nan
         self._trusted = bool(self.steady_updates * self.dt >= self.s.min_steady_s and std <= self.max_std_kg)
+        self._last_state: OnlineState | None = None  # the next step's state is a new one
 
     def _std(self) -> float:
         if self.steady_updates == 0:
@@ -240,9 +244,10 @@ class OnlinePayloadEstimator:
         if self.sum_rr > 0:
             neg = -self.sum_rr  # s / -sum_rr = -(s / sum_rr) exactly (rounding is symmetric); numpy's division's bits
             g = np.array([s / neg for s in self.sum_rX])
-            # np.dot: the same BLAS gemv and dot as g @ cov @ g, without matmul's ufunc machinery (0.6 us of 1.7
-            # warm; cold in the 100 Hz loop the quadratic form was 16 % of the plugin's tick)
-            var += float(np.dot(np.dot(g, self.cal.cov), g))
+            # ndarray.dot: the same BLAS gemv and dot as g @ cov @ g, without matmul's ufunc machinery (0.6 us of 1.7
+            # warm; cold in the 100 Hz loop the quadratic form was 16 % of the plugin's tick) and, as a method,
+            # without np.dot's Python-level __array_function__ dispatcher (two calls a steady tick)
+            var += float(g.dot(self.cal.cov).dot(g))
             # a torque error b that lasts the whole run moves the least-squares m by b sum(r) / sum(r^2)
             var += (self.run_bias_used * self.sum_r / self.sum_rr) ** 2
             if self.has_band:  # the pressure behind saturated readings (quasi_static.saturation_band_std_Pa)
@@ -308,7 +313,14 @@ class OnlinePayloadEstimator:
         return self._state(direction)
 
     def _state(self, direction: int) -> OnlineState:
-        return OnlineState(self._estimate, self._std_now, self._trusted and not self.in_fill_zone, direction, self.resets)
+        """The last step's state object while its fields stay the same: the estimate, std and
+        resets change only where _settle runs, which drops it; the verdict and the direction
+        are compared."""
+        valid = self._trusted and not self.in_fill_zone
+        st = self._last_state
+        if st is None or st.steady != direction or st.valid != valid:
+            st = self._last_state = OnlineState(self._estimate, self._std_now, valid, direction, self.resets)
+        return st
 
 
 @dataclass

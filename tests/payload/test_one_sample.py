@@ -120,7 +120,7 @@ def test_estimator_on_the_float_path_is_the_array_paths_state_for_state():
 
 
 def test_the_std_quadratic_form_by_dot_is_matmuls_bit_for_bit():
-    """_std's g' cov g by np.dot (the estimator's) against g @ cov @ g (what it replaced), for
+    """_std's g' cov g by ndarray.dot (the estimator's) against g @ cov @ g (what it replaced), for
     covariances of every size a calibration has, both memory layouts."""
     rng = np.random.default_rng(37)
     for n in (2, 6, 10, 13, 17):
@@ -128,7 +128,7 @@ def test_the_std_quadratic_form_by_dot_is_matmuls_bit_for_bit():
             for _ in range(500):
                 a = rng.standard_normal((n, n)) * 10.0 ** rng.integers(-4, 5, (n, n))
                 cov, g = layout(a @ a.T), rng.standard_normal(n) * 10.0 ** rng.integers(-4, 5, n)
-                assert _same(float(np.dot(np.dot(g, cov), g)), float(g @ cov @ g)), (n, layout)
+                assert _same(float(g.dot(cov).dot(g)), float(g @ cov @ g)), (n, layout)
 
 
 def test_gravity_columns_one_and_the_dynamics_pair_are_the_general_paths_bit_for_bit():

@@ -83,3 +83,33 @@ def test_the_totals_follow_a_stored_load_and_a_live_target_change(rl80_bucket, c
     assert abs(total[at - 5] - 750.0) <= 0.01 * regs.full_scale_kg  # stored once, at the press
     assert remaining[at - 5] == 2000.0 - total[at - 5]
     assert remaining[-1] == 1500.0 - total[-1] and total[-1] == total[at - 5]
+
+
+def test_a_tare_nets_the_published_estimate_from_the_next_tick(rl80_bucket, calibration_file):
+    """The plugin recounts what it publishes only when the estimator's state or the tare
+    changes: after a tare pressed with a trusted estimate, every published estimate is the
+    untared run's minus the estimate at the press (and its std the two in quadrature), from
+    the tick after the press, also through the ticks where the estimate holds."""
+    model, regs, *_ = rl80_bucket
+    data = dict(synthetic_run(model, "p.csv", "test", 750.0, speed_deg_s=8.0, seed=11).data)
+    n = len(data["t"])
+    press = n - 30
+    cols = ["theta1", "theta2", "p1a", "p1b", "p2a", "p2b", "pitch", "weigh_tare"]
+    names = ["payload_est_kg", "payload_std_kg", "payload_valid"]
+    traces = {}
+    for key, tare in (("lift-raw", np.zeros(n)), ("lift-tare", np.where(np.arange(n) >= press, 1.0, 0.0))):
+        RUNS[key] = {**data, "weigh_tare": tare}
+        res = run_stepped(_config(calibration_file, key, cols), n / 100.0, record=names)
+        assert not res.faults, res.faults
+        traces[key] = res.trace
+    raw, tared = traces["lift-raw"], traces["lift-tare"]
+    assert raw["payload_valid"][press] == 1.0 and abs(raw["payload_est_kg"][press] - 750.0) <= 0.01 * regs.full_scale_kg
+    for name in names:  # up to the press itself: the tare acts after the tick's outputs
+        assert np.array_equal(tared[name][: press + 1], raw[name][: press + 1], equal_nan=True)
+    tare_kg, tare_std = raw["payload_est_kg"][press], raw["payload_std_kg"][press]
+    after = slice(press + 1, None)
+    assert np.array_equal(tared["payload_est_kg"][after], raw["payload_est_kg"][after] - tare_kg)
+    assert np.array_equal(tared["payload_std_kg"][after], np.hypot(raw["payload_std_kg"][after], tare_std))
+    assert abs(tared["payload_est_kg"][-1]) < 0.002 * regs.full_scale_kg  # the same load, netted out
+    held = np.diff(raw["payload_est_kg"][after]) == 0.0
+    assert held.sum() >= 3  # ticks on which the estimator's state object is reused

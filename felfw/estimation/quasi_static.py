@@ -331,7 +331,8 @@ class QuasiStaticModel:
                 y, r = y + d2, r - d2_kg
             X.append(-lever2)
             tilt = friction_terms(lever2, t.tilt.area_a * p2a, t.tilt.area_b * p2b, theta2_dot, visc, TILT_STILL_RAD_S)
-            X += [-tilt[i] for i in self._tilt_keep]
+            for i in self._tilt_keep:  # a loop, not a comprehension: no code object of its own to touch a tick
+                X.append(-tilt[i])
         for c in self.floor_offsets:  # saturated_offset_columns
             sat = saturated.get(c, False) if saturated else False
             if c in ("p1a", "p1b"):

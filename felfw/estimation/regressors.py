@@ -30,14 +30,18 @@ class GravityWeights:
             if phi.ndim != 1:
                 return self.array @ phi
             phi = phi.tolist()
-        return _weigh(self._floats, phi)
+        return _weigh((self._floats,), phi)[0]
 
 
-def _weigh(w, phi) -> float:
-    """w . phi of five floats each, left to right from +0.0 as numpy's dot sums them: the sign of a zero too."""
-    w0, w1, w2, w3, w4 = w
+def _weigh(weightings, phi) -> list[float]:
+    """w . phi for each w of weightings, five floats each as phi, left to right from +0.0 as
+    numpy's dot sums them: the sign of a zero too. One call for the online regression's four
+    (phi unpacked once, no call or comprehension per weighting: each is cold in the 100 Hz loop)."""
     p0, p1, p2, p3, p4 = phi
-    return 0.0 + w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3 + w4 * p4
+    out = []
+    for w0, w1, w2, w3, w4 in weightings:
+        out.append(0.0 + w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3 + w4 * p4)
+    return out
 
 
 class PayloadRegressors:
@@ -131,7 +135,7 @@ class PayloadRegressors:
     def gravity_weightings(self, phi: list) -> list[float]:
         """[tool_gravity, payload_regressor, tool_gravity_tool, payload_regressor_tool] of one
         sample's phi as a list of five floats (gravity_columns_one), in one call: the online regression's."""
-        return [_weigh(w, phi) for w in self._one_sample]
+        return _weigh(self._one_sample, phi)
 
     @staticmethod
     def boom_regressors(phi):

@@ -200,6 +200,7 @@ class OnlinePayloadEstimator:
         # the motions the calibration can weigh (paper-c has no friction, so either)
         self.weighs = tuple(d for d in (1, -1) if d in calibration.directions or model.method == "paper-c")
         self.theta = calibration.theta.tolist()  # for the float dot product of every steady tick (_dot)
+        self._g = np.empty(len(self.theta))  # _std's gradient, refilled by every update
         self.reset()
 
     def reset(self) -> None:
@@ -243,7 +244,8 @@ class OnlinePayloadEstimator:
         var = self.rls.p * self.var_e * self.n_corr_used
         if self.sum_rr > 0:
             neg = -self.sum_rr  # s / -sum_rr = -(s / sum_rr) exactly (rounding is symmetric); numpy's division's bits
-            g = np.array([s / neg for s in self.sum_rX])
+            g = self._g  # filled in place: no array built from the list each steady tick
+            g[:] = [s / neg for s in self.sum_rX]
             # ndarray.dot: the same BLAS gemv and dot as g @ cov @ g, without matmul's ufunc machinery (0.6 us of 1.7
             # warm; cold in the 100 Hz loop the quadratic form was 16 % of the plugin's tick) and, as a method,
             # without np.dot's Python-level __array_function__ dispatcher (two calls a steady tick)

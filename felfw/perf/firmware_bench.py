@@ -134,6 +134,7 @@ class ProcSampler:
         self.tck = os.sysconf("SC_CLK_TCK")
         self.samples: list[tuple[float, float, float, float]] = []  # (time, cpu s, main thread cpu s, rss MB)
         self.hwm_mb: float | None = None
+        self._thread_cpu_s: dict[str, float] = {}  # tid -> its CPU seconds at the last reading
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="bench-proc", daemon=True)
         self._thread.start()
@@ -148,14 +149,19 @@ class ProcSampler:
         clock ticks (10 ms) can't resolve a 3 % loop over a one-second window (it read 0)."""
         task = f"/proc/{self.pid}/task"
         try:
-            total = main = 0.0
+            main = 0.0
             for tid in os.listdir(task):
-                with open(f"{task}/{tid}/schedstat") as f:
-                    ns = int(f.read().split()[0]) / 1e9
-                total += ns
+                try:
+                    with open(f"{task}/{tid}/schedstat") as f:
+                        ns = int(f.read().split()[0]) / 1e9
+                except FileNotFoundError:
+                    continue  # the thread ended between the listing and the read: its last reading stands
+                self._thread_cpu_s[tid] = ns
                 if tid == str(self.pid):
                     main = ns
-            return total, main
+            # a thread that has ended keeps the time it ran: the sum over the live ones alone would
+            # fall when one ends (the run's last sample, at shutdown, fell below the loop thread's)
+            return sum(self._thread_cpu_s.values()), main
         except (OSError, ValueError, IndexError):
             return self._cpu(f"/proc/{self.pid}/stat"), self._cpu(f"{task}/{self.pid}/stat")
 

@@ -73,6 +73,23 @@ def test_records_every_signal_at_1khz_with_zero_loss(tmp_log, duration_s):
         assert {ci.compression for ci in summary.chunk_indexes} == {"zstd"}
 
 
+def _samples_on_disk(path, at_least: int, timeout_s: float) -> int:
+    """The fewest samples of any signal in the closed chunks of the log being written, once that
+    is at least `at_least` (or what it is when timeout_s runs out)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        n = 0
+        if path.exists():
+            try:
+                counts = [s["count"] for s in log_info(read_log(path))["signals"].values()]
+                n = min(counts) if len(counts) == len(SIGNALS) else 0
+            except Exception:  # the first chunk is not closed yet
+                n = 0
+        if n >= at_least or time.monotonic() > deadline:
+            return n
+        time.sleep(0.1)
+
+
 def test_sigkill_leaves_the_log_readable_up_to_its_last_chunk(tmp_path):
     out = tmp_path / "killed.mcap"
     with publisher(RATE_HZ, 6.0) as (endpoint, events, results):
@@ -80,6 +97,10 @@ def test_sigkill_leaves_the_log_readable_up_to_its_last_chunk(tmp_path):
         try:
             assert events["matched"].wait(60), "the recorder never subscribed"
             assert events["halfway"].wait(60)
+            # kill it once it has written half of what was published by then: a loaded VM can hold
+            # the recorder seconds behind the publisher (412 of 3000 samples on disk at halfway,
+            # with four CPU hogs), and what is only in its memory is not what this test is about
+            on_disk = _samples_on_disk(out, at_least=int(0.5 * RATE_HZ * 3.0), timeout_s=60.0)
         finally:
             code, _, _ = stop_recorder(rec, signal.SIGKILL)
         assert code == -signal.SIGKILL
@@ -100,8 +121,8 @@ def test_sigkill_leaves_the_log_readable_up_to_its_last_chunk(tmp_path):
     # all signals of a tick are in the same chunk or the next: the cut is clean across signals
     assert max(counts) - min(counts) <= 1
     assert info["lost"] == 0 and all(s["first_seq"] == 1 for s in info["signals"].values())
-    # the publisher was halfway (3 s) when the logger died; chunks close every 0.2 s
-    assert min(counts) >= 0.5 * RATE_HZ * 3.0
+    # every sample that was in a closed chunk before the kill is still read after it
+    assert min(counts) >= on_disk >= 0.5 * RATE_HZ * 3.0
 
     # and the recovered copy is a complete file the mcap library indexes like any other
     fixed = tmp_path / "fixed.mcap"

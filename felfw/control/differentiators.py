@@ -70,10 +70,17 @@ class HighGainObserver(Differentiator):
         (self._a11, self._a12), (self._a21, self._a22) = ad.tolist()
         self._b1, self._b2 = bd[:, 0].tolist()
 
-    def _step(self, y: float) -> None:
-        x1, x2 = self.value, self.derivative
+    def update(self, y: float) -> float:
+        """Differentiator.update in one Python call, not two (no _step): five of these a firmware
+        tick (ESL's boom rate, the flow limiter's and payload's cylinder rates)."""
+        x1 = self.value
+        if x1 != x1:  # Differentiator's first sample: start at rest on it
+            self.reset(y)
+            x1 = self.value
+        x2 = self.derivative
         self.value = self._a11 * x1 + self._a12 * x2 + self._b1 * y
-        self.derivative = self._a21 * x1 + self._a22 * x2 + self._b2 * y
+        self.derivative = d = self._a21 * x1 + self._a22 * x2 + self._b2 * y
+        return d
 
 
 class SuperTwistingDifferentiator(Differentiator):

@@ -409,37 +409,44 @@ class EslController(Plugin):
         self._unsafe = False  # the watchdog dropped safety_esl_ok: ESL off until it is back and re-engaged
 
     # ------------------------------------------------------------------ run
-    def _valve_inputs(self, t: float) -> tuple[float | None, float | None, float]:
-        """(u1, p1a, pump flow) for the boom rate's valve model; None where not known."""
-        if not self.params.boom_rate_from_valve or not self.u1.fresh:
-            return None, None, math.inf
-        # a reading beyond the transducer's span is not a pressure (an open or shorted wire, until
-        # the watchdog drops the sensor): its step would reach the tilt through dp1a/dt (eq. 3.5, D1)
-        lo, hi = self._p1a_span
-        p1a = self.p1a.value if self.p1a.fresh and lo <= self.p1a.value <= hi else None
-        rpm = self.rpm.value if self.rpm.fresh else None
-        return self.u1.value, p1a, (self.stack.pump_flow(rpm) if rpm and rpm > 0 else math.inf)
-
+    # One method, no helpers of its own: each Python call and attribute chain of the tick costs
+    # its cache misses in the 100 Hz firmware, where 10 ms between ticks evict them (issue 17).
     def update(self, t, dt):
         p = self.params
         esl = self.esl
         enabled = self.esl_enable.value > 0.5  # a stale switch is its default: off
         joy = self.joy_tool.value  # a stale joystick: neutral
-        inputs_ok = self.gamma.fresh and self.theta1.fresh and self.theta2.fresh
-        if self.tilt_supply is not None:
-            if self.ps.fresh and self.p2a.fresh and self.p2b.fresh:
-                self.valve.scale_in, self.valve.scale_out = self.tilt_supply.update(self.ps.value, self.p2a.value, self.p2b.value)
+        theta1, theta2 = self.theta1, self.theta2
+        inputs_ok = self.gamma.fresh and theta1.fresh and theta2.fresh
+        tilt_supply = self.tilt_supply
+        if tilt_supply is not None:
+            ps, p2a, p2b = self.ps, self.p2a, self.p2b
+            if ps.fresh and p2a.fresh and p2b.fresh:
+                self.valve.scale_in, self.valve.scale_out = tilt_supply.update(ps.value, p2a.value, p2b.value)
             else:  # a pressure the scale cannot trust: the tuned speeds, never a scale left from before the fault
-                self.tilt_supply.reset()
+                tilt_supply.reset()
                 self.valve.scale_in = self.valve.scale_out = 1.0
         damping_rate = 0.0
+        boom_rate = self.boom_rate
         if inputs_ok:
-            u1, p1a, q_pump = self._valve_inputs(t)  # positional, not a star call: CPython's fast call path
-            self.theta1_dot = self.boom_rate.update(self.theta1.value, u1, p1a, q_pump)
+            # the boom rate's valve model: the lift command, p1a, the pump flow; None (inf) where not known
+            u1 = p1a = None
+            q_pump = math.inf
+            if p.boom_rate_from_valve and self.u1.fresh:
+                u1 = self.u1.value
+                # a reading beyond the transducer's span is not a pressure (an open or shorted wire, until
+                # the watchdog drops the sensor): its step would reach the tilt through dp1a/dt (eq. 3.5, D1)
+                lo, hi = self._p1a_span
+                port = self.p1a
+                p1a = port.value if port.fresh and lo <= port.value <= hi else None
+                rpm = self.rpm.value if self.rpm.fresh else None
+                if rpm and rpm > 0:
+                    q_pump = self.stack.pump_flow(rpm)
+            self.theta1_dot = boom_rate.update(theta1.value, u1, p1a, q_pump)
             if self.damping is not None:
-                damping_rate = self.damping.update(self.theta1.value, self.boom_rate.spring_rate)
+                damping_rate = self.damping.update(theta1.value, boom_rate.spring_rate)
         else:
-            self.boom_rate.reset()
+            boom_rate.reset()
             if self.damping is not None:
                 self.damping.reset()
         safe = flag_up(self.safety_esl_ok)
@@ -462,32 +469,30 @@ class EslController(Plugin):
                 self.ctx.clear_fault("esl.input")
                 self._faulted = False
             if enabled and not esl.engaged and not esl.faulted:
-                self._pick_row(t)
+                self._pick_row(t)  # may build a new boom rate: its driving flag from self.boom_rate
             # positional (lift_driven, damping_rate): a keyword call takes CPython's slow path
-            u2 = esl.step(self.gamma.value, self.theta1.value, self.theta2.value, self.theta1_dot, enabled, joy,
+            u2 = esl.step(self.gamma.value, theta1.value, theta2.value, self.theta1_dot, enabled, joy,
                           self.boom_rate.driving, damping_rate)
             if p.end_stop_guard and esl.engaged and not esl.overriding:  # ESL's own command: never into a stop
                 x2 = self.x2.value if self.x2.fresh else None
-                u2 = self.end_stop.limit(u2, self.theta2.value, x2)
+                u2 = self.end_stop.limit(u2, theta2.value, x2)
         self.u2.set(u2, t)
-        if esl.engaged:
+        engaged = esl.engaged
+        if engaged:
             self.gamma_ref.set(esl.gamma_ref, t)
         else:
             self.gamma_ref.invalidate(t)
         if esl.active != self._active:
             self.switches += 1
             self._active = esl.active
-        self._track(t)
-
-    def _track(self, t):
-        if not self.joy_boom.fresh:
-            return
-        esl = self.esl
-        source = self.gamma_true if self.gamma_true.fresh else self.gamma
-        err = source.value - esl.gamma_ref if esl.engaged else math.nan
-        # the end-stop guard holding the tool short of its stop: no law can level there
-        tool_free = not (self.params.end_stop_guard and self.end_stop.scale < 1.0)
-        self.tracker.update(t, self.joy_boom.value, err, esl.engaged and not esl.overriding, self.theta1_dot, tool_free)
+        # the report's steady error
+        joy_boom = self.joy_boom
+        if joy_boom.fresh:
+            source = self.gamma_true if self.gamma_true.fresh else self.gamma
+            err = source.value - esl.gamma_ref if engaged else math.nan
+            # the end-stop guard holding the tool short of its stop: no law can level there
+            tool_free = not (p.end_stop_guard and self.end_stop.scale < 1.0)
+            self.tracker.update(t, joy_boom.value, err, engaged and not esl.overriding, self.theta1_dot, tool_free)
 
     def deactivate(self):
         self.u2.value = 0.0

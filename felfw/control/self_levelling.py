@@ -119,6 +119,10 @@ class SelfLevelling:
         if not 0.0 <= joystick_deadband < 1.0:
             raise ValueError(f"joystick dead band {joystick_deadband!r}: expected 0..1 (normalised)")
         self.laws = {n: laws[n] for n in schedule.names()}
+        # the tick's loops and the law of each motion, fixed with the laws: ~4 calls a tick fewer
+        self._law_items = tuple(self.laws.items())
+        self._law_list = tuple(self.laws.values())
+        self._law_of = (schedule.law_for(STATIONARY), schedule.law_for(LIFTING), schedule.law_for(LOWERING))  # [motion]
         self.schedule = schedule
         self.valve = valve
         self.dt = float(dt)
@@ -177,21 +181,19 @@ class SelfLevelling:
         if self.faulted:
             self.u2 = 0.0
             return 0.0
-        if self.feedforward is not None:
-            self.r_ff = self.feedforward.rate(theta1, theta2, theta1_dot)
-        else:
-            self.r_ff = 0.0
+        ff = self.feedforward
+        r_ff = self.r_ff = ff.rate(theta1, theta2, theta1_dot) if ff is not None else 0.0
         if not self.engaged:
             self._engage(gamma)
         motion = self.detector.update(theta1_dot)
-        self.overriding = abs(joy) > self.deadband
-        if self.overriding:
+        overriding = self.overriding = abs(joy) > self.deadband
+        if overriding:
             self.gamma_ref = gamma  # the driver moves the reference
-        target = self.schedule.law_for(motion)
+        target = self._law_of[motion]  # schedule.law_for(motion): LOWERING (-1) is the last
         if target != self.active:
             self._previous, self.active, self._blend = self.active, target, 0.0
-        active, previous, gamma_ref, r_ff = self.active, self._previous, self.gamma_ref, self.r_ff
-        for name, law in self.laws.items():  # every law steps (they all track); the active one's demand goes out
+        active, previous, gamma_ref = self.active, self._previous, self.gamma_ref
+        for name, law in self._law_items:  # every law steps (they all track); the active one's demand goes out
             d = law.step(gamma, gamma_ref, r_ff)
             if name == active:
                 demand = d
@@ -200,47 +202,47 @@ class SelfLevelling:
         if self._blend < 1.0:
             self._blend = min(1.0, self._blend + self.dt / self.schedule.blend_s) if self.schedule.blend_s > 0 else 1.0
             demand = (1.0 - self._blend) * outgoing + self._blend * demand
+        # the standstill hold (module text) on the low-passed error gamma_ref - gamma
+        err_f = self._err_f
+        err_f = self._err_f = err_f + (gamma_ref - gamma - err_f) * self._hold_follow
+        # a slow lift below the on rate (0.7-1.0 deg/s on a fleet machine at 0.45 lever) stays
+        # STATIONARY; a hold there let the error run to the exit band and back, +-0.2 deg at ~1 Hz
+        # (RL-80 machine 2, lift-slow full). The lift valve open towards a free boom says it is driven
+        # (not the model rate's sign: at an end stop the oil spring's noise flickers it off zero).
+        still = motion == STATIONARY and not lift_driven and not overriding
+        still_s = self._still_s = self._still_s + self.dt if still else 0.0
+        band = self.hold_band
+        if band is None or still_s < self.hold_settle_s:
+            holding = False
+        elif self.holding:
+            holding = abs(err_f) < band[1]
+        elif still_s >= self.hold_settle_s + self.hold_patience_s:
+            holding = abs(err_f) < 0.5 * (band[0] + band[1])
+        else:
+            holding = abs(err_f) < band[0]
+        self.holding = holding
         valve = self.valve
-        g_in, g_out = valve.rate_gains(theta2)
-        self._update_hold(gamma, motion, lift_driven)
         own = 0.0  # rad/s: the part of the applied rate that is not the laws' (damping_rate)
-        if self.overriding:
+        if overriding:
+            g_in, g_out = valve.rate_gains(theta2)
             u2 = joy
             applied = delivered = valve.rate_at(u2, g_in, g_out)
-        elif self.holding:
+        elif holding:  # the closed valve holds the tool: no rate gains wanted
             u2, applied, delivered = 0.0, 0.0, 0.0
         else:
+            g_in, g_out = valve.rate_gains(theta2)
             if damping_rate:
                 demand, own = demand + damping_rate, damping_rate
             lowest = -g_out  # full opening is all the valve can do: demand clamped (felfw.control.valve)
             applied = (demand if demand < g_in else g_in) if demand > lowest else (lowest if lowest < g_in else g_in)
             u2 = valve.command_at(applied, g_in, g_out)
             delivered = valve.rate_at(u2, g_in, g_out)
-        for law in self.laws.values():
-            law.track(applied - own, delivered)
+        tracked = applied - own
+        for law in self._law_list:
+            law.track(tracked, delivered)
         self.rate = applied
         self.u2 = u2
         return u2
-
-    def _update_hold(self, gamma: float, motion: BoomMotion, lift_driven: bool) -> None:
-        err = self.gamma_ref - gamma
-        self._err_f += (err - self._err_f) * self._hold_follow
-        # a slow lift below the on rate (0.7-1.0 deg/s on a fleet machine at 0.45 lever) stays
-        # STATIONARY; a hold there let the error run to the exit band and back, +-0.2 deg at ~1 Hz
-        # (RL-80 machine 2, lift-slow full). The lift valve open towards a free boom says it is driven
-        # (not the model rate's sign: at an end stop the oil spring's noise flickers it off zero).
-        still = motion == STATIONARY and not lift_driven and not self.overriding
-        self._still_s = self._still_s + self.dt if still else 0.0
-        if self.hold_band is None or self._still_s < self.hold_settle_s:
-            self.holding = False
-            return
-        enter, leave = self.hold_band
-        if self.holding:
-            self.holding = abs(self._err_f) < leave
-        elif self._still_s >= self.hold_settle_s + self.hold_patience_s:
-            self.holding = abs(self._err_f) < 0.5 * (enter + leave)
-        else:
-            self.holding = abs(self._err_f) < enter
 
     def _engage(self, gamma: float) -> None:
         self.engaged = True

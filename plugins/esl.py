@@ -401,7 +401,7 @@ class EslController(Plugin):
     def activate(self):
         self.esl.engaged = False
         self.esl.faulted = False
-        self.theta1_dot = 0.0  # until the inputs are fresh: a sensor late at boot must not crash _track
+        self.theta1_dot = 0.0  # until the inputs are fresh: a sensor late at boot must not crash the steady-error tracking
         self.tracker = SteadyErrorTracker(settle_s=self.params.report_settle_s)
         self.switches = 0
         self._active = self.esl.active

@@ -132,7 +132,17 @@ class ValveFlowBoomRate:
         the boom rate (lead_s ahead), rad/s. Beside it, spring_rate: the part of the boom's rate
         that chamber a's oil spring takes at the measured p1a's rate (eq. 3.5), whether the spool
         is open or not (felfw.control.boom_damping)."""
-        spring = self._oil_spring(theta1, p1a)
+        # x1' (m/s) that chamber a's oil spring takes (LiftMetering.compression_speed) at the measured
+        # p1a's low-passed rate; 0 without a volume or a pressure (here, not a method: a call a tick)
+        if self.volume_a is None or p1a is None or not p1a == p1a:
+            self._p1a = math.nan
+            self.p1a_dot = 0.0
+            spring = 0.0
+        else:
+            if self._p1a == self._p1a:
+                self.p1a_dot += ((p1a - self._p1a) / self.dt - self.p1a_dot) * self._p_follow
+            self._p1a = p1a
+            spring = self.metering.compression_speed(self.p1a_dot, self.volume_a(theta1))
         lever = self.lever(theta1)
         self.spring_rate = spring / lever
         if u1 is None or not u1 == u1:
@@ -146,11 +156,15 @@ class ValveFlowBoomRate:
             bl, br = self._bl, self._br
             S = spool_opening(spool, bl, br)
             self.driving = (S < 0.0 and theta1 > self.lo) or (S > 0.0 and theta1 < self.hi)
-            w = self._model_rate(theta1, lever, S, p1a, q_pump, spring)
+            # no opening, no flow: w_model is 0 (the spool in the dead zone, ~35 % of a work cycle's ticks)
+            w = self._model_rate(theta1, lever, S, p1a, q_pump, spring) if S != 0.0 else 0.0
             # w_model depends on the spool through S alone: the same opening ahead (the spool at the
             # command, both in the dead zone or both at full opening) is the same rate
             S_ahead = spool_opening(spool + (u1 - spool) * self._ahead, bl, br) if self._ahead else S
-            ahead = w if S_ahead == S else self._model_rate(theta1, lever, S_ahead, p1a, q_pump, spring)
+            if S_ahead == S:
+                ahead = w
+            else:
+                ahead = self._model_rate(theta1, lever, S_ahead, p1a, q_pump, spring) if S_ahead != 0.0 else 0.0
         self.model_angle += 0.5 * (self.model_rate + w) * self.dt  # trapezoid: the angle the model moved
         self.model_rate = w
         now = ahead + self.observer.update(theta1 - self.model_angle)
@@ -173,25 +187,11 @@ class ValveFlowBoomRate:
                     spring: float) -> float:
         """w_model (rad/s) at the spool opening S, the lift's lever(theta1) given (m/rad): the
         orifices' flow less the oil spring's share (the latter only with the spool open, see the
-        module text)."""
-        if S == 0.0:
-            return 0.0
+        module text). S != 0 (the caller's: no opening is no rate)."""
         w = (self.metering.speed(S, p1a, q_pump) + spring) / lever
         if (w < 0.0 and theta1 <= self.lo) or (w > 0.0 and theta1 >= self.hi):
             return 0.0
         return w
-
-    def _oil_spring(self, theta1: float, p1a: float | None) -> float:
-        """x1' (m/s) that chamber a's oil spring takes (LiftMetering.compression_speed) at the
-        measured p1a's low-passed rate; 0 without a volume or a pressure."""
-        if self.volume_a is None or p1a is None or not p1a == p1a:
-            self._p1a = math.nan
-            self.p1a_dot = 0.0
-            return 0.0
-        if self._p1a == self._p1a:
-            self.p1a_dot += ((p1a - self._p1a) / self.dt - self.p1a_dot) * self._p_follow
-        self._p1a = p1a
-        return self.metering.compression_speed(self.p1a_dot, self.volume_a(theta1))
 
 
 __all__ = ["ValveFlowBoomRate"]

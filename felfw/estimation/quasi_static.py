@@ -46,7 +46,7 @@ from typing import Sequence
 import numpy as np
 
 from felfw.errors import DataError
-from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns, oil_viscosity_ratio, stribeck_column
+from felfw.estimation.friction import FRICTION_PARAMETERS, friction_columns, friction_terms, oil_viscosity_ratio, stribeck_column
 from felfw.estimation.regressors import PayloadRegressors
 
 from felfw.estimation.methods import DEFAULT_METHOD, METHODS  # noqa: F401  (the names live there)
@@ -230,6 +230,8 @@ class QuasiStaticModel:
         self.inertia = inertia and method != "paper-c"
         self.temperature_ref_degC = temperature_ref_degC
         self.tilt_friction = tuple(tilt_friction)  # the moment method's tilt friction parameters
+        # ... their places among the friction columns (friction_columns' order, viscous or not)
+        self._tilt_keep = [i for i, p in enumerate(self._friction_names()) if p in self.tilt_friction]
         # the moment method's by default: its other errors are small enough for the slow lift's to show
         self.stribeck = (method == "moment") if stribeck is None else (stribeck and method != "paper-c")
         # the chambers whose transducer offset gets a column where their reading is saturated
@@ -292,6 +294,53 @@ class QuasiStaticModel:
             X = np.concatenate([X, self.saturated_offset_columns(s, saturated)], axis=-1)
         return y, X, r
 
+    def regression_one(self, theta1, theta2, p1a, p1b, p2a, p2b, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot,
+                       pitch, roll, temperature, directions: Sequence[int], saturated: dict | None = None):
+        """regression() of one sample given as floats (MotionSamples' fields), saturated as the
+        online caller's window_saturation gives it (None or {}: nothing saturated): (y, X, r)
+        with X a list of floats. The online estimator's every steady tick: the same arithmetic
+        in the same order as regression() on one sample (the same bits,
+        tests/payload/test_one_sample.py), without the 14-field MotionSamples, the one-sample
+        arrays and their concatenation (~20 numpy calls a tick, each cold in the 100 Hz loop)."""
+        t = self.terms
+        if saturated:  # read_pressures
+            p1a, p1b, p2a, p2b = (CAVITATION_PRESSURE_PA if saturated.get(c) else p
+                                  for c, p in zip(CHAMBERS, (p1a, p1b, p2a, p2b)))
+        phi = t.gravity_columns(theta1, theta2, pitch, roll).tolist()
+        g_tool, r, g_tool_tool, r_tool = t.gravity_weightings(phi)
+        tau1, lever1 = t.lift_torque_and_arm(theta1, p1a, p1b)
+        y = tau1 - g_tool
+        X = [phi[3], phi[4]]  # boom_regressors
+        if self.method == "paper-c":
+            return y, X, r
+        if self.inertia:
+            d1, d2, d1_kg, d2_kg = t.dynamic_torques(theta2, theta1_dot, theta2_dot, theta1_ddot, theta2_ddot)
+            y, r = y - d1, r + d1_kg
+        # _columns
+        if len(set(directions)) > 1:
+            X.append(lever1)
+        visc = oil_viscosity_ratio(temperature, self.temperature_ref_degC) if self.viscous else None
+        X += friction_terms(lever1, t.lift.area_a * p1a, t.lift.area_b * p1b, theta1_dot, visc)
+        if self.stribeck:
+            X.append(stribeck_column(lever1, theta1_dot))
+        if self.method == "moment":
+            tau2, lever2 = t.tilt_torque_and_arm(theta2, p2a, p2b)
+            y = y - (tau2 - g_tool_tool)
+            r = r - r_tool
+            if self.inertia:
+                y, r = y + d2, r - d2_kg
+            X.append(-lever2)
+            tilt = friction_terms(lever2, t.tilt.area_a * p2a, t.tilt.area_b * p2b, theta2_dot, visc, TILT_STILL_RAD_S)
+            X += [-tilt[i] for i in self._tilt_keep]
+        for c in self.floor_offsets:  # saturated_offset_columns
+            sat = saturated.get(c, False) if saturated else False
+            if c in ("p1a", "p1b"):
+                dy = t.lift_torque(theta1, 1.0, 0.0) if c == "p1a" else t.lift_torque(theta1, 0.0, 1.0)
+            else:
+                dy = -(t.tilt_torque(theta2, 1.0, 0.0) if c == "p2a" else t.tilt_torque(theta2, 0.0, 1.0))
+            X.append(-dy * sat)
+        return y, X, r
+
     def saturated_offset_columns(self, s: MotionSamples, floor: dict | None) -> np.ndarray:
         """The columns (N m/Pa) of floor_offsets: -dy/dp_c where chamber c's reading is saturated.
 
@@ -343,15 +392,13 @@ class QuasiStaticModel:
             cols.append(friction_columns(lever1, t.lift.area_a * s.p1a, t.lift.area_b * s.p1b, s.theta1_dot, visc))
             if self.stribeck:
                 cols.append(np.asarray(stribeck_column(lever1, s.theta1_dot))[..., None])
-            fr = self._friction_names()
             if self.method == "moment":
                 lever2 = t.tilt_lever_arm(s.theta2)
                 cols.append(-np.asarray(lever2)[..., None])  # tilt pressure offsets seen through h2
                 tilt = -friction_columns(
                     lever2, t.tilt.area_a * s.p2a, t.tilt.area_b * s.p2b, s.theta2_dot, visc, TILT_STILL_RAD_S
                 )
-                keep = [i for i, p in enumerate(fr) if p in self.tilt_friction]
-                cols.append(tilt[..., keep])
+                cols.append(tilt[..., self._tilt_keep])
         return np.concatenate(cols, axis=-1)  # (N, k) for arrays, (k,) for one sample
 
 
@@ -432,10 +479,12 @@ def window_saturation(window: Sequence[Sequence[float]], floor_Pa: float | None,
     clipped (clipped_reading_Pa). ({}, {}) when no chamber is at the floor."""
     if floor_Pa is None:
         return {}, {}
-    first = window[0]
-    at = [abs(p - floor_Pa) <= SATURATION_TOLERANCE_PA for p in first]
-    if not any(at):  # the usual case: no chamber at the floor, nothing more to look at
+    p1a, p1b, p2a, p2b = first = window[0]  # CHAMBERS
+    tol = SATURATION_TOLERANCE_PA
+    if not (abs(p1a - floor_Pa) <= tol or abs(p1b - floor_Pa) <= tol or abs(p2a - floor_Pa) <= tol
+            or abs(p2b - floor_Pa) <= tol):  # the usual case (every steady tick): no chamber at the floor
         return {}, {}
+    at = [abs(p - floor_Pa) <= tol for p in first]
     sat, clipped = {}, {}
     for j, c in enumerate(CHAMBERS):
         if not at[j]:

@@ -13,9 +13,11 @@ from pydantic import Field, model_validator
 from felfw.control.boom_damping import OilSpringDamping
 from felfw.control.boom_rate import ValveFlowBoomRate
 from felfw.control.esl_metrics import STEADY_SETTLE_S, SteadyErrorTracker
+from felfw.control.differentiators import HighGainObserver
 from felfw.control.feedforward import FlowRatioFeedForward
 from felfw.control.tilt_supply import TiltSupplySpeed
 from felfw.control.lift_metering import LiftMetering
+from felfw.control.observers import ExtendedStateObserver
 from felfw.control.operating_point import ValveStack
 from felfw.control.self_levelling import ModeSchedule, SelfLevelling
 from felfw.control.laws import CONTROLLER_NAMES, ESL_CONTROLLERS, SCHEDULED
@@ -276,6 +278,7 @@ class EslController(Plugin):
                                      hold_band=hold)
         except ValueError as exc:
             raise ConfigError(f"plugins.{self.name}.params: {exc}") from None
+        self._discretise_rows(dt)
         self.stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
         self.metering = LiftMetering.from_stack(self.stack, model.lift).calibrated(cfg.calibration)
         self.boom_rate = self._boom_rate(p.boom_rate_k1 or tuning.limits["boom_rate_k1"], dt)
@@ -286,6 +289,16 @@ class EslController(Plugin):
                                            model.tilt.area_b, (valve.speed_in, valve.speed_out), dt) if p.valve.supply_scaling else None
         self.end_stop = EndStopGuard(model.tilt, tuple(cfg.hydraulics.dead_zone_normalised_current),
                                      math.radians(p.end_stop_margin_deg), math.radians(p.end_stop_clearance_deg))
+
+    def _discretise_rows(self, dt: float) -> None:
+        """Every tuning row's observers discretised now: felfw.control.discrete keeps the maps, so
+        the row the engage tick picks (_pick_row) costs no scipy expm there (0.1-20 ms: an overrun)."""
+        for _, tuning in self.rows:
+            for law, gains in zip(("proposed", "adrc"), self._row_gains(tuning)):
+                if law in self.esl.laws:
+                    ExtendedStateObserver(gains.observer_bandwidth, dt)
+            if self.params.boom_rate_k1 is None:
+                HighGainObserver(tuning.limits["boom_rate_k1"], dt)
 
     def _law_gains(self, name: str):
         """The gains law `name` runs with: the params' (rad where the param says deg); the

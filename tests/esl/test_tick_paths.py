@@ -138,3 +138,51 @@ def test_the_length_memo_is_the_length():
     for a in seq + seq[::-1]:
         formula = math.sqrt(ref._r2 - 2.0 * ref._rr * math.cos(ref.delta + ref.sense * a))
         assert same(cyl.length(a), formula) and same(cyl.position(a), formula - ref.length_retracted)
+
+
+def test_the_kept_zoh_map_is_the_map():
+    # felfw.control.discrete keeps the maps by (a, b, dt) exactly: the same bits as expm's, and a
+    # caller's change to its copy never reaches the next caller
+    from scipy.linalg import expm
+
+    from felfw.control import discrete
+
+    w, dt = 17.3, 0.01
+    a, b = [[-2.0 * w, 1.0], [-w * w, 0.0]], [[2.0 * w, 1.0], [w * w, 0.0]]
+    block = np.zeros((4, 4))
+    block[:2, :2], block[:2, 2:] = a, b
+    e = expm(block * dt)
+    for _ in range(2):
+        ad, bd = discrete.zoh(a, b, dt)
+        assert np.array_equal(ad, e[:2, :2]) and np.array_equal(bd, e[:2, 2:])
+        ad[0, 0] = bd[1, 1] = math.nan
+    # the exact map of the observer: its double pole at -w, z = exp(-w dt) (trace of Ad = 2 z)
+    assert np.trace(discrete.zoh(a, b, dt)[0]) == pytest.approx(2.0 * math.exp(-w * dt), rel=1e-12)
+    assert not np.array_equal(discrete.zoh(a, b, 0.02)[0], ad)  # another dt, another map
+
+
+def test_the_engage_tick_retunes_to_its_row_without_discretising(monkeypatch):
+    # at engage ESL picks the tuning row of the load it holds (empty bucket: the lightest) and retunes
+    # its observers to it; their maps were made at configure, so that tick runs no scipy expm (it cost
+    # 0.1-20 ms there, a tick overrun at 100 Hz)
+    from felfw.control import discrete
+    from felfw.runtime import run
+
+    cfg = load_config("RL-80", "bucket-200", files=["sim"], overrides={
+        "bus": {"enabled": False}, "plugins": {"plant": {"params": {"scenario": "lift-medium", "payload": "empty"}}}})
+    expms, box = [], {}
+
+    def started(sched):
+        box["esl"] = sched.slots["esl"].plugin
+        real = discrete.expm
+        monkeypatch.setattr(discrete, "expm", lambda m: expms.append(m.shape) or real(m))
+
+    run(cfg, 1.0, bus=False, on_started=started)  # lift-medium engages ESL at 0.5 s
+    esl = box["esl"]
+    full_scale = esl.rows[-1][1]
+    assert esl.esl.engaged and esl.tuning is not full_scale and esl.row_kg < 0.5 * esl.model.full_scale_kg
+    # a real retune: the lightest row's observer bandwidth and boom-rate gain are not the full-scale row's
+    proposed = esl.esl.laws["proposed"]
+    assert proposed.eso.bandwidth == esl.tuning.parameters.observer_bandwidth != full_scale.parameters.observer_bandwidth
+    assert esl.boom_rate.observer.k1 == esl.tuning.limits["boom_rate_k1"] != full_scale.limits["boom_rate_k1"]
+    assert expms == []

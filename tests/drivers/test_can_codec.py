@@ -314,3 +314,38 @@ def test_multiplexed_frames_are_refused_at_load(tmp_path):
                    'BA_DEF_ BO_ "GenMsgCycleTime" INT 0 10000;\nBA_ "GenMsgCycleTime" BO_ 200 10;\n')
     with pytest.raises(ConfigError, match="Mux: multiplexed"):
         CanDatabase(dbc)
+
+
+def test_packer_gives_encodes_frames_counters_and_errors_for_every_command(db):
+    """The valve driver's struct-packed frame is encode(clamp=True)'s, byte for byte: the range
+    ends, beyond them, the rounding halves of the 1e-4 raw step, signed zero, NaN and infinity
+    (the same ValueError), and the alive counter carries on across both."""
+    import random
+
+    rng = random.Random(17)
+    edges = [math.nan, math.inf, -math.inf, -1.0, 1.0, -1.0000001, 1.0000001, 0.0, -0.0, 5e-5, -5e-5, 1.5e-4,
+             0.99995, -0.99995, 1e300, -1e300, 5e-324, 3]
+    values = edges + [rng.uniform(-1.2, 1.2) for _ in range(300)] + [round(rng.uniform(-1, 1), 4) + 5e-5 for _ in range(300)]
+    for frame in ("ValveCommand", "BoomToolAngles", "LiftPressures"):
+        ref, fast = CanTransmitter(db), CanTransmitter(db)
+        pack = fast.packer(frame)
+        assert pack is not None
+        names = [s.name for s in db.frame(frame).signals]
+        lo, hi = db.frame(frame).signals[0].minimum_si, db.frame(frame).signals[0].maximum_si
+        scaled = [lo + (v + 1.2) / 2.4 * (hi - lo) if math.isfinite(v) and frame != "ValveCommand" else v for v in values]
+        outcomes = 0
+        for i, a in enumerate(scaled):
+            for b in (scaled[(7 * i) % len(scaled)], edges[i % len(edges)]):
+                try:
+                    want = ref.encode(frame, dict(zip(names, (a, b))), clamp=True)
+                except ValueError as exc:
+                    with pytest.raises(ValueError) as got:
+                        pack(a, b)
+                    assert str(got.value) == str(exc)
+                    continue
+                assert pack(a, b) == want
+                outcomes += 1
+        assert outcomes > 1000
+        assert ref.encode(frame, dict(zip(names, (0.0, 0.0))), clamp=True) == fast.encode(frame, dict(zip(names, (0.0, 0.0))), clamp=True)
+    # a frame with a 1-bit flag (identity conversion) keeps encode
+    assert CanTransmitter(db).packer("JoystickState") is None

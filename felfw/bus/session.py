@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import json
 import logging
-import queue
 import socket
 import threading
 import time
+from collections import deque
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
@@ -30,6 +30,10 @@ TX_QUEUE_BATCHES = 16
 # putting in the loop did; memory stays bounded.
 MAX_PUT_BACKLOG_TICKS = 50
 BACKLOG_POLL_S = 0.0002
+# How often the put thread looks for batches: the loop appends to a deque and wakes nobody (waking
+# a blocked thread is a futex call, ~10 us after a 10 ms sleep on this VM: a third of the core's
+# share of the tick); the samples wait at most this long, as the logger's writer does (felfw.logbook)
+PUT_POLL_S = 0.002
 PUT_THREAD_JOIN_S = 2.0
 PARAM_APPLY_S = 0.2  # a param set waits this long for the loop to take the change (20 ticks at 100 Hz); not
 # longer: a Zenoh thread waits here, and a lockstep loop waits on Zenoh threads
@@ -167,8 +171,8 @@ class FirmwareBus:
 
     The loop thread packs each tick's changed signals and hands them over as one batch; a put
     thread makes the Zenoh puts (~2-4 us each on the data plane, ~15 us on the express command
-    plane, x ~50 signals: most of the core's share of the tick before). The samples keep their
-    order; close() puts what is queued before it returns. The lockstep exchange does not depend
+    plane, x ~50 signals: most of the core's share of the tick before), taking the batches every
+    PUT_POLL_S. The samples keep their order; close() puts what is queued before it returns. The lockstep exchange does not depend
     on this: its commands travel in its own tick messages (plugins/sim_remote.py)."""
 
     def __init__(self, session, scheduler, put_thread: bool = True) -> None:
@@ -207,7 +211,8 @@ class FirmwareBus:
                                   for name in scheduler.slots if name != "scheduler"}
         self._stats_heard = [MatchFlag(p) for p in (self._stat_pub, *self._plugin_stat_pubs.values())]
         self._stats_every = max(1, round(scheduler.cfg.scheduler.stats_period_s * scheduler.rate_hz))
-        self._outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._outbox: deque = deque()  # appended by the loop, taken by the put thread (both atomic)
+        self._closing = False  # close() was called: the put thread ends once the outbox is empty
         self.queued_ticks = 0  # batches handed over (loop thread)
         self.put_ticks = 0  # batches put (put thread)
         self.backlog_waits = 0  # times the loop waited for the put thread (MAX_PUT_BACKLOG_TICKS behind)
@@ -253,7 +258,7 @@ class FirmwareBus:
             if self.queued_ticks - self.put_ticks >= MAX_PUT_BACKLOG_TICKS:
                 self._wait_for_puts()
             self.queued_ticks += 1
-            self._outbox.put(batch)
+            self._outbox.append(batch)
         if k % self._stats_every == 0 and k and any(f.matched for f in self._stats_heard):
             self.publish_stats(k, t)
 
@@ -264,9 +269,18 @@ class FirmwareBus:
             time.sleep(BACKLOG_POLL_S)
 
     def _put_batches(self) -> None:
-        """The put thread: every batch in order, until close() queues None."""
+        """The put thread: every batch in order, until close() and the outbox is empty."""
+        outbox = self._outbox
         try:
-            while (batch := self._outbox.get()) is not None:
+            while True:
+                if not outbox:
+                    if self._closing:
+                        if not outbox:  # closing was set after the last append: nothing can follow
+                            break
+                        continue
+                    time.sleep(PUT_POLL_S)
+                    continue
+                batch = outbox.popleft()
                 for put, payload in batch:
                     try:
                         put(payload)
@@ -357,8 +371,8 @@ class FirmwareBus:
                 "backlog_waits": self.backlog_waits, "put_errors": self.put_errors}
 
     def close(self) -> None:
+        self._closing = True  # after every batch queued so far: they are put first
         if self._putter.is_alive():
-            self._outbox.put(None)  # after every batch queued so far: they are put first
             self._putter.join(PUT_THREAD_JOIN_S)
         for flag in self._entries + self._stats_heard:
             flag.close()

@@ -131,6 +131,19 @@ class LoaderDynamics:
         th12 = theta1 + theta2
         return self._gravity(m.sin(theta1), m.cos(theta1), m.sin(th12), m.cos(th12), tool, gz, gx)
 
+    def boom_gravity_pair(self, theta1, theta2, tool_a: LinkMass, tool_b: LinkMass, gz, gx):
+        """(G1 with tool_a, G1 with tool_b), N m: gravity_in(...)[0] of each tool at one pose, bit
+        for bit, with the trigonometry and the boom's own term once (the flow limiter's load on
+        the boom asks the empty and the full-scale G1 of one pose every lowering tick)."""
+        m = math if type(theta1) is float and type(theta2) is float else ops(theta1, theta2)
+        th12 = theta1 + theta2
+        s1, c1, s12, c12 = m.sin(theta1), m.cos(theta1), m.sin(th12), m.cos(th12)
+        b, FM = self.boom, self.FM
+        boom = _moment(b.M, b.MX, b.MY, s1, c1, gz, gx)
+        # _gravity's G1 = G2 + (the tool at M) + (the boom), summed in that order
+        return (_moment(tool_a.M, tool_a.MX, tool_a.MY, s12, c12, gz, gx) + _moment(tool_a.M, FM, 0.0, s1, c1, gz, gx) + boom,
+                _moment(tool_b.M, tool_b.MX, tool_b.MY, s12, c12, gz, gx) + _moment(tool_b.M, FM, 0.0, s1, c1, gz, gx) + boom)
+
     def joint_terms(self, theta1: float, theta2: float, dtheta1: float, dtheta2: float, tool: LinkMass, gz: float, gx: float):
         """Everything eq. 3.15 needs at one state, for float inputs, with one evaluation of the
         trigonometry (the simulator's hot path): (A11, A12, A22, (C dtheta)_1, (C dtheta)_2, G1, G2)."""

@@ -87,6 +87,20 @@ class CylinderGeometry:
         phi = self.delta + self.sense * angle
         return self.sense * self._rr * m.sin(phi) / m.sqrt(self._r2 - 2.0 * self._rr * m.cos(phi))
 
+    def position_and_lever(self, angle: float) -> tuple[float, float]:
+        """(position(angle), lever(angle)) for one float angle: their memos, or the trigonometry
+        once for both (the flow limiter's tick asks both of each cylinder); the same floats, bit
+        for bit (lever's square root is the length)."""
+        at, length = self._length_memo
+        at_lever, lever = self._lever_memo
+        if angle != at or angle != at_lever:
+            phi = self.delta + self.sense * angle
+            length = math.sqrt(self._r2 - 2.0 * self._rr * math.cos(phi))
+            lever = self.sense * self._rr * math.sin(phi) / length
+            self._length_memo = (angle, length)
+            self._lever_memo = (angle, lever)
+        return length - self.length_retracted, lever
+
     def length_and_lever(self, angle: float) -> tuple[float, float]:
         """(l, dl/dangle) for one float angle, sharing the trigonometry (simulator hot path)."""
         phi = self.delta + self.sense * angle
@@ -148,3 +162,9 @@ class LoaderGeometry:
     def flow_ratio_at(self, lift_lever, tilt_lever):
         """required_flow_ratio() from the levers at hand, lift.lever(theta1) and tilt.lever(theta2) (m/rad)."""
         return -(self.tilt.area_a / self.lift.area_b) * tilt_lever / lift_lever
+
+    def lifting_flow_ratio_at(self, lift_lever, tilt_lever):
+        """The required flow ratio while lifting, from the levers at hand (m/rad): eq. 4.4 with the
+        filling chambers of a lift, tilt piston side b per lift piston side a (ESL tilts out),
+        dimensionless and positive; FlowRatioFeedForward.flows' lifting ratio."""
+        return (self.tilt.area_b / self.lift.area_a) * abs(tilt_lever) / lift_lever

@@ -6,8 +6,9 @@ Every tick, from the joint angles (rad):
 - the cylinder positions x1, x2 through h1, h2 (felfw.model) and their velocities from
   high-gain observers (eq. 6.2-6.3, k1 = 9 1/s, k2 = k1^2/4 = 20.25 1/s^2 as in 6.2);
 - r_ref (eq. 4.4): the tilt inflow per lift inflow that self-levelling needs at this pose,
-  from the ESL feed-forward's geometry (FlowRatioFeedForward.flows: lowering fills the lift's
-  rod side and the tilt's rod side, lifting the two piston sides);
+  from the levers of h1, h2 as the ESL feed-forward takes it (LoaderGeometry.flow_ratio_at and
+  lifting_flow_ratio_at, FlowRatioFeedForward.flows' ratio: lowering fills the lift's rod side
+  and the tilt's rod side, lifting the two piston sides);
 - r_act (eq. 4.5): the same ratio from the estimated velocities, (A2f x2') / (A1f x1') with the
   filling chambers' areas. It equals r_ref exactly when dtheta2 = -dtheta1 (the thesis prints
   a minus sign in 4.5 that belongs to its own sign of x2; with h1, h2 of loaders.md both
@@ -101,7 +102,6 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from felfw.live import LIVE
 from felfw.control.differentiators import HighGainObserver
-from felfw.control.feedforward import FlowRatioFeedForward
 from felfw.control.lift_metering import LiftMetering
 from felfw.control.operating_point import Metering, ValveStack, section_point
 from felfw.model.dynamics import gravity_components
@@ -256,7 +256,10 @@ class PumpSupply:
         orifice lets through at the draining chamber's pressure p_drain (Pa; the filling side
         cavitates and the pump's flow no longer sets the speed: 3.1-3.4)."""
         fed = self._fed_speed[d] if d in self._fed_speed else abs(self.lift.supply_fed_speed(float(d)))
-        return fed if p_drain is None else max(fed, abs(self.lift.drained_speed(float(d), p_drain)))
+        if p_drain is None:
+            return fed
+        drained = abs(self.lift.drained_speed(float(d), p_drain))
+        return drained if drained > fed else fed  # max(fed, drained)
 
     def pump_flow(self, rpm: float) -> float:
         return self.stack.pump_flow(rpm)
@@ -276,16 +279,16 @@ class BoomLoad:
     def __post_init__(self) -> None:
         # what static_pressure_torques looks up every call, once (level ground: pitch = roll = 0);
         # gravity_in with these is the same arithmetic, bit for bit
+        # boom_gravity_pair with these is gravity_in's G1 of each, bit for bit, one trigonometry for both
         dyn = self.model.dynamics
-        object.__setattr__(self, "_gravity", (dyn.gravity_in, dyn.tool_mass(0.0), dyn.tool_mass(self.full_scale_kg),
+        object.__setattr__(self, "_gravity", (dyn.boom_gravity_pair, dyn.tool_mass(0.0), dyn.tool_mass(self.full_scale_kg),
                                               *gravity_components(0.0, 0.0)))
 
     def fraction(self, theta1: float, theta2: float, p1a: float, p1b: float, lift) -> float:
         """0 for the empty implement, 1 at full scale (not clipped); lift: the lift CylinderGeometry."""
-        gravity_in, empty, full, gz, gx = self._gravity
-        g_empty = float(gravity_in(theta1, theta2, empty, gz, gx)[0])
-        g_full = float(gravity_in(theta1, theta2, full, gz, gx)[0])
-        held = (p1a * lift.area_a - p1b * lift.area_b) * float(lift.lever(theta1))  # N m
+        pair, empty, full, gz, gx = self._gravity
+        g_empty, g_full = pair(theta1, theta2, empty, full, gz, gx)
+        held = (p1a * lift.area_a - p1b * lift.area_b) * lift.lever(theta1)  # N m
         return (held - g_empty) / (g_full - g_empty)
 
 
@@ -303,7 +306,7 @@ class FlowRatioLimiter:
         bl, br = float(dead_zone[0]), float(dead_zone[1])
         if not -1.0 < bl <= 0.0 <= br < 1.0:
             raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
-        self.ff = FlowRatioFeedForward(geometry)
+        self.geometry = geometry
         self.lift, self.tilt = geometry.lift, geometry.tilt
         self.dt = float(dt)
         self.dz = {-1: -bl, 1: br}  # dead-zone edge magnitude per command direction
@@ -374,31 +377,38 @@ class FlowRatioLimiter:
 
     # -- the ratios -------------------------------------------------------------------
     def _ratios(self, theta1: float, theta2: float) -> None:
-        x1_dot = self.x1_rate.update(float(self.lift.position(theta1)))  # m/s
-        x2_dot = self.x2_rate.update(float(self.tilt.position(theta2)))
-        self._lever1 = self.lift.lever(theta1)
-        self.theta1_dot = x1_dot / self._lever1  # rad/s
+        x1, lever1 = self.lift.position_and_lever(theta1)  # m, m/rad
+        x2, lever2 = self.tilt.position_and_lever(theta2)
+        x1_dot = self.x1_rate.update(x1)  # m/s
+        x2_dot = self.x2_rate.update(x2)
+        self._lever1, self._lever2 = lever1, lever2
+        self.theta1_dot = x1_dot / lever1  # rad/s
         if abs(self.theta1_dot) < self._min_rate:
             self.r_ref = self.r_act = self.r_difference = math.nan
             return
-        flows = self.ff.flows(theta1, theta2, self.theta1_dot)
-        self._ratio_side = self._lever1 * self.theta1_dot <= 0.0  # flows' branch: lowering's 4.4 or lifting's
+        # 4.4 on the side FlowRatioFeedForward.flows takes: lowering's or lifting's filling chambers
+        self._ratio_side = lowering = lever1 * self.theta1_dot <= 0.0
+        geo = self.geometry
+        self.r_ref = geo.flow_ratio_at(lever1, lever2) if lowering else geo.lifting_flow_ratio_at(lever1, lever2)
         if x1_dot < 0.0:  # lowering: the rod sides fill (4.4)
             area1, area2 = self.lift.area_b, self.tilt.area_a
         else:  # lifting: the piston sides fill
             area1, area2 = self.lift.area_a, self.tilt.area_b
-        self.r_ref = flows.ratio
         self.r_act = (area2 * x2_dot) / (area1 * x1_dot)  # eq. 4.5
         self.r_difference = 1.0 - self.r_act / self.r_ref
 
     # -- the command ------------------------------------------------------------------
+    # the clamps of the tick as conditionals: `b if b > a else a` is max(a, b) exactly (NaN and
+    # ties, the first argument kept), `b if b < a else a` min(a, b), without a builtin call each
     def _opening(self, magnitude: float, d: int) -> float:
         dz = self.dz[d]
-        return max(0.0, (magnitude - dz) / (1.0 - dz))
+        opening = (magnitude - dz) / (1.0 - dz)
+        return opening if opening > 0.0 else 0.0
 
     def _magnitude(self, opening: float, d: int) -> float:
         dz = self.dz[d]
-        return dz + min(1.0, max(0.0, opening)) * (1.0 - dz)
+        opening = opening if opening > 0.0 else 0.0
+        return dz + (opening if opening < 1.0 else 1.0) * (1.0 - dz)
 
     def step(self, t: float, joy_boom: float, theta1: float | None, theta2: float | None, *, engaged: bool,
              overriding: bool = False, u2: float = 0.0, error: float = math.nan, rpm: float | None = None,
@@ -412,7 +422,8 @@ class FlowRatioLimiter:
         when not all measured.
         """
         s = self.s
-        joy = min(1.0, max(-1.0, joy_boom))
+        joy = joy_boom if joy_boom > -1.0 else -1.0
+        joy = joy if joy < 1.0 else 1.0
         d = 1 if joy > s.lever_deadband else (-1 if joy < -s.lever_deadband else 0)
         self._ratio_side = None  # no ratio of 4.4 taken this tick yet
         if theta1 is not None and theta2 is not None:
@@ -445,7 +456,13 @@ class FlowRatioLimiter:
             # r_ref depends on the side of 4.4 alone (lowering or lifting), not on the rate: the one
             # judged above serves when it was taken on the same side
             side = self._ratio_side
-            ratio = self.r_ref if side is not None and side == (self._lever1 * rate <= 0.0) else self.ff.flows(theta1, theta2, rate).ratio
+            lowering = self._lever1 * rate <= 0.0
+            if side is not None and side == lowering:
+                ratio = self.r_ref
+            else:  # the levers of this tick (_ratios)
+                geo = self.geometry
+                ratio = geo.flow_ratio_at(self._lever1, self._lever2) if lowering else \
+                    geo.lifting_flow_ratio_at(self._lever1, self._lever2)
             if ratio == ratio and ratio > 0.0:
                 p_drain = self._drain_pressure(d, pressures is not None)
                 speed = self.supply.full_opening_speed(d, p_drain)  # both caps' v_full
@@ -485,15 +502,23 @@ class FlowRatioLimiter:
             self._rescale(rpm, magnitude, d)
         target = 1.0
         if (self.limited or self.follow < magnitude) and levelling and lag == lag:
-            target = min(1.0, max(0.0, 1.0 - (lag - self._catchup_start) / self._catchup_span))
+            target = 1.0 - (lag - self._catchup_start) / self._catchup_span
+            target = target if target > 0.0 else 0.0
+            target = target if target < 1.0 else 1.0
         # quick attack, slow release: the boom slows within ~1/catchup_attack s (no jerk on the load)
         # and speeds up again gradually, so the catch-up loop (boom rate -> ESL error -> boom rate)
         # cannot ring through the valve and boom lags
         if target < self.catchup:
-            self.catchup = max(target, self.catchup - s.catchup_attack * self.dt)
+            step = self.catchup - s.catchup_attack * self.dt
+            self.catchup = step if step > target else target
         else:
-            self.catchup = min(target, self.catchup + s.catchup_release * self.dt)
-        allowed = min(magnitude, self.level, self.follow)
+            step = self.catchup + s.catchup_release * self.dt
+            self.catchup = step if step < target else target
+        allowed = magnitude  # min(magnitude, level, follow)
+        if self.level < allowed:
+            allowed = self.level
+        if self.follow < allowed:
+            allowed = self.follow
         applied = self._magnitude(self._opening(allowed, d) * self.catchup, d) if allowed > self.dz[d] else allowed
         use = -d * u2  # the tilt command in the levelling direction
         tilt_excess = (use - s.tilt_high) / (1.0 - s.tilt_high)
@@ -501,7 +526,8 @@ class FlowRatioLimiter:
         pumps = True  # a lost margin is the pump's
         if pressures is not None and self.margin_low > 0:
             ps, p1a, p1b, p2a, p2b = pressures
-            fill = max(p1b, p2a) if d < 0 else max(p1a, p2b)  # lowering fills the rod sides (4.4)
+            # the filling chambers' higher pressure: lowering fills the rod sides (4.4)
+            fill = (p2a if p2a > p1b else p1b) if d < 0 else (p2b if p2b > p1a else p1a)
             supply_excess = (self.margin_low - (ps - fill)) / self.margin_low
             if self.released and supply_excess > 0.0 and self.supply is not None:
                 pumps = self._pump_starved(ps, d)  # after a release, only the pump's own (8.)
@@ -511,7 +537,8 @@ class FlowRatioLimiter:
         else:
             self.starved_since = None
         settling = moving and not self.reducing and not self.releasing
-        if settling and self.limited and self.level <= min(magnitude, self.follow):
+        held = self.follow if self.follow < magnitude else magnitude  # min(magnitude, follow)
+        if settling and self.limited and self.level <= held:
             # the level binds (3. in the module text): the flow still limits ESL at it. The pump's
             # part (the tilt asking beyond tilt_high, the supply starved) settles the level; after a
             # release a margin lost otherwise is the tilt's and settles the follow cap below it (8.)
@@ -541,7 +568,7 @@ class FlowRatioLimiter:
                 self.level = self.follow
                 self.limited = True
                 self._found(d, rpm)
-        if not self.mitigation or (min(self.level, self.follow) >= magnitude and self.catchup >= 1.0) \
+        if not self.mitigation or ((self.follow if self.follow < self.level else self.level) >= magnitude and self.catchup >= 1.0) \
                 or magnitude <= self.dz[d]:
             return joy  # exactly the lever (no round trip through the opening)
         return d * applied
@@ -602,8 +629,9 @@ class FlowRatioLimiter:
         area_fill, lift_flow, _ = self._full_opening[d]  # lowering fills the rod side (4.4)
         tilt_need = ratio * area_fill * speed  # m^3/s at S = 1; speed: full_opening_speed(d, p_drain)
         opening = self.supply.stack.pump_flow(rpm) / (lift_flow + tilt_need)
-        cap = self._magnitude(max(opening, self.s.floor_opening), d)
-        if cap < min(magnitude, self.level):
+        floor = self.s.floor_opening
+        cap = self._magnitude(floor if floor > opening else opening, d)
+        if cap < (self.level if self.level < magnitude else magnitude):  # min(magnitude, level)
             if not self.limited:
                 self.predictions += 1
             self.level = cap
@@ -633,13 +661,16 @@ class FlowRatioLimiter:
             if self.load is not None:
                 p1a, p1b = self.lift_pressures
                 f = self.load.fraction(theta1, theta2, p1a, p1b, self.lift)
-                weight = min(1.0, max(0.0, (f - self.s.follow_load_from) / (1.0 - self.s.follow_load_from)))
+                weight = (f - self.s.follow_load_from) / (1.0 - self.s.follow_load_from)
+                weight = weight if weight > 0.0 else 0.0
+                weight = weight if weight < 1.0 else 1.0
             tilt_flow *= 1.0 - self.s.follow_margin * weight
         force = self.tilt_force_in if d < 0 else self.tilt_force_out
         if self.s.tilt_force_limit and pressures_fresh and force == force:  # the tilt's force limit: the supply stops at relief
             tilt_flow = min(tilt_flow, sup.tilt_force_limited_flow(d, force, self.tilt.area_a, self.tilt.area_b))
-        cap = self._magnitude(max(tilt_flow / (ratio * area_fill * speed), self.s.floor_opening), d)
-        if cap < min(magnitude, self.follow):
+        opening, floor = tilt_flow / (ratio * area_fill * speed), self.s.floor_opening
+        cap = self._magnitude(floor if floor > opening else opening, d)
+        if cap < (self.follow if self.follow < magnitude else magnitude):  # min(magnitude, follow)
             if self.follow >= magnitude:
                 self.follow_caps += 1
             self.follow = cap

@@ -138,3 +138,61 @@ def test_the_length_memo_is_the_length():
     for a in seq + seq[::-1]:
         formula = math.sqrt(ref._r2 - 2.0 * ref._rr * math.cos(ref.delta + ref.sense * a))
         assert same(cyl.length(a), formula) and same(cyl.position(a), formula - ref.length_retracted)
+
+
+@pytest.mark.parametrize("loader,implement", LOADERS)
+def test_position_and_lever_of_one_angle_are_position_and_lever(loader, implement):
+    # the flow limiter's tick takes both of each cylinder with one trigonometry, from the memos
+    # when ESL asked the angle first: the same floats in any order of angles, ±0 and NaN
+    m = model(loader, implement)
+    fresh = LoaderModel(m.loader, m.implement)
+    for cyl, ref, (lo, hi) in ((m.lift, fresh.lift, m.boom_range), (m.tilt, fresh.tilt, m.tool_range)):
+        seq = angles(lo, hi, 9) + [lo, -0.0, 0.0, math.nan, hi, hi]
+        for a in seq + seq[::-1]:
+            x, lever = cyl.position_and_lever(a)
+            assert same(x, ref.length(a) - ref.length_retracted)
+            assert same(lever, ref._lever(a, math))
+            cyl.lever(seq[0])  # the lever's memo moved on alone: both must be recomputed
+            assert same(cyl.position_and_lever(a)[1], lever) and same(cyl.position(a), x)
+        # physical: the lever is the slope of the position (h1, h2 of loaders.md), within the
+        # central difference's error
+        mid, h = 0.5 * (lo + hi), 1e-6
+        slope = (cyl.position(mid + h) - cyl.position(mid - h)) / (2 * h)
+        assert cyl.position_and_lever(mid)[1] == pytest.approx(slope, rel=1e-6)
+
+
+@pytest.mark.parametrize("loader,implement", LOADERS)
+def test_the_lifting_flow_ratio_from_the_levers_is_the_feed_forwards(loader, implement):
+    m = model(loader, implement)
+    ff = FlowRatioFeedForward(m.geometry)
+    for th1 in angles(*m.boom_range, 9):
+        for th2 in angles(*m.tool_range, 9):
+            l1, l2 = m.lift.lever(th1), m.tilt.lever(th2)
+            lifting = m.geometry.lifting_flow_ratio_at(l1, l2)
+            assert lifting == ff.flows(th1, th2, 0.3).ratio
+            assert ff.flows(th1, th2, -0.3).ratio == m.geometry.flow_ratio_at(l1, l2)
+            # 4.4 with the piston sides filling: tilt inflow per lift inflow at dtheta2 = -dtheta1
+            q1, q2 = m.lift.area_a * l1 * 0.3, m.tilt.area_b * abs(l2) * 0.3
+            assert lifting == pytest.approx(q2 / q1, rel=1e-12) and lifting > 0.0
+
+
+@pytest.mark.parametrize("loader,implement", LOADERS)
+def test_the_boom_gravity_pair_is_g1_of_each_tool(loader, implement):
+    from felfw.model import gravity_components
+
+    m = model(loader, implement)
+    dyn = m.dynamics
+    empty, full = dyn.tool_mass(0.0), dyn.tool_mass(m.full_scale_kg)
+    for pitch, roll in ((0.0, 0.0), (0.1, -0.05)):
+        gz, gx = gravity_components(pitch, roll)
+        for th1 in angles(*m.boom_range, 9) + [-0.0]:
+            for th2 in angles(*m.tool_range, 9) + [-0.0]:
+                g_empty, g_full = dyn.boom_gravity_pair(th1, th2, empty, full, gz, gx)
+                assert same(g_empty, dyn.gravity_in(th1, th2, empty, gz, gx)[0])
+                assert same(g_full, dyn.gravity_in(th1, th2, full, gz, gx)[0])
+    # arrays take numpy's trigonometry, as gravity_in does; the full-scale payload adds its own
+    # weight's moment at the tool's COG: G1 grows with it
+    th1, th2 = np.array(angles(*m.boom_range, 5)), np.zeros(5)
+    pair = dyn.boom_gravity_pair(th1, th2, empty, full, *gravity_components())
+    assert np.array_equal(pair[0], dyn.gravity_in(th1, th2, empty, *gravity_components())[0])
+    assert np.all(np.abs(pair[1]) > np.abs(pair[0]))

@@ -137,8 +137,9 @@ class FlowLimit(Plugin):
         ps, p1a, p1b, p2a, p2b = self.pressures  # unrolled: this runs every tick
         pressures = (ps.value, p1a.value, p1b.value, p2a.value, p2b.value) \
             if ps.fresh and p1a.fresh and p1b.fresh and p2a.fresh and p2b.fresh else None
+        # FlowRatioLimiter.step's arguments in their order (no keyword call on the tick)
         u1 = lim.step(t, self.joy_boom.value, th1.value if angles else None, th2.value if angles else None,
-                      engaged=engaged, overriding=overriding, u2=self.u2.value, error=error, rpm=rpm, pressures=pressures)
+                      engaged, overriding, self.u2.value, error, rpm, pressures)
         if self.soft_stop is not None and th1.fresh:  # last: it only lowers |u1|, whatever the limiter gave
             u1 = self.soft_stop.limit(u1, th1.value)
         self.u1.set(u1, t)

@@ -410,7 +410,7 @@ class FlowRatioLimiter:
         opening = opening if opening > 0.0 else 0.0
         return dz + (opening if opening < 1.0 else 1.0) * (1.0 - dz)
 
-    def step(self, t: float, joy_boom: float, theta1: float | None, theta2: float | None, *, engaged: bool,
+    def step(self, t: float, joy_boom: float, theta1: float | None, theta2: float | None, engaged: bool,
              overriding: bool = False, u2: float = 0.0, error: float = math.nan, rpm: float | None = None,
              pressures: tuple[float, float, float, float, float] | None = None) -> float:
         """One tick at time t (s): the lift command u1 for the driver's joy_boom (-1..1).
@@ -419,7 +419,8 @@ class FlowRatioLimiter:
         engaged: ESL holds a reference; overriding: the driver's tilt joystick drives the tilt;
         u2: the tilt command this tick; error: gamma - gamma_ref (rad), NaN when unknown;
         rpm: engine speed, None when unknown; pressures: (ps, p1a, p1b, p2a, p2b) in Pa, None
-        when not all measured.
+        when not all measured. Name the arguments after theta2; the plugin's tick passes them in
+        this order (a keyword call takes CPython's slower generic call path).
         """
         s = self.s
         joy = joy_boom if joy_boom > -1.0 else -1.0
@@ -708,7 +709,8 @@ class FlowRatioLimiter:
         when it holds the command below the driver's and the level, else the level when it
         holds it below the driver's, else the catch-up (short with the level limited)."""
         level = self.level if self.limited else 1.0
-        if self.follow < min(self._asked, level):
+        asked = self._asked
+        if self.follow < (level if level < asked else asked):  # min(asked, level)
             return False, True
         if self.limited and self.level < self._asked:
             return True, False

@@ -110,6 +110,14 @@ class CylinderGeometry:
     # -- positions ------------------------------------------------------------------------
     def position(self, angle):
         """Cylinder position x, m (0 = fully retracted)."""
+        if type(angle) is float:
+            # length()'s memo and formula in this call (the watchdog's disagreement asks x of the
+            # measured angles first in the tick: one call each, not two)
+            at, length = self._length_memo
+            if angle != at:
+                length = math.sqrt(self._r2 - 2.0 * self._rr * math.cos(self.delta + self.sense * angle))
+                self._length_memo = (angle, length)
+            return length - self.length_retracted
         return self.length(angle) - self.length_retracted
 
     def angle_from_position(self, x):

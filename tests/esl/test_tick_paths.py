@@ -138,6 +138,9 @@ def test_the_length_memo_is_the_length():
     for a in seq + seq[::-1]:
         formula = math.sqrt(ref._r2 - 2.0 * ref._rr * math.cos(ref.delta + ref.sense * a))
         assert same(cyl.length(a), formula) and same(cyl.position(a), formula - ref.length_retracted)
+    for a in seq + seq[::-1]:  # position first: it fills the memo length() reads (the watchdog's order)
+        formula = math.sqrt(ref._r2 - 2.0 * ref._rr * math.cos(ref.delta + ref.sense * a))
+        assert same(cyl.position(a), formula - ref.length_retracted) and same(cyl.length(a), formula)
 
 
 @pytest.mark.parametrize("loader,implement", LOADERS)

@@ -40,10 +40,13 @@ class EndStopGuard:
         """Distance (rad) from the stop the joint moves towards; the cylinder position (m) too when measured."""
         stop = self.cyl.angle_max if towards_hi else self.cyl.angle_min
         d = (stop - angle) if towards_hi else (angle - stop)
-        if position is not None and math.isfinite(position):
+        # ESL's tick asks this with x2 measured: the clamps as the conditionals that are them (NaN,
+        # ties), no builtin call each: not -inf < x < inf is not isfinite(x), `b if b < a else a` min(a, b)
+        if position is not None and -math.inf < position < math.inf:
             lever = abs(self.cyl.lever(angle))
             if lever > 0.0:
-                d = min(d, abs(self._x_at[stop] - position) / lever)
+                by_stroke = abs(self._x_at[stop] - position) / lever
+                d = by_stroke if by_stroke < d else d
         return d
 
     def limit(self, command: float, angle: float, position: float | None = None) -> float:
@@ -53,7 +56,9 @@ class EndStopGuard:
             return command
         towards_hi = (command > 0.0) == (self.sense > 0.0)
         d = self.distance(angle, towards_hi, position)
-        s = min(1.0, max(0.0, (d - self.clearance) / self.margin))
+        s = (d - self.clearance) / self.margin  # clipped to 0..1 (max, then min, as conditionals)
+        s = s if s > 0.0 else 0.0
+        s = s if s < 1.0 else 1.0
         self.scale = s
         if s >= 1.0:
             return command

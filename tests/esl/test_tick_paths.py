@@ -199,3 +199,49 @@ def test_the_boom_gravity_pair_is_g1_of_each_tool(loader, implement):
     pair = dyn.boom_gravity_pair(th1, th2, empty, full, *gravity_components())
     assert np.array_equal(pair[0], dyn.gravity_in(th1, th2, empty, *gravity_components())[0])
     assert np.all(np.abs(pair[1]) > np.abs(pair[0]))
+
+
+def test_the_end_stop_guards_clamps_are_min_and_max():
+    # ESL's guard on the tilt (felfw.safety.end_stops) with its clamps spelled as conditionals:
+    # distance and limit against the min/max/isfinite form, over the range, past both stops, a
+    # stroke reading beside the angle or none, infinite and NaN readings, both command signs
+    from felfw.safety.end_stops import EndStopGuard
+
+    cfg = load_config(loader="RL-80", implement="bucket-200")
+    m = LoaderModel.from_config(cfg)
+    dz = tuple(cfg.hydraulics.dead_zone_normalised_current)
+    guard = EndStopGuard(m.tilt, dz, math.radians(3.0), math.radians(1.0))
+    lo, hi = m.tool_range
+
+    def distance(angle, towards_hi, position):
+        stop = hi if towards_hi else lo
+        d = (stop - angle) if towards_hi else (angle - stop)
+        if position is not None and math.isfinite(position):
+            lever = abs(m.tilt.lever(angle))
+            if lever > 0.0:
+                d = min(d, abs(guard._x_at[stop] - position) / lever)
+        return d
+
+    def limit(command, angle, position):
+        if command == 0.0:
+            return command, 1.0
+        d = distance(angle, command > 0.0, position)
+        s = min(1.0, max(0.0, (d - guard.clearance) / guard.margin))
+        edge = guard.br if command > 0.0 else -guard.bl
+        if s >= 1.0 or abs(command) <= edge:
+            return command, s
+        return math.copysign(edge + (abs(command) - edge) * s, command), s
+
+    near = [lo - 0.1, lo, lo + 0.01, lo + 0.05, 0.5 * (lo + hi), hi - 0.05, hi - 0.01, hi, hi + 0.1]
+    for angle in near:
+        x = m.tilt.position(angle)
+        for position in (None, x, x + 0.01, x - 0.01, math.inf, -math.inf, math.nan):
+            for towards_hi in (True, False):
+                assert same(guard.distance(angle, towards_hi, position), distance(angle, towards_hi, position))
+            for command in (-1.0, -0.5, -0.1, -0.0, 0.0, 0.1, 0.5, 1.0):
+                u, s = limit(command, angle, position)
+                assert same(guard.limit(command, angle, position), u) and same(guard.scale, s)
+    # a physical figure: 2 deg before the upper stop, halfway into the 3 deg margin past the
+    # 1 deg clearance (1/3 of it left), a full command keeps a third of its opening
+    edge = guard.br
+    assert guard.limit(1.0, hi - math.radians(2.0)) == pytest.approx(edge + (1.0 - edge) / 3.0, rel=1e-9)

@@ -539,6 +539,7 @@ class FlowRatioLimiter:
             self.starved_since = None
         settling = moving and not self.reducing and not self.releasing
         held = self.follow if self.follow < magnitude else magnitude  # min(magnitude, follow)
+        free = self.level if self.limited else 1.0
         if settling and self.limited and self.level <= held:
             # the level binds (3. in the module text): the flow still limits ESL at it. The pump's
             # part (the tilt asking beyond tilt_high, the supply starved) settles the level; after a
@@ -550,7 +551,7 @@ class FlowRatioLimiter:
                 self._found(d, rpm)
             elif other > 0.0:
                 self.follow = self._settled(self.level, other, d)
-        elif settling and self.follow < min(magnitude, self.level if self.limited else 1.0):
+        elif settling and self.follow < (free if free < magnitude else magnitude):  # min(magnitude, free)
             # the follow cap binds: a tilt asking beyond tilt_high at it is the tilt valve's
             # capacity, settled in the cap's own state; a starved supply is the pump's, so the
             # level takes over from the cap and settles from there (the branch above). After a

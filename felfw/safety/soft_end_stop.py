@@ -58,7 +58,7 @@ class SoftEndStop:
         not know where the boom is then, and a bad sensor is no reason to slow the driver's lift
         to a creep."""
         self.scale = 1.0
-        if command == 0.0 or angle is None or not math.isfinite(angle):
+        if command == 0.0 or angle is None or not -math.inf < angle < math.inf:  # not isfinite(angle), no call
             return command
         if position is None and self._free[0] < angle < self._free[1]:
             return command  # the common case, far from both stops: s = 1

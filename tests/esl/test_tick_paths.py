@@ -245,3 +245,10 @@ def test_the_end_stop_guards_clamps_are_min_and_max():
     # 1 deg clearance (1/3 of it left), a full command keeps a third of its opening
     edge = guard.br
     assert guard.limit(1.0, hi - math.radians(2.0)) == pytest.approx(edge + (1.0 - edge) / 3.0, rel=1e-9)
+
+
+def test_abs_spelled_as_a_conditional_is_abs():
+    # the watchdog's second differences and disagreement take |x| as `x if x > 0.0 else 0.0 - x`
+    # (no call): the same float for every special value, -0.0 included (NaN stays NaN)
+    for x in SPECIAL + [5e-324, -5e-324, 1.7e308, -1.7e308]:
+        assert same(x if x > 0.0 else 0.0 - x, abs(x))

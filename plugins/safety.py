@@ -150,8 +150,7 @@ class SafetyWatchdog(Plugin):
                         self._judge(t, code, name, present, f"{name} {kind}: value {s.value:.6g} {s.unit} at t={s.stamp:.3f} s")
         for a, x, sa, sx, cyl, code in self.pairs:
             ok = sa.valid and sx.valid
-            err = cyl.position(sa.value) - sx.value if ok else 0.0  # h(theta) - x, m
-            err = err if err > 0.0 else 0.0 - err  # its abs() bit for bit (-0.0 and NaN too), no call
+            err = abs(cyl.position(sa.value) - sx.value) if ok else 0.0  # |h(theta) - x|, m
             present = ok and err > self.params.disagreement_max_m
             if present or code in self.debounce:
                 self._judge(t, code, a, present, f"{a} and {x} disagree by {err * 1000:.1f} mm through h{a[-1]}")

@@ -31,7 +31,7 @@ class StuckAgainstRate:
     def check(self, value: float, fresh: bool, rate: float | None, dt: float) -> bool:
         """Per tick: the angle (rad), whether its sample is new this tick, the rate (rad/s) or
         None when unknown, the tick (s). True while the angle is stuck."""
-        if rate is None or not -math.inf < rate < math.inf:  # not isfinite(rate), without the call
+        if rate is None or not math.isfinite(rate):
             self.turned, self.stuck = 0.0, False
         else:
             self.turned += rate * dt - self.turned * dt / self.memory_s

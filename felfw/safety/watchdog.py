@@ -119,8 +119,7 @@ class SignalMonitors:
                         w.same_since = None
                     w.prev2, w.prev = h1, value
                     if h2 is not None:
-                        d = value - 2.0 * h1 + h2  # written as the sorted-window form was, so the same float
-                        d = d if d > 0.0 else 0.0 - d  # abs(d) bit for bit (-0.0 and NaN too), no call
+                        d = abs(value - 2.0 * h1 + h2)  # written as the sorted-window form was, so the same float
                         if d != d:
                             d = inf  # NaN: a non-finite sample
                         diffs = w.diffs

@@ -241,14 +241,8 @@ def test_the_end_stop_guards_clamps_are_min_and_max():
             for command in (-1.0, -0.5, -0.1, -0.0, 0.0, 0.1, 0.5, 1.0):
                 u, s = limit(command, angle, position)
                 assert same(guard.limit(command, angle, position), u) and same(guard.scale, s)
-    # a physical figure: 2 deg before the upper stop, halfway into the 3 deg margin past the
-    # 1 deg clearance (1/3 of it left), a full command keeps a third of its opening
+    # a physical figure: 2 deg before the upper stop is 1 deg beyond the 1 deg clearance, a third
+    # of the 3 deg margin, so a full command keeps a third of its opening beyond the dead zone
     edge = guard.br
     assert guard.limit(1.0, hi - math.radians(2.0)) == pytest.approx(edge + (1.0 - edge) / 3.0, rel=1e-9)
 
-
-def test_abs_spelled_as_a_conditional_is_abs():
-    # the watchdog's second differences and disagreement take |x| as `x if x > 0.0 else 0.0 - x`
-    # (no call): the same float for every special value, -0.0 included (NaN stays NaN)
-    for x in SPECIAL + [5e-324, -5e-324, 1.7e308, -1.7e308]:
-        assert same(x if x > 0.0 else 0.0 - x, abs(x))

@@ -1,5 +1,5 @@
-"""The pitch's stuck check against the gyro (felfw.safety.attitude): a rate that is not a finite
-number counts as no rate, as math.isfinite judged it (issue 17 spelled it as a comparison)."""
+"""The pitch's stuck check against the gyro (felfw.safety.attitude): a reading that does not follow
+a turning tractor is stuck, and a rate that is not a finite number counts as no rate."""
 
 import math
 

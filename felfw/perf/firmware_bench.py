@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from felfw.bus.session import free_port
+from felfw.clock import SteppedClock
 from felfw.errors import UserError
 
 MACHINE = "cab"
@@ -364,21 +365,18 @@ def bench_firmware(seconds_100hz: float = 30.0, seconds_1khz: float = 10.0, work
         return out
 
 
-class SleepBeforeTickClock:
+class SleepBeforeTickClock(SteppedClock):
     """The stepped clock with a sleep before every tick: the same ticks and results as a stepped
     run, but each tick starts after the loop thread slept as the 100 Hz wall-clock loop does, so
     it runs on caches the rest of the machine has used in between."""
 
     def __init__(self, period_s: float, gap_s: float) -> None:
-        self.period = period_s
+        super().__init__(period_s)
         self.gap = gap_s
-
-    def start(self) -> None:
-        pass
 
     def wait_tick(self, k: int, idle=None) -> tuple[int, float]:
         time.sleep(self.gap)
-        return k, 0.0
+        return super().wait_tick(k, idle)
 
 
 def bench_firmware_stepped(inputs: FirmwareInputs, repeats: int = 3, gap_s: float = 0.0) -> dict[str, Any]:

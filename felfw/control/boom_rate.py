@@ -177,8 +177,7 @@ class ValveFlowBoomRate:
         if self._rate_now == self._rate_now:
             self.accel += ((now - self._rate_now) / self.dt - self.accel) * self._a_follow
         self._rate_now = now
-        if (not self.accel_lead_s or not self.driving or not self.lead_lo < theta1 < self.lead_hi
-                or abs(self._u1 - self.spool) > SPOOL_SETTLED):
+        if not self.driving or not self.lead_lo < theta1 < self.lead_hi or abs(self._u1 - self.spool) > SPOOL_SETTLED:
             return now
         ahead = now + self.accel_lead_s * self.accel  # first-order extrapolation of the rate
         return ahead if ahead * now > 0.0 else 0.0

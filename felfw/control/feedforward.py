@@ -57,7 +57,7 @@ class FlowRatioFeedForward:
             q2 = ratio * q1
             rate = q2 / tilt.area_a / arm2
         else:  # lifting: piston side a fills; ESL tilts out, filling tilt chamber b (4.4 with those areas)
-            ratio = (tilt.area_b / lift.area_a) * arm2 / lever1
+            ratio = geometry.lifting_flow_ratio_at(lever1, lever2)
             q1 = x1_dot * lift.area_a
             q2 = ratio * q1
             rate = -q2 / tilt.area_b / arm2

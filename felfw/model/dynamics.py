@@ -110,14 +110,8 @@ class LoaderDynamics:
         and coriolis_torques' arithmetic, term for term (so bit for bit), with the angle's
         trigonometry once for all payloads (the payload regression asks for 0 and 1 kg)."""
         c2, s2 = self._cos_sin(theta2)
-        out = []
-        for payload_kg in payloads_kg:
-            tool = self.tool_mass(payload_kg)
-            a11, a12, a22 = self._inertia(c2, s2, tool)
-            h = self._coriolis_h(c2, s2, tool)
-            c1 = (h * dtheta2) * dtheta1 + (h * (dtheta1 + dtheta2)) * dtheta2
-            out.append((a11 * ddtheta1 + a12 * ddtheta2 + c1, a12 * ddtheta1 + a22 * ddtheta2 + (-h * dtheta1) * dtheta1))
-        return out
+        return [self._inertia_coriolis(c2, s2, self.tool_mass(m), dtheta1, dtheta2, ddtheta1, ddtheta2)
+                for m in payloads_kg]
 
     def gravity(self, theta1, theta2, payload_kg: float = 0.0, pitch=0.0, roll=0.0):
         """(G1, G2), N m: the joint torques the cylinders must give to hold the loader still."""

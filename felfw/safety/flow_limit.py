@@ -255,7 +255,7 @@ class PumpSupply:
         than the meter-out orifice holds (a full bucket lowering), the faster speed the drain
         orifice lets through at the draining chamber's pressure p_drain (Pa; the filling side
         cavitates and the pump's flow no longer sets the speed: 3.1-3.4)."""
-        fed = self._fed_speed[d] if d in self._fed_speed else abs(self.lift.supply_fed_speed(float(d)))
+        fed = self._fed_speed[d]  # d: -1 or 1, both kept at construction
         if p_drain is None:
             return fed
         drained = abs(self.lift.drained_speed(float(d), p_drain))

@@ -36,13 +36,13 @@ NONE_FAULTY = MappingProxyType({})  # what SignalMonitors.check returns when eve
 class _Watched:
     """One watched signal's limits and state (SignalMonitors' hot loop reads them as slots)."""
 
-    __slots__ = ("signal", "index", "lim", "stale_after", "lo", "hi", "stuck_s", "noise_max", "window", "tie_at",
+    __slots__ = ("signal", "index", "stale_after", "lo", "hi", "stuck_s", "noise_max", "window", "tie_at",
                  "same_since", "last_seq", "prev", "prev2", "diffs", "above", "full")
 
     def __init__(self, signal, index: int, limits: MonitorLimits) -> None:
         if limits.window < 1:
             raise ValueError(f"noise window of {limits.window} samples: expected at least 1")
-        self.signal, self.index, self.lim = signal, index, limits
+        self.signal, self.index = signal, index
         self.stale_after = limits.timeout_s + 1e-9
         # the range as one chained comparison: not lo <= value <= hi holds exactly when the value
         # is not finite or outside [limits.lo, limits.hi] (an infinite or NaN limit is no bound)
@@ -83,12 +83,6 @@ class SignalMonitors:
         if len(signals) != len(limits):
             raise ValueError(f"{len(signals)} signals and {len(limits)} limits: expected one limit per signal")
         self._watched = [_Watched(s, i, lim) for i, (s, lim) in enumerate(zip(signals, limits))]
-
-    def __len__(self) -> int:
-        return len(self._watched)
-
-    def limits(self, index: int) -> MonitorLimits:
-        return self._watched[index].lim
 
     def reset(self) -> None:
         for w in self._watched:

@@ -154,8 +154,15 @@ def test_gravity_columns_one_and_the_dynamics_pair_are_the_general_paths_bit_for
             want = dyn.gravity_regressor(*angles)
             assert all(_same(a, b) and _same(a, c) for a, b, c in zip(got, want, every[:, i])), i
             state = [scalar(x[i]) for x in (th2, v1, v2, a1, a2)]
-            (d1, d2), (e1, e2) = dyn.inertia_coriolis_torques(*state, (0.0, 1.0))
+            # the reference: A(theta) theta'' + C(theta, theta') theta' from the general model calls
+            want = []
+            for kg in (0.0, 1.0):
+                a11, a12, a22 = dyn.mass_matrix(state[0], kg)
+                c1, c2 = dyn.coriolis_torques(state[0], state[1], state[2], kg)
+                want += [a11 * state[3] + a12 * state[4] + c1, a12 * state[3] + a22 * state[4] + c2]
+            d1 = want[0]
+            listed = [x for d in dyn.inertia_coriolis_torques(*state, (0.0, 1.0)) for x in d]
             pair = dyn.inertia_coriolis_torques_pair(*state, 0.0, 1.0)
-            assert all(_same(a, b) for a, b in zip(pair, (d1, d2, e1, e2))), i
+            assert all(_same(a, b) and _same(a, c) for a, b, c in zip(pair, want, listed)), i
         moving += abs(d1) > 1e3  # N m: inertia torques that are physically there
     assert moving > n // 100  # ~2 % of these states

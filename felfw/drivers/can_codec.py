@@ -91,6 +91,11 @@ def _checksum_after_id(crc: int, data: bytes | bytearray, checksum_byte: int) ->
     return crc ^ 0xFF
 
 
+def _with_checksum(data: bytes, checksum_byte: int, id_crc: int) -> bytes:
+    """data with its checksum byte computed over the rest of the frame (the id's CRC state given)."""
+    return data[:checksum_byte] + bytes((_checksum_after_id(id_crc, data, checksum_byte),)) + data[checksum_byte + 1:]
+
+
 # struct formats of IEEE float raw values (SIG_VALTYPE_ 1 and 2), read from the raw bits big-endian
 _FLOAT_FORMATS = {32: ">f", 64: ">d"}
 
@@ -499,8 +504,7 @@ class CanTransmitter:
         data = layout_encode(phys if order is None else [phys[i] for i in order])  # None: the layout's order
         if id_crc is None:
             return spec.frame_id, data
-        at = spec.checksum_byte
-        return spec.frame_id, data[:at] + bytes((_checksum_after_id(id_crc, data, at),)) + data[at + 1:]
+        return spec.frame_id, _with_checksum(data, spec.checksum_byte, id_crc)
 
     def packer(self, frame_name: str) -> Callable[..., tuple[int, bytes]] | None:
         """encode(frame_name, values, clamp=True) as a function of the values in the frame's
@@ -521,7 +525,7 @@ class CanTransmitter:
         steps = tuple((name, lo, hi, to_si, by_name[name][9], by_name[name][8], by_name[name][5], by_name[name][6])
                       for name, lo, hi, to_si in signals)
         pack, fid, at, counters = struct.Struct(fmt).pack, spec.frame_id, spec.checksum_byte, self._counter
-        table, isfinite = _CRC8_J1850, math.isfinite
+        isfinite = math.isfinite
 
         def pack_frame(*values: float) -> tuple[int, bytes]:
             raws = []
@@ -536,13 +540,6 @@ class CanTransmitter:
                 raws.append(raw)
             c = (counters.get(fid, -1) + 1) % COUNTER_MODULO
             counters[fid] = c
-            data = pack(*raws, c, 0)
-            head, tail = data[:at], data[at + 1:]
-            crc = id_crc  # _checksum_after_id
-            for b in head:
-                crc = table[crc ^ b]
-            for b in tail:
-                crc = table[crc ^ b]
-            return fid, head + bytes((crc ^ 0xFF,)) + tail
+            return fid, _with_checksum(pack(*raws, c, 0), at, id_crc)
 
         return pack_frame

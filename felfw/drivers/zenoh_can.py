@@ -342,6 +342,11 @@ class _SharedSession:
         return bool(ch and ch.publisher.matching_status.matching)
 
 
+def _standard_frame(arbitration_id: int, data: bytes) -> bytes:
+    """encode_frame() of a data frame with a standard id and no flags, stamped now."""
+    return FRAME_HEADER.pack(time.time(), arbitration_id, 0, len(data)) + data
+
+
 class ZenohCanBus(can.BusABC):
     """python-can bus over Zenoh.
 
@@ -469,24 +474,21 @@ class ZenohCanBus(can.BusABC):
         return decode_frame(item[0], self.channel, item[1]), False
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if self._is_shutdown:
-            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
-        if len(msg.data or b"") > 64:
-            raise can.CanOperationError(f"{self.channel_info}: {len(msg.data)} data bytes, at most 64")
-        try:
-            self._shared.send(self._channel, self, encode_frame(msg))
-        except Exception as exc:
-            raise can.CanOperationError(f"{self.channel_info}: send failed: {exc}") from None
+        self._send_payload(len(msg.data or b""), encode_frame, msg)
 
     def send_data(self, arbitration_id: int, data: bytes, timeout: float | None = None) -> None:
         """send(can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False)), the
         same frame and errors, without building the message (a driver's frame every tick)."""
+        self._send_payload(len(data), _standard_frame, arbitration_id, data)
+
+    def _send_payload(self, n_data: int, build, *args) -> None:
+        """The checks of a send, then build(*args)'s payload to the channel; any failure as one error."""
         if self._is_shutdown:
             raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
-        if len(data) > 64:
-            raise can.CanOperationError(f"{self.channel_info}: {len(data)} data bytes, at most 64")
+        if n_data > 64:
+            raise can.CanOperationError(f"{self.channel_info}: {n_data} data bytes, at most 64")
         try:
-            self._shared.send(self._channel, self, FRAME_HEADER.pack(time.time(), arbitration_id, 0, len(data)) + data)
+            self._shared.send(self._channel, self, build(*args))
         except Exception as exc:
             raise can.CanOperationError(f"{self.channel_info}: send failed: {exc}") from None
 

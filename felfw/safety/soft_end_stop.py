@@ -29,7 +29,9 @@ from felfw.safety.end_stops import EndStopGuard
 
 
 class SoftEndStop:
-    """The lift section's command slowed near the boom's end stops.
+    """The lift section's command slowed near the boom's end stops: ramped by an EndStopGuard
+    with the creep and no clearance (the lift may reach its stop, slowly), where the boom's
+    angle is known.
 
     cylinder: the lift cylinder group (its angle range is the boom's, rad); dead_zone: (bl, br)
     normalised current; band: rad over which the opening falls; creep: normalised opening beyond
@@ -37,19 +39,19 @@ class SoftEndStop:
     """
 
     def __init__(self, cylinder: CylinderGeometry, dead_zone: tuple[float, float], band: float, creep: float) -> None:
-        if not 0.0 <= creep < 1.0:
-            raise ValueError(f"soft end stop: creep {creep!r} must be in [0, 1)")
-        # the stops' distances (angle and, when measured, cylinder stroke) and the dead zone as
-        # ESL's end-stop guard reads them: one piece for both; its clearance is 0 (the lift may
-        # reach its stop, slowly)
-        self.guard = EndStopGuard(cylinder, dead_zone, band, 0.0)
+        # the stops' distances (angle and, when measured, cylinder stroke), the dead zone and the
+        # ramp as ESL's end-stop guard has them: one piece for both
+        self.guard = EndStopGuard(cylinder, dead_zone, band, 0.0, creep=creep)
         self.band = float(band)
-        self.creep = float(creep)
-        self.scale = 1.0  # the last ramp value (1 = free)
         # angles this far inside both stops are farther than the band from either, with room for
         # the rounding of distance() / band: the ramp is 1 there whatever the command (no position)
         room = self.band * (1.0 + 1e-9)
         self._free = (cylinder.angle_min + room, cylinder.angle_max - room)
+
+    @property
+    def scale(self) -> float:
+        """The last ramp value (1 = free)."""
+        return self.guard.scale
 
     def limit(self, command: float, angle: float | None, position: float | None = None) -> float:
         """The command with its opening ramped down near the stop it drives towards. An unknown
@@ -57,22 +59,16 @@ class SoftEndStop:
         angle sensor's fault, which the watchdog reports), leaves it as it is: the soft stop does
         not know where the boom is then, and a bad sensor is no reason to slow the driver's lift
         to a creep."""
-        self.scale = 1.0
+        g = self.guard
+        g.scale = 1.0
         if command == 0.0 or angle is None or not -math.inf < angle < math.inf:  # not isfinite(angle), no call
             return command
         if position is None and self._free[0] < angle < self._free[1]:
             return command  # the common case, far from both stops: s = 1
-        g = self.guard
         d = g.distance(angle, command > 0.0, position)
         if d < -self.band:  # farther past the stop than the band: a faulty sensor's reading, not the boom's
             return command
-        s = min(1.0, max(0.0, d / self.band))
-        self.scale = s
-        edge = g.br if command > 0.0 else -g.bl
-        opening = abs(command) - edge
-        if s >= 1.0 or opening <= self.creep:
-            return command
-        return math.copysign(edge + self.creep + (opening - self.creep) * s, command)
+        return g.ramp(command, d)
 
 
 __all__ = ["SoftEndStop"]

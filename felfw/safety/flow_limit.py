@@ -386,11 +386,12 @@ class FlowRatioLimiter:
         if abs(self.theta1_dot) < self._min_rate:
             self.r_ref = self.r_act = self.r_difference = math.nan
             return
-        # 4.4 on the side FlowRatioFeedForward.flows takes: lowering's or lifting's filling chambers
-        self._ratio_side = lowering = lever1 * self.theta1_dot <= 0.0
+        # 4.4 on the side FlowRatioFeedForward.flows takes (its lever1 theta1_dot <= 0 is x1' < 0
+        # here: |theta1'| >= min_rate): lowering's or lifting's filling chambers
+        self._ratio_side = lowering = x1_dot < 0.0
         geo = self.geometry
         self.r_ref = geo.flow_ratio_at(lever1, lever2) if lowering else geo.lifting_flow_ratio_at(lever1, lever2)
-        if x1_dot < 0.0:  # lowering: the rod sides fill (4.4)
+        if lowering:  # the rod sides fill (4.4)
             area1, area2 = self.lift.area_b, self.tilt.area_a
         else:  # lifting: the piston sides fill
             area1, area2 = self.lift.area_a, self.tilt.area_b

@@ -308,6 +308,11 @@ class FlowRatioLimiter:
             raise ValueError(f"lift dead zone {dead_zone!r}: expected -1 < bl <= 0 <= br < 1 (normalised current)")
         self.geometry = geometry
         self.lift, self.tilt = geometry.lift, geometry.tilt
+        # the two sides of 4.4, indexed by `lowering` (False: lifting, True: lowering): the required
+        # ratio from the levers (FlowRatioFeedForward.flows') and the filling chambers' areas, lift
+        # then tilt (lowering fills the rod sides, lifting the piston sides)
+        self._sides = ((geometry.lifting_flow_ratio_at, self.lift.area_a, self.tilt.area_b),
+                       (geometry.flow_ratio_at, self.lift.area_b, self.tilt.area_a))
         self.dt = float(dt)
         self.dz = {-1: -bl, 1: br}  # dead-zone edge magnitude per command direction
         self.s = settings
@@ -389,12 +394,8 @@ class FlowRatioLimiter:
         # 4.4 on the side FlowRatioFeedForward.flows takes (its lever1 theta1_dot <= 0 is x1' < 0
         # here: |theta1'| >= min_rate): lowering's or lifting's filling chambers
         self._ratio_side = lowering = x1_dot < 0.0
-        geo = self.geometry
-        self.r_ref = geo.flow_ratio_at(lever1, lever2) if lowering else geo.lifting_flow_ratio_at(lever1, lever2)
-        if lowering:  # the rod sides fill (4.4)
-            area1, area2 = self.lift.area_b, self.tilt.area_a
-        else:  # lifting: the piston sides fill
-            area1, area2 = self.lift.area_a, self.tilt.area_b
+        ratio_at, area1, area2 = self._sides[lowering]
+        self.r_ref = ratio_at(lever1, lever2)
         self.r_act = (area2 * x2_dot) / (area1 * x1_dot)  # eq. 4.5
         self.r_difference = 1.0 - self.r_act / self.r_ref
 
@@ -462,9 +463,7 @@ class FlowRatioLimiter:
             if side is not None and side == lowering:
                 ratio = self.r_ref
             else:  # the levers of this tick (_ratios)
-                geo = self.geometry
-                ratio = geo.flow_ratio_at(self._lever1, self._lever2) if lowering else \
-                    geo.lifting_flow_ratio_at(self._lever1, self._lever2)
+                ratio = self._sides[lowering][0](self._lever1, self._lever2)
             if ratio == ratio and ratio > 0.0:
                 p_drain = self._drain_pressure(d, pressures is not None)
                 speed = self.supply.full_opening_speed(d, p_drain)  # both caps' v_full

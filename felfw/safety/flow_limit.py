@@ -214,14 +214,22 @@ class FlowLimitSettings(BaseModel):
 class PumpSupply:
     """What the config says of the supply and the valve stack: with the engine speed on the bus
     the level can be set before the tilt starves, instead of found after it did. SI units; d is
-    the boom direction (+1 lift, -1 lower)."""
+    the boom direction (+1 lift, -1 lower).
+
+    full_opening[d]: the lift section at full opening, (area_fill, lift_flow, tilt_flow,
+    fed_speed): the lift's filling chamber (m^2; lowering fills the rod side, 4.4), the lift's
+    inflow (full_opening_flow, m^3/s), the levelling tilt's flow (tilt_full_opening_flow, m^3/s)
+    and |x1'| supply-fed (m/s); a plain tuple, which the caps unpack every tick."""
 
     stack: ValveStack
     lift: LiftMetering
 
     def __post_init__(self) -> None:
-        # |x1'| supply-fed at full opening per direction: config alone, asked every tick the caps run
-        object.__setattr__(self, "_fed_speed", {d: abs(self.lift.supply_fed_speed(float(d))) for d in (-1, 1)})
+        # the full opening per direction d: config alone, read every tick the caps run
+        lift = self.lift
+        object.__setattr__(self, "full_opening", {
+            d: (lift.area_b if d < 0 else lift.area_a, self.full_opening_flow(d), self.tilt_full_opening_flow(d),
+                abs(lift.supply_fed_speed(float(d)))) for d in (-1, 1)})
 
     def full_opening_flow(self, d: int) -> float:
         """m^3/s the lift section takes from the supply at full opening (3.1 with the compensated drop)."""
@@ -255,7 +263,7 @@ class PumpSupply:
         than the meter-out orifice holds (a full bucket lowering), the faster speed the drain
         orifice lets through at the draining chamber's pressure p_drain (Pa; the filling side
         cavitates and the pump's flow no longer sets the speed: 3.1-3.4)."""
-        fed = self._fed_speed[d]  # d: -1 or 1, both kept at construction
+        fed = self.full_opening[d][3]  # fed_speed; d: -1 or 1, both kept at construction
         if p_drain is None:
             return fed
         drained = abs(self.lift.drained_speed(float(d), p_drain))
@@ -323,9 +331,7 @@ class FlowRatioLimiter:
         tl, th = tilt_dead_zone if tilt_dead_zone is not None else (bl, br)
         self.tilt_dz = {-1: -float(tl), 1: float(th)}  # the tilt section's dead-zone edge per command sign
         self.tilt_spool = 0.0  # the tilt spool's modelled position (normalised current), from u2
-        if supply is not None:  # per boom direction d: (filling area, lift inflow, tilt flow) at full opening (4.4, 3.1)
-            self._full_opening = {d: (supply.lift.area_b if d < 0 else supply.lift.area_a, supply.full_opening_flow(d),
-                                      supply.tilt_full_opening_flow(d)) for d in (-1, 1)}
+        if supply is not None:
             self._spool_gain = min(1.0, self.dt / supply.stack.spool_time_constant)  # the tilt spool's first order
         self._derive()
         self.x1_rate = HighGainObserver(settings.differentiator_k1, dt)
@@ -628,9 +634,10 @@ class FlowRatioLimiter:
         inflow. No headroom here: a lever that the pump can follow passes untouched, and a
         shortage the estimate misses is still found (and given its headroom) by the ratio test.
         This is the pump's shortage: it sets the level, which an rpm rise releases (5.)."""
-        area_fill, lift_flow, _ = self._full_opening[d]  # lowering fills the rod side (4.4)
+        sup = self.supply
+        area_fill, lift_flow, _, _ = sup.full_opening[d]  # lowering fills the rod side (4.4)
         tilt_need = ratio * area_fill * speed  # m^3/s at S = 1; speed: full_opening_speed(d, p_drain)
-        opening = self.supply.stack.pump_flow(rpm) / (lift_flow + tilt_need)
+        opening = sup.stack.pump_flow(rpm) / (lift_flow + tilt_need)
         floor = self.s.floor_opening
         cap = self._magnitude(floor if floor > opening else opening, d)
         if cap < (self.level if self.level < magnitude else magnitude):  # min(magnitude, level)
@@ -655,7 +662,7 @@ class FlowRatioLimiter:
         pump's flow, so it has its own state, is not the saturation level and no rpm rise
         releases it. It only lowers within a motion, like the level."""
         sup = self.supply
-        area_fill, _, tilt_flow = self._full_opening[d]
+        area_fill, _, tilt_flow, _ = sup.full_opening[d]
         if d < 0 and p_drain is not None:
             # lowering only (lifting is fed, at most the pump's), on a measured drain, and growing
             # with the load: the overshoot is a heavy load's

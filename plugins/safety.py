@@ -30,6 +30,18 @@ ATTITUDE = ("pitch",)  # the world-frame ESL's input; its stuck check needs the 
 FAULT_KINDS = ("stale", "stuck", "range", "noisy")  # the order faults of one signal are raised in a tick
 
 
+class _RateStuck:
+    """One watched signal's stuck check against a rate of turn (the pitch's against the IMU's
+    rate about y): its index among the monitors' signals, the signal, the detector, the rate's
+    port and the signal's last sequence number seen (its samples' freshness)."""
+
+    __slots__ = ("index", "signal", "detector", "rate", "last_seq")
+
+    def __init__(self, index: int, signal, detector: StuckAgainstRate, rate) -> None:
+        self.index, self.signal, self.detector, self.rate = index, signal, detector, rate
+        self.last_seq = -1
+
+
 class SafetyWatchdog(Plugin):
     class Params(PluginParams):
         timeout_s: float = Field(0.05, gt=0, le=5, description="a sample older than this is stale [s]")
@@ -95,8 +107,8 @@ class SafetyWatchdog(Plugin):
         # signal's check against the gyro for those with one (the pitch)
         self.monitors = SignalMonitors([io[n].signal for n in names], limits.values())
         self.watch = [(n, io[n].signal, [(k, f"sensor.{k}.{n}") for k in FAULT_KINDS]) for n in names]
-        self.rate_stuck = [[i, io[n].signal, StuckAgainstRate(p.pitch_rotation_min_deg * DEG), self.imu_wy, -1]
-                           for i, n in enumerate(names) if n in ATTITUDE]  # the last field: the last seq seen
+        self.rate_stuck = [_RateStuck(i, io[n].signal, StuckAgainstRate(p.pitch_rotation_min_deg * DEG), self.imu_wy)
+                           for i, n in enumerate(names) if n in ATTITUDE]
         self.pairs = [(a, x, io[a].signal, io[x].signal, stroke[x], f"sensor.disagree.{a}")
                       for a, x in (("theta1", "x1"), ("theta2", "x2")) if x in xs]
         self.debounce: dict[str, Debounce] = {}
@@ -107,8 +119,8 @@ class SafetyWatchdog(Plugin):
 
     def activate(self):
         self.monitors.reset()
-        for rate_check in self.rate_stuck:
-            rate_check[2].reset()
+        for check in self.rate_stuck:
+            check.detector.reset()
         self.debounce.clear()
         self.judged.clear()
         self.active_codes.clear()
@@ -131,11 +143,13 @@ class SafetyWatchdog(Plugin):
 
     def update(self, t, dt):
         faulty = self.monitors.check(t)  # {index: kinds}: empty (and shared) while all are healthy
-        for rate_check in self.rate_stuck:
-            i, s, det, rate, last_seq = rate_check
-            rate_check[4] = s.seq
-            gyro = rate.value if rate.fresh else None
-            if det.check(s.value, s.seq != last_seq and s.valid, gyro, dt):
+        for check in self.rate_stuck:
+            s, rate = check.signal, check.rate
+            seq = s.seq
+            fresh = seq != check.last_seq and s.valid
+            check.last_seq = seq
+            if check.detector.check(s.value, fresh, rate.value if rate.fresh else None, dt):
+                i = check.index
                 kinds = faulty.get(i, NO_FAULTS)
                 if "stale" not in kinds:
                     faulty = {**faulty, i: [*kinds, "stuck"]}

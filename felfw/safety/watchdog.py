@@ -150,33 +150,6 @@ class SignalMonitors:
         return d[m // 2] if m % 2 else 0.5 * (d[m // 2 - 1] + d[m // 2])
 
 
-class _Sample:
-    """One reading handed to SignalMonitor (the fields of felfw.signals.Signal that the monitors read)."""
-
-    __slots__ = ("value", "stamp", "valid", "seq")
-
-
-class SignalMonitor:
-    """One signal's monitor, fed its readings by hand: SignalMonitors of one signal. ``check``
-    returns the fault kinds present now (a new list, or the shared empty NO_FAULTS)."""
-
-    def __init__(self, limits: MonitorLimits) -> None:
-        self._sample = _Sample()
-        self._monitors = SignalMonitors([self._sample], [limits])
-        self.lim = limits
-
-    def reset(self) -> None:
-        self._monitors.reset()
-
-    def check(self, t: float, value: float, stamp: float, valid: bool, seq: int) -> list[str] | tuple[str, ...]:
-        s = self._sample
-        s.value, s.stamp, s.valid, s.seq = value, stamp, valid, seq
-        return self._monitors.check(t).get(0, NO_FAULTS)
-
-    def noise_level(self) -> float:
-        return self._monitors.noise_level(0)
-
-
 class Debounce:
     """Raise at once, clear after the condition has been absent for clear_s."""
 

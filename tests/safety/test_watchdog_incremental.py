@@ -1,6 +1,6 @@
-"""The incremental SignalMonitor gives the verdicts of the one that sorted its window every tick:
-sample by sample on streams built to sit on the thresholds, and in stepped firmware runs with
-sensor faults (the same faults, in the same ticks, and the same safety flags)."""
+"""The watchdog's incremental SignalMonitors gives the verdicts of a monitor that sorts its window
+every tick: sample by sample on streams built to sit on the thresholds, and in stepped firmware
+runs with sensor faults (the same faults, in the same ticks, and the same safety flags)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import plugins.safety as safety_plugin
-from felfw.safety.watchdog import MonitorLimits, SignalMonitor, SignalMonitors
+from felfw.safety.watchdog import NO_FAULTS, MonitorLimits, SignalMonitors
 from tests.safety.helpers import firmware, run_recorded
 
 
@@ -60,6 +60,33 @@ class SortedWindowMonitor:
         d = sorted(abs(h[i] - 2.0 * h[i - 1] + h[i - 2]) for i in range(2, len(h)))
         m = len(d)
         return d[m // 2] if m % 2 else 0.5 * (d[m // 2 - 1] + d[m // 2])
+
+
+class Reading:
+    """A signal as the monitors read it (felfw.signals.Signal's value, stamp, valid and seq)."""
+
+    def __init__(self, value: float, stamp: float, valid: bool = True, seq: int = 1) -> None:
+        self.value, self.stamp, self.valid, self.seq = value, stamp, valid, seq
+
+
+class OneSignal:
+    """SignalMonitors watching one Reading, fed by hand: the monitor the tick runs, with the
+    reference's check(t, value, stamp, valid, seq) and noise_level()."""
+
+    def __init__(self, limits: MonitorLimits) -> None:
+        self.reading = Reading(0.0, 0.0, True, -1)
+        self.monitors = SignalMonitors([self.reading], [limits])
+
+    def reset(self) -> None:
+        self.monitors.reset()
+
+    def check(self, t, value, stamp, valid, seq):
+        r = self.reading
+        r.value, r.stamp, r.valid, r.seq = value, stamp, valid, seq
+        return self.monitors.check(t).get(0, NO_FAULTS)
+
+    def noise_level(self) -> float:
+        return self.monitors.noise_level(0)
 
 
 class SortedWindowMonitors:
@@ -111,7 +138,7 @@ def stream(rng: random.Random, n: int, noise_max: float, dt: float = 0.01):
 def test_verdicts_and_noise_level_match_the_sorted_window_sample_by_sample(window):
     lim = MonitorLimits(timeout_s=0.05, stuck_s=0.1, lo=-4.0, hi=4.0, noise_max=0.01, window=window)
     rng = random.Random(window)
-    fast, ref = SignalMonitor(lim), SortedWindowMonitor(lim)
+    fast, ref = OneSignal(lim), SortedWindowMonitor(lim)
     seen: dict[str, int] = {}
     for i, (t, v, stamp, valid, seq) in enumerate(stream(rng, 60000, lim.noise_max)):
         got, want = fast.check(t, v, stamp, valid, seq), ref.check(t, v, stamp, valid, seq)
@@ -132,7 +159,7 @@ def test_exactly_half_above_the_limit_is_decided_by_the_two_middle_values():
     for above, below, noisy in ((3.0, 0.5, True), (1.5, 0.4, False), (2.0, 0.0, False)):
         # second differences of a sequence with alternating diff sizes: build values whose
         # |second differences| are exactly [above, below, above, below]
-        mon = SignalMonitor(lim)
+        mon = OneSignal(lim)
         ref = SortedWindowMonitor(lim)
         values = [0.0, 0.0]
         for d in (above, below, above, below):
@@ -145,16 +172,11 @@ def test_exactly_half_above_the_limit_is_decided_by_the_two_middle_values():
 
 def test_a_non_finite_sample_is_a_range_fault_and_counts_as_the_largest_difference():
     lim = MonitorLimits(timeout_s=1.0, stuck_s=10.0, lo=-10.0, hi=10.0, noise_max=0.5, window=3)
-    mon = SignalMonitor(lim)
+    mon = OneSignal(lim)
     kinds = [list(mon.check(k * 0.01, v, k * 0.01, True, k)) for k, v in enumerate([0.0, 0.0, 0.0, math.nan, 0.0, 0.0])]
     assert kinds[3] == ["range"]
     # differences [0, inf, inf]: two of three above the limit -> noisy while the NaN is in the window
     assert "noisy" in kinds[4] and mon.noise_level() == math.inf
-
-
-class Reading:
-    def __init__(self, value: float, stamp: float, valid: bool = True, seq: int = 1) -> None:
-        self.value, self.stamp, self.valid, self.seq = value, stamp, valid, seq
 
 
 def test_several_signals_in_one_check_report_only_the_faulty_ones_by_index():

@@ -5,8 +5,9 @@ simulator (or a test) is the only thing that advances time. Deterministic.
 
 WallClock: absolute deadlines start + k x period (no drift), sleep until just before the
 deadline, then spin. A tick that starts more than one period late skips the missed ticks
-(counted, never bunched). Between the sleep and the spin it runs the caller's `idle` once, if the
-deadline has not passed: work that is ready before the tick (the scheduler's between_ticks).
+(counted, never bunched). Between the sleep and the spin it runs the caller's `idle(k)` once, if
+the deadline has not passed, k the tick it waits for: work that is ready before the tick (the
+scheduler's between_ticks).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ class WallClock:
         if remaining > self.spin:
             time.sleep(remaining - self.spin)
         if idle is not None and time.perf_counter() < deadline:
-            idle()
+            idle(k)
         while True:
             now = time.perf_counter()
             if now >= deadline:

@@ -89,7 +89,6 @@ class Scheduler:
         self.between_ticks_stats = TimingStats()
         self.gc_stats = TimingStats()  # the collections the wall-clock loop made after its ticks
         self._between: list[Slot] = []  # the slots whose plugin has between_ticks(t)
-        self._next_tick = 0  # the tick the wall clock waits for (between_ticks runs before it)
         self.overruns = 0
         self.skipped = 0
         self.bus = None  # felfw.bus.session.FirmwareBus, attached by the runtime
@@ -406,7 +405,6 @@ class Scheduler:
             clock.start()
             k = 0
             while k < n_ticks and not self._stop:
-                self._next_tick = k  # between_ticks' tick to come
                 k2, late = clock.wait_tick(k, idle)
                 if k2 != k:
                     self.overruns += 1
@@ -439,12 +437,12 @@ class Scheduler:
         gc.collect(2 if c2 > t2 else 1 if c1 > t1 else 0)
         self.gc_stats.add(time.perf_counter_ns() - start)
 
-    def _between_ticks(self) -> None:
-        """Every active plugin's between_ticks(t), t the time of the tick that follows (the clock
-        runs this only when that tick comes next); one that raises fails as in update()."""
+    def _between_ticks(self, k: int) -> None:
+        """Every active plugin's between_ticks(t), t the time of tick k, the one the clock waits
+        for (it runs this only when k comes next); one that raises fails as in update()."""
         clock_ns = time.perf_counter_ns
         t0 = clock_ns()
-        t = self._next_tick * self.period  # as step() computes it
+        t = k * self.period  # as step(k) computes it: a driver matches what it took by t
         for slot in self._between:
             if slot.active:
                 try:

@@ -59,6 +59,7 @@ class _Prefetcher:
             def configure(self):
                 self.prepared = self.calls = 0
                 self.per_tick = []
+                self.prepared_for = []  # (t given to between_ticks, t of the update that followed)
 
             def between_ticks(self, t):
                 self.calls += 1
@@ -66,9 +67,12 @@ class _Prefetcher:
                     self.updates_at_failure = len(self.per_tick)
                     raise RuntimeError("bus gone")
                 self.prepared += 1
+                self.prepared_t = t
 
             def update(self, t, dt):
                 self.per_tick.append(self.prepared)  # what was prepared since the last tick
+                if self.prepared:
+                    self.prepared_for.append((self.prepared_t, t))
                 self.prepared = 0
                 self.o.set(float(len(self.per_tick)), t)
 
@@ -101,6 +105,8 @@ def test_between_ticks_runs_once_before_each_wall_clock_tick_and_never_stepped()
         # work done just before it, once (not when a VM stall used up the wait: at most half here)
         assert drv.per_tick[0] == 0 and set(drv.per_tick) <= {0, 1}
         assert sum(drv.per_tick) >= (ran - 1) // 2 and sched.between_ticks_stats.count == drv.calls
+        # it was given the time of the tick it ran before (a CAN driver keys what it took by it)
+        assert drv.prepared_for and all(given == t for given, t in drv.prepared_for)
     finally:
         sched.stop()
     stepped = _prefetch_scheduler()

@@ -285,8 +285,7 @@ def _wall_clock_like_run(decode_between_ticks: bool):
             if k == 45:
                 machine.silent.clear()
             if decode_between_ticks:
-                sched._next_tick = k
-                sched._between_ticks()
+                sched._between_ticks(k)
                 assert sched.slots["sensors"].plugin._taken[0] == k * sched.period  # taken for this tick
             sched.step(k)
             machine.drain_commands()

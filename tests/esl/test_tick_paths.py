@@ -55,18 +55,38 @@ def test_feed_forward_rate_and_flow_ratio_from_the_levers_at_hand(loader, implem
     assert type(f).__name__ == "EslFlows" and len(f) == 4 and f.tilt_rate == f[3]
 
 
-def test_valve_map_at_given_gains_is_the_map_at_the_angle():
+def test_the_valve_map_at_the_ticks_gains_is_the_map_at_the_angle():
+    """ESL's tick asks the valve's rate gains once and maps both ways with them (command_at,
+    rate_at): the same floats as the map written out at the angle from a model of its own (its
+    lever h2 = dl2/dtheta2, not the memo the tick's model keeps), the rate's direction picking
+    tilt in or out, then Psi's inverse (current) or Psi (opening); and at full opening the
+    tilt cylinder moves at the nominal speed by the model's own position of the angle."""
     m = model("RL-80", "bucket-200")
+    fresh = LoaderModel(m.loader, m.implement)
+    speeds, scales = (0.12, 0.09), (1.0, 1.7)
     for compensate in (True, False):
-        valve = TiltValveMap(m.tilt.lever, 0.12, 0.09, (-0.22, 0.25), compensate_dead_zone=compensate)
-        valve.scale_in, valve.scale_out = 1.0, 1.7
+        valve = TiltValveMap(m.tilt.lever, *speeds, (-0.22, 0.25), compensate_dead_zone=compensate)
+        valve.scale_in, valve.scale_out = scales
         for th2 in angles(*m.tool_range, 13):
-            g_in, g_out = valve.rate_gains(th2)
+            arm = abs(fresh.tilt.lever(th2))  # m/rad
+            g_in, g_out = speeds[0] * scales[0] / arm, speeds[1] * scales[1] / arm  # rad/s at full opening
+            gains = valve.rate_gains(th2)
+            assert gains == (g_in, g_out)
             for rate in (-5.0, -0.3, -1e-4, -0.0, 0.0, 1e-4, 0.3, 5.0, math.nan):
-                u = valve.command(rate, th2)
-                assert u == valve.command_at(rate, g_in, g_out) or (u != u and rate != rate)
-            for u in (-1.0, -0.5, -0.22, -0.1, 0.0, 0.1, 0.25, 0.6, 1.0):
-                assert valve.rate_of_current(u, th2) == valve.rate_at(u, g_in, g_out)
+                gain = g_in if rate >= 0.0 else g_out
+                assert same(valve.command_at(rate, *gains), valve.current(rate / gain))
+            for u in (-1.0, -0.5, -0.22, -0.1, 0.0, 0.1, 0.25, 0.6, 1.0, math.nan):
+                v = valve.opening(u)
+                assert same(valve.rate_at(u, *gains), v * (g_in if v >= 0.0 else g_out))
+            # physical: full opening each way moves the cylinder at its nominal speed (m/s), the
+            # slope of the model's position within the central difference's error; beyond full
+            # opening the command saturates at it
+            h = 1e-6
+            for u, speed in ((1.0, speeds[0] * scales[0]), (-1.0, speeds[1] * scales[1])):
+                rate = valve.rate_at(u, *gains)
+                dx = fresh.tilt.position(th2 + rate * h) - fresh.tilt.position(th2 - rate * h)
+                assert abs(dx) / (2 * h) == pytest.approx(speed, rel=1e-6)
+                assert valve.command_at(2.0 * rate, *gains) == u
 
 
 SPECIAL = [-math.inf, -2.0, -1.0, -0.999, -0.3, -1e-300, -0.0, 0.0, 1e-300, 0.3, 0.999, 1.0, 2.0, math.inf, math.nan]

@@ -90,23 +90,14 @@ class TiltValveMap:
         lo = self.bl - (1.0 + self.bl) * b
         return lo + (hi - lo) * (v + b) / (2.0 * b)
 
-    # -- rate domain --------------------------------------------------------------------
-    def command(self, rate: float, theta2: float) -> float:
-        """Normalised current u2 for a demanded tilt rate (rad/s, + = tilt in)."""
-        g_in, g_out = self.rate_gains(theta2)
-        return self.command_at(rate, g_in, g_out)
-
-    def rate_of_current(self, u: float, theta2: float) -> float:
-        """Nominal tilt rate (rad/s) that the current u gives: what the observers are told."""
-        g_in, g_out = self.rate_gains(theta2)
-        return self.rate_at(u, g_in, g_out)
-
-    # the same with rate_gains() already at hand: ESL's tick asks them once for its three uses
+    # -- rate domain: ESL's tick asks rate_gains() once at its angle and maps both ways with them
     def command_at(self, rate: float, g_in: float, g_out: float) -> float:
-        """command() at the rate gains (g_in, g_out) of rate_gains(), rad/s."""
+        """Normalised current u2 for a demanded tilt rate (rad/s, + = tilt in), at the rate gains
+        (g_in, g_out) of rate_gains()."""
         return self.current(rate / g_in if rate >= 0.0 else rate / g_out)
 
     def rate_at(self, u: float, g_in: float, g_out: float) -> float:
-        """rate_of_current() at the rate gains (g_in, g_out) of rate_gains(), rad/s."""
+        """Nominal tilt rate (rad/s) that the current u gives, at the rate gains (g_in, g_out) of
+        rate_gains(): what the observers are told."""
         v = spool_opening(u, self.bl, self.br)
         return v * (g_in if v >= 0.0 else g_out)

@@ -114,7 +114,8 @@ def test_a_pi_proportional_gain_change_steps_u2_by_what_the_gain_implies_and_no_
     assert integral[AT] == base_integral[AT] and integral[k] == base_integral[k]  # the integrator continues
     valve = holder["esl"].esl.valve
     theta2 = r.trace["theta2"][k]
-    delivered = valve.rate_of_current(r.trace["u2"][k], theta2) - valve.rate_of_current(base.trace["u2"][k], theta2)
+    gains = valve.rate_gains(theta2)
+    delivered = valve.rate_at(r.trace["u2"][k], *gains) - valve.rate_at(base.trace["u2"][k], *gains)
     implied = (KP / 2 - KP) * (r.trace["gamma_ref"][k] - r.trace["gamma"][k])  # rad/s, the P term's change
     assert abs(implied) > 1e-4 and delivered == pytest.approx(implied, rel=0.02, abs=1e-6), (delivered, implied)
 

@@ -6,8 +6,9 @@ estimated boom rate this gives the lift flow, the tilt flow ESL needs, and, back
 the tilt rate to add to the controller's demand. The thesis names this as future work for
 the transient (section 8.2); the supervisor switches it on and off.
 
-The same quantities serve flow limitation (thesis 4.2, issue 8): ``required_flow_ratio``
-is r_ref of eq. 4.4 and ``flows`` gives the required lift and tilt flows.
+The same quantities serve flow limitation (thesis 4.2, issue 8): ``flows`` gives the required
+lift and tilt flows and their ratio, r_ref of eq. 4.4 when lowering
+(``LoaderGeometry.required_flow_ratio``).
 """
 
 from __future__ import annotations
@@ -31,10 +32,6 @@ class FlowRatioFeedForward:
             raise ValueError(f"feed-forward gain {gain!r}: expected 0..1.5")
         self.geometry = geometry
         self.gain = float(gain)
-
-    def required_flow_ratio(self, theta1: float, theta2: float) -> float:
-        """r_ref = Q2a / Q1b of eq. 4.4 (lowering: tilt rod-side inflow per lift rod-side inflow)."""
-        return self.geometry.required_flow_ratio(theta1, theta2)
 
     def flows(self, theta1: float, theta2: float, theta1_dot: float) -> EslFlows:
         """Flows that keep gamma while the boom moves at theta1_dot (rad/s)."""

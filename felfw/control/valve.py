@@ -71,11 +71,7 @@ class TiltValveMap:
         arm = abs(self._lever(theta2))
         return self.speed_in * self.scale_in / arm, self.speed_out * self.scale_out / arm
 
-    # -- Psi (Fig. 3.1) and its inverse -----------------------------------------------
-    def opening(self, u: float) -> float:
-        """Spool opening (-1..1) the plant gives for the normalised current u."""
-        return spool_opening(u, self.bl, self.br)
-
+    # -- Psi's inverse (Fig. 3.1; Psi is spool_opening) ---------------------------------
     def current(self, v: float) -> float:
         """Normalised current for a demanded opening v (-1..1)."""
         v = (v if v < 1.0 else 1.0) if v > -1.0 else -1.0  # clamped to -1..1 (module text)

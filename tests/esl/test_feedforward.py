@@ -34,7 +34,7 @@ def test_flow_ratio_feed_forward_is_the_levelling_condition(loader, implement):
                 assert f.lift_m3_per_s > 0 and f.tilt_m3_per_s > 0
     # eq. 4.4 is what felfw.model gives, and it is the tilt / lift flow of a lowering
     f = ff.flows(1.6, 0.0, -0.1)
-    assert f.ratio == pytest.approx(ff.required_flow_ratio(1.6, 0.0))
+    assert f.ratio == pytest.approx(m.geometry.required_flow_ratio(1.6, 0.0))
     assert f.tilt_m3_per_s / f.lift_m3_per_s == pytest.approx(f.ratio)
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from felfw.config import load_config
 from felfw.control.feedforward import FlowRatioFeedForward
-from felfw.control.valve import TiltValveMap
+from felfw.control.valve import TiltValveMap, spool_opening
 from felfw.model import LoaderModel
 
 LOADERS = [("RL-80", "bucket-200"), ("RL-60", "pallet-fork")]
@@ -59,13 +59,13 @@ def test_the_valve_map_at_the_ticks_gains_is_the_map_at_the_angle():
     """ESL's tick asks the valve's rate gains once and maps both ways with them (command_at,
     rate_at): the same floats as the map written out at the angle from a model of its own (its
     lever h2 = dl2/dtheta2, not the memo the tick's model keeps), the rate's direction picking
-    tilt in or out, then Psi's inverse (current) or Psi (opening); and at full opening the
+    tilt in or out, then Psi's inverse (current) or Psi (spool_opening); and at full opening the
     tilt cylinder moves at the nominal speed by the model's own position of the angle."""
     m = model("RL-80", "bucket-200")
     fresh = LoaderModel(m.loader, m.implement)
-    speeds, scales = (0.12, 0.09), (1.0, 1.7)
+    speeds, scales, dead_zone = (0.12, 0.09), (1.0, 1.7), (-0.22, 0.25)
     for compensate in (True, False):
-        valve = TiltValveMap(m.tilt.lever, *speeds, (-0.22, 0.25), compensate_dead_zone=compensate)
+        valve = TiltValveMap(m.tilt.lever, *speeds, dead_zone, compensate_dead_zone=compensate)
         valve.scale_in, valve.scale_out = scales
         for th2 in angles(*m.tool_range, 13):
             arm = abs(fresh.tilt.lever(th2))  # m/rad
@@ -76,7 +76,7 @@ def test_the_valve_map_at_the_ticks_gains_is_the_map_at_the_angle():
                 gain = g_in if rate >= 0.0 else g_out
                 assert same(valve.command_at(rate, *gains), valve.current(rate / gain))
             for u in (-1.0, -0.5, -0.22, -0.1, 0.0, 0.1, 0.25, 0.6, 1.0, math.nan):
-                v = valve.opening(u)
+                v = spool_opening(u, *dead_zone)
                 assert same(valve.rate_at(u, *gains), v * (g_in if v >= 0.0 else g_out))
             # physical: full opening each way moves the cylinder at its nominal speed (m/s), the
             # slope of the model's position within the central difference's error; beyond full
@@ -101,7 +101,6 @@ def test_the_clamps_spelled_as_conditionals_are_min_and_max():
     # the valve's Psi and current, the tilt supply's band: what min/max gave, for every special float
     from felfw.control.tilt_supply import TiltSupplySpeed
     from felfw.control.operating_point import ValveStack
-    from felfw.control.valve import spool_opening
 
     for bl, br in ((-0.22, 0.25), (0.0, 0.0)):
         for u in SPECIAL:

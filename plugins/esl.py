@@ -253,15 +253,14 @@ class EslController(Plugin):
             tilt_dead_zone(cfg),
             compensate_dead_zone=p.valve.dead_zone_compensation,
         )
-        proposed, adrc = self._row_gains(tuning)
-        self.gains = {"proposed": proposed, "adrc": adrc}
+        self.gains = self._row_gains(tuning)
         makers = {
             "p": lambda: PController(dt, self._law_gains("p")),
             "pi": lambda: PIController(dt, self._law_gains("pi")),
             "smc": lambda: SlidingModeController(dt, self._law_gains("smc")),
             "stsmc": lambda: SuperTwistingController(dt, self._law_gains("stsmc")),
-            "adrc": lambda: ADRCController(dt, adrc, tau),
-            "proposed": lambda: ProposedController(dt, proposed, tau),
+            "adrc": lambda: ADRCController(dt, self._law_gains("adrc"), tau),
+            "proposed": lambda: ProposedController(dt, self._law_gains("proposed"), tau),
         }
         s = p.schedule
         if p.controller == SCHEDULED:
@@ -294,7 +293,7 @@ class EslController(Plugin):
         """Every tuning row's observers discretised now: felfw.control.discrete keeps the maps, so
         the row the engage tick picks (_pick_row) costs no scipy expm there (0.1-20 ms: an overrun)."""
         for _, tuning in self.rows:
-            for law, gains in zip(("proposed", "adrc"), self._row_gains(tuning)):
+            for law, gains in self._row_gains(tuning).items():
                 if law in self.esl.laws:
                     ExtendedStateObserver(gains.observer_bandwidth, dt)
             if self.params.boom_rate_k1 is None:
@@ -343,8 +342,7 @@ class EslController(Plugin):
         esl.schedule.on_rate = esl.detector.on_rate = math.radians(s.on_rate_deg_s)
         esl.schedule.off_rate = esl.detector.off_rate = math.radians(s.off_rate_deg_s)
         esl.schedule.blend_s = s.blend_s
-        proposed, adrc = self._row_gains(self.tuning)
-        self.gains = {"proposed": proposed, "adrc": adrc}
+        self.gains = self._row_gains(self.tuning)
         self._retune_laws()
         # the dry configure of the change built a guard with these (its range check passed)
         self.end_stop.margin = math.radians(params.end_stop_margin_deg)
@@ -360,8 +358,9 @@ class EslController(Plugin):
                                  lead_s=self.metering.spool_time_constant + dt,
                                  accel_lead_s=self.params.boom_rate_accel_lead_s)
 
-    def _row_gains(self, tuning: TuningResult) -> tuple[ProposedGains, ADRCGains]:
-        """The laws' gains from a tuning row, the configured values winning."""
+    def _row_gains(self, tuning: TuningResult) -> dict[str, ProposedGains | ADRCGains]:
+        """The gains of the laws a tuning row tunes ("proposed", "adrc": what self.gains holds),
+        the configured values winning."""
         tp, pp, pa = tuning.parameters, self.params.proposed, self.params.adrc
         proposed = ProposedGains(
             k=pp.k if pp.k is not None else tp.k,
@@ -371,14 +370,15 @@ class EslController(Plugin):
         )
         adrc = ADRCGains(pa.kp if pa.kp is not None else tp.k,
                          pa.observer_bandwidth if pa.observer_bandwidth is not None else tp.observer_bandwidth)
-        return proposed, adrc
+        return {"proposed": proposed, "adrc": adrc}
 
     def effective(self):
         """The valve map and the gains of every tuning row as ESL runs them (configured values
         win); units as the params': 1/s, rad/s, deg where the key says, m/s per unit opening."""
         rows = []
         for kg, tuning in self.rows:
-            proposed, adrc = self._row_gains(tuning)
+            gains = self._row_gains(tuning)
+            proposed, adrc = gains["proposed"], gains["adrc"]
             p = self.params
             rows.append({
                 "payload_max_kg": kg,
@@ -404,8 +404,7 @@ class EslController(Plugin):
         if tuning is self.tuning:
             return
         self.row_kg, self.tuning = row_kg, tuning
-        proposed, adrc = self._row_gains(tuning)
-        self.gains = {"proposed": proposed, "adrc": adrc}
+        self.gains = self._row_gains(tuning)
         self._retune_laws()
         if p.boom_rate_k1 is None:
             self.boom_rate = self._boom_rate(tuning.limits["boom_rate_k1"], self.boom_rate.dt)

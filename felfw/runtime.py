@@ -96,7 +96,7 @@ def run(
     progress: Callable[[float, float], None] | None = None,
     on_started: Callable[[Scheduler], None] | None = None,
     stop_on_sigint: bool = False,
-    clock: Any = None,
+    clock: SteppedClock | WallClock | None = None,
 ) -> RunResult:
     """Run cfg for duration_s of (simulated or wall) time and return traces and the report.
     stop_on_sigint: Ctrl-C ends the loop like SIGTERM and the report says "interrupted": true.

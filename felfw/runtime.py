@@ -210,6 +210,8 @@ def make_report(cfg: MachineConfig, sched: Scheduler, wall_s: float, realtime: b
         "plugins": sched.plugin_stats(),
         "faults": sched.faults.raised(),
     }
+    if realtime:  # the loop thread's policy its timings were taken under
+        report["realtime"] = sched.realtime
     if sched.between_ticks_stats.count:  # only a wall-clock run waits: a stepped run's report is as it was
         report["between_ticks_us"] = sched.between_ticks_stats.summary_us()
     if sched.gc_stats.count:  # ... and only it collects after its ticks

@@ -91,6 +91,9 @@ class Scheduler:
         self._between: list[Slot] = []  # the slots whose plugin has between_ticks(t)
         self.overruns = 0
         self.skipped = 0
+        # what start() applied of scheduler.realtime to the loop thread: a report says under
+        # which policy its timings were taken (a refused SCHED_FIFO leaves the default policy)
+        self.realtime: dict[str, Any] = {}
         self.bus = None  # felfw.bus.session.FirmwareBus, attached by the runtime
         self.after_tick: list[Callable[[int, float], None]] = []
         self._pending_params: list[ParamRequest] = []
@@ -248,16 +251,22 @@ class Scheduler:
 
     def _realtime_setup(self) -> None:
         rt = self.cfg.scheduler.realtime
+        applied: dict[str, Any] = {"policy": "default", "priority": None, "cpus": None}
         if rt.cpus:
             try:
                 os.sched_setaffinity(0, set(rt.cpus))
+                applied["cpus"] = sorted(rt.cpus)
             except (OSError, AttributeError) as exc:
                 log.warning("CPU affinity %s not applied: %s", rt.cpus, exc)
+                applied["cpus_refused"] = str(exc)
         if rt.priority:
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt.priority))
+                applied["policy"], applied["priority"] = "SCHED_FIFO", rt.priority
             except (OSError, AttributeError) as exc:
                 log.warning("SCHED_FIFO priority %d not applied (%s); running with the default policy", rt.priority, exc)
+                applied["priority_refused"] = str(exc)
+        self.realtime = applied
 
     def stop(self) -> None:
         """Deactivate everything (actuators neutral) and release resources. Never raises."""

@@ -69,13 +69,15 @@ def prepare_inputs(workdir: Path, loader: str = "RL-80", implement: str = "bucke
 def firmware_layer(pty: str, can_endpoint: str, bus_endpoint: str, rate_hz: float, inputs: FirmwareInputs,
                    tag: str) -> dict[str, Any]:
     """The cab layer with the bench's endpoints: CAN over Zenoh to the feeder, the IMU on its
-    pty, the bus a peer on loopback, no real-time policy (normal priority on a shared machine)."""
+    pty, the bus a peer on loopback. The loop thread keeps the cab's SCHED_FIFO priority (the
+    deployed policy: without it a shared machine's other tasks preempt the tick, and its p99 is
+    theirs), but not the cab's CPU pinning, whose cores this machine may not have."""
     can_params = {"interface": "zenoh", "channel": CHANNEL,
                   "bus_options": {"machine": MACHINE, "connect": [can_endpoint]}}
     return {
         "extends": ["cab-example"],
         "machine": {"name": MACHINE},
-        "scheduler": {"rate_hz": rate_hz, "realtime": {"priority": None, "cpus": None}},
+        "scheduler": {"rate_hz": rate_hz, "realtime": {"cpus": None}},
         "bus": {"mode": "peer", "listen": [bus_endpoint], "connect": [], "scouting_multicast": False,
                 "config_file": None},
         "plugins": {
@@ -320,6 +322,7 @@ def summarise(run: dict, feed: dict, notify: NotifyListener, sampler: ProcSample
         "rate_hz": rate_hz, "seconds": seconds, "clock": rep["clock"], "bus": True,
         "plugins_run": list(rep["plugins"]),
         "ticks": rep["ticks"], "overruns": rep["overruns"], "skipped_ticks": rep["skipped_ticks"],
+        "realtime": rep.get("realtime"),
         "tick_us": rep["tick_us"] | {"mean": round(tick_mean_ns / 1000.0, 2)},
         "lateness_us": rep["lateness_us"],
         "between_ticks_us": rep.get("between_ticks_us"),

@@ -23,6 +23,11 @@ def test_realtime_priority_and_affinity_never_stop_the_loop(tmp_path):
     assert 0.8 <= report["realtime_factor"] <= 1.2
     warnings = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(warnings) <= 2 and all("not applied" in w for w in warnings), proc.stderr
+    # the report says under which policy the timings were taken: what applied, or why not
+    rt = report["realtime"]
+    assert (rt["policy"], rt["priority"]) == ("SCHED_FIFO", 10) or rt["priority_refused"], rt
+    assert rt["cpus"] == [0] or rt["cpus_refused"], rt
+    assert len(warnings) == ("priority_refused" in rt) + ("cpus_refused" in rt)
 
 
 def test_wall_clock_skips_missed_ticks_instead_of_bunching():

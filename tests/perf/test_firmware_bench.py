@@ -74,3 +74,8 @@ def test_the_report_has_the_documented_figures(bench_run):
     # so this checks the mechanism runs in a good share of the ticks, not how often the VM lets it
     assert r["between_ticks_us"]["count"] >= 0.2 * r["ticks"] and r["between_ticks_us"]["p50"] > 0
     assert r["drivers"]["sd_notify"]["pings_between_ticks"] >= 0.2 * r["watchdog_pings"]
+    # the loop ran under the cab's real-time policy, or the report says why not (an unprivileged
+    # runner): the tail of a tick preempted by the machine's other tasks is not the firmware's
+    rt = r["realtime"]
+    assert (rt["policy"], rt["priority"]) == ("SCHED_FIFO", 80) or rt["priority_refused"], rt
+    assert rt["cpus"] is None  # the cab's pinning names cores this machine may not have

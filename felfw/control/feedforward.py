@@ -7,8 +7,8 @@ the tilt rate to add to the controller's demand. The thesis names this as future
 the transient (section 8.2); the supervisor switches it on and off.
 
 The same quantities serve flow limitation (thesis 4.2, issue 8): ``flows`` gives the required
-lift and tilt flows and their ratio, r_ref of eq. 4.4 while lowering
-(LoaderGeometry.required_flow_ratio).
+lift and tilt flows and their ratio, r_ref of eq. 4.4 when lowering
+(``LoaderGeometry.required_flow_ratio``).
 """
 
 from __future__ import annotations

@@ -21,16 +21,14 @@ class GravityWeights:
         self._floats = tuple(self.array.tolist())
 
     def of(self, phi):
-        """w . phi, N m (or N m/kg): a float for one sample's phi of shape (5,) or its list of
-        floats (gravity_columns_one, the online regression's: one list for four weightings), else
-        an array. One sample in floats, summed left to right as numpy's dot of five elements
-        sums them (the same bits, tests/perf/test_payload_fast_path.py): `@` on five elements
-        costs ~1 us, four of them a payload tick."""
-        if type(phi) is not list:
-            if phi.ndim != 1:
-                return self.array @ phi
-            phi = phi.tolist()
-        return _weigh((self._floats,), phi)[0]
+        """w . phi, N m (or N m/kg), of gravity_columns' phi: a float for one sample's (shape
+        (5,)), else an array. One sample in floats, summed left to right as numpy's dot of five
+        elements sums them (the same bits, tests/perf/test_payload_fast_path.py): `@` on five
+        elements costs ~1 us. The online regression's list of floats (gravity_columns_one) takes
+        all four weightings in one call instead (PayloadRegressors.gravity_weightings)."""
+        if phi.ndim != 1:
+            return self.array @ phi
+        return _weigh((self._floats,), phi.tolist())[0]
 
 
 def _weigh(weightings, phi) -> list[float]:

@@ -333,12 +333,12 @@ class QuasiStaticModel:
             tilt = friction_terms(lever2, t.tilt.area_a * p2a, t.tilt.area_b * p2b, theta2_dot, visc, TILT_STILL_RAD_S)
             for i in self._tilt_keep:  # a loop, not a comprehension: no code object of its own to touch a tick
                 X.append(-tilt[i])
-        for c in self.floor_offsets:  # saturated_offset_columns
+        for c in self.floor_offsets:  # saturated_offset_columns, at the levers above
             sat = saturated.get(c, False) if saturated else False
             if c in ("p1a", "p1b"):
-                dy = t.lift_torque(theta1, 1.0, 0.0) if c == "p1a" else t.lift_torque(theta1, 0.0, 1.0)
-            else:
-                dy = -(t.tilt_torque(theta2, 1.0, 0.0) if c == "p2a" else t.tilt_torque(theta2, 0.0, 1.0))
+                dy = t.force_per_Pa[c] * lever1  # lift_torque(theta1, ...) of 1 Pa in c
+            else:  # minus tilt_torque(theta2, ...) of 1 Pa in c, whose lever is -lever2
+                dy = -(t.force_per_Pa[c] * -lever2)
             X.append(-dy * sat)
         return y, X, r
 

@@ -71,6 +71,11 @@ class PayloadRegressors:
         self._per_kg_tool = GravityWeights([0.0, cx, cy, 0.0, 0.0])
         self._tool_tool = GravityWeights([0.0, imp.mass_kg * imp.MX2_m, imp.mass_kg * imp.MY2_m, 0.0, 0.0])
         self._one_sample = tuple(w._floats for w in (self._tool, self._per_kg, self._tool_tool, self._per_kg_tool))
+        # the extending force of 1 Pa in each chamber, N/Pa (eq. 3.7's areas, signed: minus where
+        # the chamber shortens its cylinder): a joint torque's slope in that chamber's pressure is
+        # this times its cylinder's lever (lift_torque_and_arm)
+        self.force_per_Pa = {"p1a": self.lift.extending_force(1.0, 0.0), "p1b": self.lift.extending_force(0.0, 1.0),
+                             "p2a": self.tilt.extending_force(1.0, 0.0), "p2b": self.tilt.extending_force(0.0, 1.0)}
         # gravity_columns of one sample as a list of five floats (the online regression's every
         # steady tick): the model's own, bound here so the tick makes no call on the way to it
         self.gravity_columns_one = model.dynamics.gravity_regressor_one

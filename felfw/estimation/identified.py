@@ -337,7 +337,6 @@ class IdentifiedModel:
         v = self.values if values is None else values
         if saturated is None and clipped:
             s, saturated = run_readings(s, self.terms.pressure_floor_Pa, self.terms.pressure_noise_Pa)
-            saturated = saturated or {}
         y, X, r = self.qs.regression(s, self.directions, saturated)
         cols = [X[:, self._keep]]
         y, r = np.array(y, dtype=float), np.array(r, dtype=float)

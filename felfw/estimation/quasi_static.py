@@ -271,7 +271,7 @@ class QuasiStaticModel:
             floor = saturated
         return self.regression_read(read_pressures(s, floor), directions, floor)
 
-    def regression_read(self, s: MotionSamples, directions: Sequence[int], saturated: dict | None):
+    def regression_read(self, s: MotionSamples, directions: Sequence[int], saturated: dict):
         """regression() of samples whose pressures are read already (read_pressures: the
         saturated ones at the cavitation pressure, the clipped ones unclipped). saturated: per
         chamber, whether each sample's reading was saturated, or (felfw.identify's window
@@ -342,7 +342,7 @@ class QuasiStaticModel:
             X.append(-dy * sat)
         return y, X, r
 
-    def saturated_offset_columns(self, s: MotionSamples, floor: dict | None) -> np.ndarray:
+    def saturated_offset_columns(self, s: MotionSamples, floor: dict) -> np.ndarray:
         """The columns (N m/Pa) of floor_offsets: -dy/dp_c where chamber c's reading is saturated.
 
         Where a transducer reads, its offset o_c adds dy/dp_c o_c to y, which the force-bias
@@ -355,7 +355,7 @@ class QuasiStaticModel:
         t = self.terms
         cols = []
         for c in self.floor_offsets:
-            sat = floor.get(c, False) if floor else False
+            sat = floor.get(c, False)
             if c in ("p1a", "p1b"):
                 dy = t.lift_torque(s.theta1, 1.0, 0.0) if c == "p1a" else t.lift_torque(s.theta1, 0.0, 1.0)
             else:
@@ -403,15 +403,15 @@ class QuasiStaticModel:
         return np.concatenate(cols, axis=-1)  # (N, k) for arrays, (k,) for one sample
 
 
-def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
+def saturation(s: MotionSamples, floor_Pa: float | None) -> dict:
     """{chamber: True where its reading sits at the bottom of the transducer's range (floor_Pa,
-    gauge Pa)}, for arrays or one sample; None where the floor is unknown or nothing is saturated."""
+    gauge Pa)}, for arrays or one sample; {} where the floor is unknown or nothing is saturated."""
     if floor_Pa is None:
-        return None
+        return {}
     # at the floor, not below it: a transducer that reports below its range reads that pressure
     if np.ndim(s.p1a) == 0:  # one sample (online): plain floats
         sat = {c: abs(getattr(s, c) - floor_Pa) <= SATURATION_TOLERANCE_PA for c in CHAMBERS}
-        return sat if any(sat.values()) else None
+        return sat if any(sat.values()) else {}
     at_floor = {c: np.abs(np.asarray(getattr(s, c)) - floor_Pa) <= SATURATION_TOLERANCE_PA for c in CHAMBERS}
     # persistently: a chamber whose reading sits 2 noise stds (0.5 bar, loaders.json) above the
     # floor clips 2 % of its samples by noise alone, and those are readings, not cavitation
@@ -419,7 +419,7 @@ def saturation(s: MotionSamples, floor_Pa: float | None) -> dict | None:
     for c, m in at_floor.items():
         count, length = _window_counts(m, s.dt_s)
         sat[c] = m & (count >= SATURATION_MIN_SHARE * length)
-    return sat if any(m.any() for m in sat.values()) else None
+    return sat if any(m.any() for m in sat.values()) else {}
 
 
 def _window_counts(at: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -516,14 +516,14 @@ def saturation_band_std_Pa(cal: "LiftCalibration", floor_Pa: float | None) -> np
     return out
 
 
-def run_readings(s: MotionSamples, floor_Pa: float | None, noise_Pa: float | None = None) -> tuple[MotionSamples, dict | None]:
+def run_readings(s: MotionSamples, floor_Pa: float | None, noise_Pa: float | None = None) -> tuple[MotionSamples, dict]:
     """Offline, a run's consecutive readings as the payload model takes them: (s with its
     clipped readings unclipped, which readings are saturated), both judged on the readings as
     logged (unclip moves the clipped ones off the floor)."""
     return unclip(s, floor_Pa, noise_Pa), saturation(s, floor_Pa)
 
 
-def read_pressures(s: MotionSamples, saturated: dict | None) -> MotionSamples:
+def read_pressures(s: MotionSamples, saturated: dict) -> MotionSamples:
     """s with every saturated chamber reading taken as the cavitation pressure (read_pressure)."""
     if not saturated:
         return s

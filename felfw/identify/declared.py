@@ -177,7 +177,7 @@ class RunPart:
     starts: np.ndarray = None  # type: ignore[assignment]
     stops: np.ndarray = None  # type: ignore[assignment]
     pressures: dict = None  # type: ignore[assignment]  # pressure -> window means of the readings as the firmware takes them
-    saturated: dict | None = None  # chamber -> share of each window's readings saturated; None: no reading is
+    saturated: dict = None  # type: ignore[assignment]  # chamber -> share of each window's readings saturated; {}: no reading is
     instruments: dict = None  # type: ignore[assignment]  # pressure -> window values of its instrument
     # design.build's rows and columns of this run, per corrections state: the nested check
     # repeats the selection once per fold on the same runs (felfw.identify.nested)
@@ -229,14 +229,14 @@ class RunPart:
             s = read_pressures(s, floor)
             for n in PRESSURES:
                 read[n][m] = getattr(s, n)
-            for c, sat in (floor or {}).items():
+            for c, sat in floor.items():
                 if np.any(sat):
                     saturated.setdefault(c, np.zeros(len(self.index), dtype=bool))[m] = sat
         return read, saturated
 
-    def _window_pressures(self) -> tuple[dict, dict | None]:
+    def _window_pressures(self) -> tuple[dict, dict]:
         """Each pressure per window, and per chamber the share of each window's readings the
-        firmware took as saturated where the window takes the firmware's reading (None: nowhere).
+        firmware took as saturated where the window takes the firmware's reading ({}: nowhere).
 
         The median of the readings, robust to the transducers' noise, where fewer than half of
         them sit at the floor: the clipped ones lie below it, and so do the firmware's readings
@@ -260,7 +260,7 @@ class RunPart:
             out[c] = np.where(below, mean, np.where(floor_median, self.floor_Pa, median))
             if c in saturated and below.any():
                 shares[c] = np.where(below, window_means(saturated[c].astype(float), self.starts, self.stops), 0.0)
-        return out, (shares or None)
+        return out, shares
 
     def windowed(self, full: MotionSamples) -> MotionSamples:
         """The (corrected) run signals as one sample per window: means of the used samples, the
@@ -381,7 +381,7 @@ class DeclaredModel:
             present.add("temperature")
         self.families = present
 
-    def regression(self, s: MotionSamples, inst: MotionSamples, saturated: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def regression(self, s: MotionSamples, inst: MotionSamples, saturated: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(y, X, r) (N m, N m per parameter, N m/kg): y from the measured window samples s,
         the columns from the same samples with instrumented pressures (instrumented()), both
         read as the firmware reads them (RunPart._readings); saturated: the run's

@@ -82,7 +82,7 @@ class Block:
         return Z + self.m[:, None] * W
 
 
-def _evaluate(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray, saturated: dict | None) -> tuple[np.ndarray, np.ndarray]:
+def _evaluate(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray, saturated: dict) -> tuple[np.ndarray, np.ndarray]:
     """(y - X theta, r) with every pressure instrumented: a sensitivity is a regressor, and the
     measured pressures' noise must stay out of it."""
     y, X, r = model.regression(inst, inst, saturated)
@@ -105,7 +105,7 @@ def _sensitivity(model: DeclaredModel, cand: Correction, part: RunPart, full: Mo
     return Z, W
 
 
-def _delay_sensitivity(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray, saturated: dict | None):
+def _delay_sensitivity(model: DeclaredModel, inst: MotionSamples, theta: np.ndarray, saturated: dict):
     """d/dtau of theta(t - tau) is -dtheta/dt: the chain rule on the angle sensitivities keeps
     the sensor noise out of the column (a finite difference in time would difference it)."""
     q_sum = np.zeros(len(inst))

@@ -270,28 +270,48 @@ def _params(f: Fit) -> list[dict]:
     return [{"name": p["name"], "value": float(f"{p['value']:.6g}"), "std": float(f"{p['std']:.3g}")} for p in f.parameters()]
 
 
-def _payload_calibration(ds: Dataset, terms: PayloadRegressors, method: str, firmware: FirmwareModel) -> PayloadCalibrationSet | None:
+@dataclass(frozen=True)
+class PayloadCalibration:
+    """The payload tool's calibration identify takes and where it came from (baseline.weighing's words)."""
+
+    calset: PayloadCalibrationSet
+    source: str
+
+
+def _payload_calibration(ds: Dataset, terms: PayloadRegressors, method: str, firmware: FirmwareModel,
+                         required: bool) -> PayloadCalibration | None:
     """The payload tool's calibration of method: the machine's when it has one of that method,
-    else as `felfw payload calibrate` makes it from these calibration runs (None where it
-    cannot: identify says why on its own)."""
+    else as `felfw payload calibrate` makes it from these calibration runs. Where the runs
+    cannot make it: required (the firmware's own model weighs "before"), one line saying why;
+    else None (the declared model takes its method's default columns, DeclaredModel)."""
     if firmware.calibration is not None and method in firmware.calibration.methods:
-        return firmware.calibration
+        return PayloadCalibration(firmware.calibration, f"calibration {firmware.calibration_file or 'of the machine config'}")
     try:
-        return calibrate_dataset(ds, terms, only=(method,))
-    except DataError:
-        return None
+        return PayloadCalibration(calibrate_dataset(ds, terms, only=(method,)),
+                                  "calibrated on the calibration runs as `felfw payload calibrate` does")
+    except DataError as exc:
+        if not required:
+            return None
+        why = str(exc).removeprefix(f"{ds.root}: ")
+        raise DataError(f"{ds.root}: the firmware's {method} model cannot be calibrated on these calibration runs as "
+                        f"`felfw payload calibrate` does ({why}); name its calibration file in the machine config (-c) "
+                        "or declare the model to identify (--model)") from None
+
+
+def _firmware_weighs_before(spec: ModelSpec, firmware: FirmwareModel) -> bool:
+    """Whether the declared model is the firmware's own, which then weighs "before" as the firmware is calibrated."""
+    return spec.text == firmware.method
 
 
 def _before_model(ds: Dataset, terms: PayloadRegressors, spec: ModelSpec, firmware: FirmwareModel,
-                  identified: IdentifiedModel, calset: PayloadCalibrationSet | None) -> tuple[IdentifiedModel, str]:
-    """The model that weighs "before": the firmware's own, as the firmware calibrates it
-    (calset), when the declared model is the firmware's; the declared model as identified otherwise."""
-    if spec.text != firmware.method:
+                  identified: IdentifiedModel, made: PayloadCalibration | None) -> tuple[IdentifiedModel, str]:
+    """The model that weighs "before" and how: the firmware's own, as the firmware calibrates it
+    (made: _payload_calibration required it), when the declared model is the firmware's; the
+    declared model as identified otherwise."""
+    if not _firmware_weighs_before(spec, firmware):
         return identified, f"the declared model {spec.text} as identified (felfw payload estimate --calibration)"
-    calset = calset or calibrate_dataset(ds, terms, only=(firmware.method,))
-    how = (f"the firmware's {firmware.method} model, " + (f"calibration {firmware.calibration_file}" if firmware.calibration
-           else "calibrated on the calibration runs as `felfw payload calibrate` does") + " (felfw payload estimate)")
-    return IdentifiedModel.from_calibration(terms, ds.loader, ds.implement, calset.methods[firmware.method],
+    how = f"the firmware's {firmware.method} model, {made.source} (felfw payload estimate)"
+    return IdentifiedModel.from_calibration(terms, ds.loader, ds.implement, made.calset.methods[firmware.method],
                                             identified.temperature_ref_degC), how
 
 
@@ -353,8 +373,8 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     if len(cal) < MIN_CALIBRATION_RUNS:
         raise DataError(f"{ds.root}: {len(cal)} calibration run{'s' if len(cal) > 1 else ''} with steady motion; identification "
                         f"needs at least {MIN_CALIBRATION_RUNS} (the cross-validation holds one run out at a time)")
-    calset = _payload_calibration(ds, terms, spec.method, firmware)
-    model = DeclaredModel(terms, spec, cal, calset.methods[spec.method] if calset is not None else None)
+    made = _payload_calibration(ds, terms, spec.method, firmware, required=_firmware_weighs_before(spec, firmware))
+    model = DeclaredModel(terms, spec, cal, made.calset.methods[spec.method] if made is not None else None)
     forced = [by_family(f) for f in spec.added]
     for f in forced:
         why = f.unavailable(model, cal)
@@ -411,7 +431,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
         v = o["violations"][0]
         notes.append(f"{o['name'] if o['family'] == 'discovered' else o['family']} passed the statistics (p = {o['p_value']}) only with "
                      f"{v['parameter']} = {v['value']:g}, {v['by']:g} outside its bound {v['bound']} ({v['why']}): not added")
-    before_model, how = _before_model(ds, terms, spec, firmware, model_of(model, sel.baseline, ds.loader, ds.implement), calset)
+    before_model, how = _before_model(ds, terms, spec, firmware, model_of(model, sel.baseline, ds.loader, ds.implement), made)
     added = len(sel.final.effects) > len(forced)
     # nothing added: the firmware's model is the answer, as it weighs today
     augmented = model_of(model, sel.final, ds.loader, ds.implement) if added else before_model

@@ -23,6 +23,11 @@ def test_realtime_priority_and_affinity_never_stop_the_loop(tmp_path):
     assert 0.8 <= report["realtime_factor"] <= 1.2
     warnings = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(warnings) <= 2 and all("not applied" in w for w in warnings), proc.stderr
+    # the report says under which policy the timings were taken: what applied, or why not
+    rt = report["realtime"]
+    assert (rt["policy"], rt["priority"]) == ("SCHED_FIFO", 10) or rt["priority_refused"], rt
+    assert rt["cpus"] == [0] or rt["cpus_refused"], rt
+    assert len(warnings) == ("priority_refused" in rt) + ("cpus_refused" in rt)
 
 
 def test_wall_clock_skips_missed_ticks_instead_of_bunching():
@@ -59,6 +64,7 @@ class _Prefetcher:
             def configure(self):
                 self.prepared = self.calls = 0
                 self.per_tick = []
+                self.prepared_for = []  # (t given to between_ticks, t of the update that followed)
 
             def between_ticks(self, t):
                 self.calls += 1
@@ -66,9 +72,12 @@ class _Prefetcher:
                     self.updates_at_failure = len(self.per_tick)
                     raise RuntimeError("bus gone")
                 self.prepared += 1
+                self.prepared_t = t
 
             def update(self, t, dt):
                 self.per_tick.append(self.prepared)  # what was prepared since the last tick
+                if self.prepared:
+                    self.prepared_for.append((self.prepared_t, t))
                 self.prepared = 0
                 self.o.set(float(len(self.per_tick)), t)
 
@@ -101,6 +110,8 @@ def test_between_ticks_runs_once_before_each_wall_clock_tick_and_never_stepped()
         # work done just before it, once (not when a VM stall used up the wait: at most half here)
         assert drv.per_tick[0] == 0 and set(drv.per_tick) <= {0, 1}
         assert sum(drv.per_tick) >= (ran - 1) // 2 and sched.between_ticks_stats.count == drv.calls
+        # it was given the time of the tick it ran before (a CAN driver keys what it took by it)
+        assert drv.prepared_for and all(given == t for given, t in drv.prepared_for)
     finally:
         sched.stop()
     stepped = _prefetch_scheduler()

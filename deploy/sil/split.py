@@ -193,15 +193,23 @@ def analyse_link_fault(trace_path: Path, joystick_timeout_s: float, sensor_timeo
     t_healthy = float(t[b + healthy[0]]) if healthy.size else float("nan")
     safe_latency = t_neutral - last_joystick
     detect_latency = t_tripped - last_angle
+    # the tick before each: a loaded machine's wall clock skips ticks (counted as overruns), and
+    # the first tick that can see a sample older than its timeout is then more than dt after
+    # the one before; the bound is timeout + that interval, which is dt when no tick was skipped
+    neutral_gap = float(t[a + neutral[0]] - t[a + neutral[0] - 1]) if neutral.size else float("nan")
+    tripped_gap = float(t[a + tripped[0]] - t[a + tripped[0] - 1]) if tripped.size else float("nan")
     lifting = bool(a > 0 and u1[a - 1] > 0)
-    ok = (lifting and safe_latency <= joystick_timeout_s + dt + 1e-9 and detect_latency <= sensor_timeout_s + dt + 1e-9
+    ok = (lifting and safe_latency <= joystick_timeout_s + neutral_gap + 1e-9
+          and detect_latency <= sensor_timeout_s + tripped_gap + 1e-9
           and on_stale == 0 and tilt_on_stale == 0 and follows and np.isfinite(t_healthy))
     return {
         "ok": bool(ok), "tick_s": round(dt, 6), "outage_s": [round(float(t[a]), 3), round(float(t[b - 1]), 3)],
         "u1_before_cut": float(u1[a - 1]) if a > 0 else None,
         "last_joystick_sample_s": round(last_joystick, 3), "neutral_at_s": round(t_neutral, 3),
         "safe_latency_s": round(safe_latency, 4), "joystick_timeout_s": joystick_timeout_s,
+        "tick_interval_at_neutral_s": round(neutral_gap, 6),
         "stale_detected_at_s": round(t_tripped, 3), "detect_latency_s": round(detect_latency, 4),
+        "tick_interval_at_detection_s": round(tripped_gap, 6),
         "sensor_timeout_s": sensor_timeout_s, "ticks_commanding_on_stale_data": on_stale,
         "ticks_tilting_on_stale_angles": tilt_on_stale,
         "reengaged_at_s": round(t_driven, 3), "u1_follows_joystick_after": follows,

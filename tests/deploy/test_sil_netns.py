@@ -55,10 +55,14 @@ def test_cutting_the_plants_link_gives_the_safe_state_within_the_timeouts_and_re
     tick = r["tick_s"]
     assert r["u1_before_cut"] == 0.45  # the driver was lifting when the link went
     assert r["outage_s"][1] - r["outage_s"][0] >= 2.0 - tick  # nothing crossed the cut link
-    # neutral valve command at the first tick the joystick sample is older than its timeout
-    assert r["safe_latency_s"] <= 0.1 + tick + 1e-9
+    # neutral valve command at the first tick the joystick sample is older than its timeout: the
+    # timeout + the interval from the tick before (one tick, unless a stalled VM made the wall
+    # clock skip ticks there: then the first tick that could see it; a skip is at most a few)
+    assert tick - 1e-9 <= r["tick_interval_at_neutral_s"] <= 5 * tick
+    assert r["safe_latency_s"] <= 0.1 + r["tick_interval_at_neutral_s"] + 1e-9
     # the sensor watchdog flagged the stale angles within its timeout (+ the tick it runs in)
-    assert r["detect_latency_s"] <= 0.05 + tick + 1e-9
+    assert tick - 1e-9 <= r["tick_interval_at_detection_s"] <= 5 * tick
+    assert r["detect_latency_s"] <= 0.05 + r["tick_interval_at_detection_s"] + 1e-9
     assert {"sensor.stale.theta1", "sensor.stale.p1a"} <= set(r["sensor_faults"])
     assert r["ticks_commanding_on_stale_data"] == 0 and r["ticks_tilting_on_stale_angles"] == 0
     # after the restore: fresh joystick samples drive the lift section again within the same

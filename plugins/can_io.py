@@ -300,9 +300,6 @@ class CanValves(Plugin):
         spec = self.db.frame(p.frame)
         if {s.name for s in spec.signals} != {"u1", "u2"}:
             raise ConfigError(f"plugins.{self.name}.params.frame: {p.frame} must carry exactly u1 and u2")
-        # encode(frame, {u1, u2}, clamp=True) in one struct.pack where the layout allows (the same bytes)
-        self._pack = self.tx.packer(p.frame)
-        self._u2_first = [s.name for s in spec.signals] == ["u2", "u1"]
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
         self._send_data = getattr(self.bus, "send_data", None)  # the same frame without a can.Message (zenoh_can)
         self._tx_fault = False  # can.tx raised and not cleared since: only then is there one to clear
@@ -349,10 +346,7 @@ class CanValves(Plugin):
         bus = getattr(self, "bus", None)
         if bus is None:
             return False
-        if self._pack is None:
-            fid, data = self.tx.encode(self.params.frame, {"u1": u1, "u2": u2}, clamp=True)
-        else:
-            fid, data = self._pack(u2, u1) if self._u2_first else self._pack(u1, u2)
+        fid, data = self.tx.encode(self.params.frame, {"u1": u1, "u2": u2}, clamp=True)
         try:
             if self._send_data is not None:
                 self._send_data(fid, data, timeout=self.params.send_timeout_s)

@@ -15,7 +15,8 @@ frame of the DBC). Multiplexed and container frames are refused at load: the loa
 `CanReceiver.decode` checks a frame (unknown id, wrong length, failed checksum, frozen counter,
 out-of-range value) and returns the faults it found instead of raising; only values that passed
 become fresh. `CanReceiver.expire` turns values older than their timeout stale. `CanTransmitter`
-encodes frames and keeps their counters.
+encodes frames and keeps their counters; a frame of whole little-endian byte fields with linear
+conversions (all but JoystickState) it packs with one struct format instead of the layout's shifts.
 """
 
 from __future__ import annotations
@@ -119,6 +120,13 @@ class FieldLayout:
     identity: bool  # cantools returns the raw value as it is (scale 1, offset 0)
     integer_scaling: bool  # cantools' LinearIntegerConversion: integer scale and offset
 
+    @property
+    def raw_range(self) -> tuple[int, int]:
+        """The lowest and highest raw integer the field holds (two's complement where signed)."""
+        if self.signed:
+            return -(1 << (self.length - 1)), (1 << (self.length - 1)) - 1
+        return 0, (1 << self.length) - 1
+
 
 class FrameLayout:
     """The bit layout of one frame, compiled once from its cantools message: `decode` and
@@ -153,9 +161,7 @@ class FrameLayout:
         self._decode = tuple((f.big_endian, f.shift, (1 << f.length) - 1, (1 << (f.length - 1)) if f.signed else 0,
                               f.float_format, f.length // 8, f.scale, f.offset, f.identity) for f in fields)
         # the conversion as a code (_to_raw's branches: 0 identity, 1 integer scaling, 2 linear)
-        self._encode = tuple((f.name, f.length, f.big_endian, f.shift, (1 << f.length) - 1,
-                              -(1 << (f.length - 1)) if f.signed else 0,
-                              (1 << (f.length - 1)) - 1 if f.signed else (1 << f.length) - 1,
+        self._encode = tuple((f.name, f.length, f.big_endian, f.shift, (1 << f.length) - 1, *f.raw_range,
                               0 if f.identity else (1 if f.integer_scaling else 2), f.scale, f.offset, f.float_format)
                              for f in fields)
 
@@ -460,6 +466,28 @@ class CanReceiver:
         return [st.spec.name for st in self.watched if st.timed_out]
 
 
+def _struct_plan(spec: FrameSpec) -> tuple[Callable[..., bytes], tuple] | None:
+    """encode's struct path for one frame: the struct format's pack and, per signal, the layout's
+    (offset, scale), or None where FrameLayout.encode's shifts serve. It needs whole little-endian
+    bytes (_byte_format) and linear conversions (FrameLayout.encode's third branch), and the raws
+    of the range's ends inside the field's bits: the raw is monotonic in the value, so no value
+    encode lets through can then overflow, and the layout's "does not fit" check has nothing to catch."""
+    layout, signals = spec.layout, spec.signals
+    by_name = {f.name: f for f in layout.fields}
+    fields = [by_name[s.name] for s in signals]
+    if any(f.identity or f.integer_scaling or f.float_format is not None for f in fields):
+        return None
+    names = [s.name for s in signals] + ([COUNTER_SIGNAL, CHECKSUM_SIGNAL] if spec.protected else [])
+    fmt = _byte_format(layout, names)
+    if fmt is None:
+        return None
+    for s, f in zip(signals, fields):
+        raw_lo, raw_hi = f.raw_range
+        if not all(raw_lo <= round((v / s.to_si - f.offset) / f.scale) <= raw_hi for v in (s.minimum_si, s.maximum_si)):
+            return None
+    return struct.Struct(fmt).pack, tuple((f.offset, f.scale) for f in fields)
+
+
 class CanTransmitter:
     """Encodes the frames a node sends, with their alive counters and checksums."""
 
@@ -468,14 +496,25 @@ class CanTransmitter:
         self.frames = {f.name: f for f in (db.frames_from(node) if node else db.by_id.values())}
         self._counter: dict[int, int] = {}
         # per frame, what encode looks up: the signals' (name, range, unit), which of (its signals...,
-        # the counter, the checksum) each layout field takes (None: in that order), and the checksum's id state
+        # the counter, the checksum) each layout field takes (None: in that order), the checksum's id
+        # state, and the struct path's pack where the layout allows it (_struct_plan), with each
+        # signal's layout offset and scale (None: the layout's shifts encode the physical values)
         self._plans = {}
         for f in self.frames.values():
             names = [s.name for s in f.signals] + [COUNTER_SIGNAL, CHECKSUM_SIGNAL]
             order = tuple(names.index(n) for n in f.layout.names)
-            self._plans[f.name] = (f, tuple((s.name, s.minimum_si, s.maximum_si, s.to_si) for s in f.signals),
+            packed = _struct_plan(f)
+            pack, scaling = packed if packed is not None else (None, [(None, None)] * len(f.signals))
+            self._plans[f.name] = (f, tuple((s.name, s.minimum_si, s.maximum_si, s.to_si, *at)
+                                            for s, at in zip(f.signals, scaling)),
                                    None if order == tuple(range(len(names))) else order, f.layout.encode,
-                                   _id_crc_state(f.frame_id) if f.checksum_byte is not None else None)
+                                   _id_crc_state(f.frame_id) if f.checksum_byte is not None else None, pack)
+
+    def packs_with_struct(self, frame_name: str) -> bool:
+        """Whether encode packs this frame with one struct format (else the layout's shifts): the
+        same bytes either way (tests/drivers/test_can_codec.py), the struct path in fewer steps
+        (a driver's frame every tick)."""
+        return self._plans[frame_name][5] is not None
 
     def encode(self, frame_name: str, values_si: dict[str, float], clamp: bool = False) -> tuple[int, bytes]:
         """(frame id, data). Values are SI; out of the DBC range they raise ValueError unless clamped
@@ -483,9 +522,9 @@ class CanTransmitter:
         plan = self._plans.get(frame_name)
         if plan is None:
             raise ConfigError(f"{self.db.path}: this node does not send frame {frame_name!r}")
-        spec, signals, order, layout_encode, id_crc = plan
-        phys: list[float | int] = []
-        for name, lo, hi, to_si in signals:
+        spec, signals, order, layout_encode, id_crc, pack = plan
+        phys: list[float | int] = []  # the physical values, or with the struct path their raws
+        for name, lo, hi, to_si, offset, scale in signals:
             if name not in values_si:
                 raise ValueError(f"{frame_name}: no value for {name}")
             v = float(values_si[name])
@@ -495,51 +534,18 @@ class CanTransmitter:
                 v = min(max(v, lo), hi)
             elif not (lo <= v <= hi):
                 raise ValueError(f"{frame_name}: {name} = {v:.6g} outside [{lo:.6g}, {hi:.6g}]")
-            phys.append(v / to_si)
+            # the struct path: FrameLayout.encode's linear conversion (round half to even)
+            phys.append(v / to_si if scale is None else round((v / to_si - offset) / scale))
         c = 0
         if spec.has_counter:
             c = (self._counter.get(spec.frame_id, -1) + 1) % COUNTER_MODULO
             self._counter[spec.frame_id] = c
+        if pack is not None:
+            if id_crc is None:
+                return spec.frame_id, pack(*phys)
+            return spec.frame_id, _with_checksum(pack(*phys, c, 0), spec.checksum_byte, id_crc)
         phys += (c, 0)  # the counter, and the checksum as 0 until it is computed over the frame
         data = layout_encode(phys if order is None else [phys[i] for i in order])  # None: the layout's order
         if id_crc is None:
             return spec.frame_id, data
         return spec.frame_id, _with_checksum(data, spec.checksum_byte, id_crc)
-
-    def packer(self, frame_name: str) -> Callable[..., tuple[int, bytes]] | None:
-        """encode(frame_name, values, clamp=True) as a function of the values in the frame's
-        signal order, packed by one struct format: the same (id, data), counter and errors, in
-        fewer steps (a driver's frame every tick: ~3 us warm, ~9 us cold through encode). None
-        where the layout is not whole little-endian bytes with linear conversions (encode serves)."""
-        plan = self._plans.get(frame_name)
-        if plan is None:
-            raise ConfigError(f"{self.db.path}: this node does not send frame {frame_name!r}")
-        spec, signals, _, _, id_crc = plan
-        by_name = {f[0]: f for f in spec.layout._encode}
-        if not spec.protected or any(by_name[s[0]][7] != 2 for s in signals):
-            return None
-        fmt = _byte_format(spec.layout, [s[0] for s in signals] + [COUNTER_SIGNAL, CHECKSUM_SIGNAL])
-        if fmt is None:
-            return None
-        # per signal: (name, range, unit, the layout's scale and offset, the raw range)
-        steps = tuple((name, lo, hi, to_si, by_name[name][9], by_name[name][8], by_name[name][5], by_name[name][6])
-                      for name, lo, hi, to_si in signals)
-        pack, fid, at, counters = struct.Struct(fmt).pack, spec.frame_id, spec.checksum_byte, self._counter
-        isfinite = math.isfinite
-
-        def pack_frame(*values: float) -> tuple[int, bytes]:
-            raws = []
-            for (name, lo, hi, to_si, offset, scale, raw_lo, raw_hi), v in zip(steps, values):
-                v = float(v)
-                if not isfinite(v):
-                    raise ValueError(f"{frame_name}: {name} = {v}")
-                v = min(max(v, lo), hi) / to_si  # encode's clamp and unit, then the layout's scaling
-                raw = round((v - offset) / scale)
-                if not raw_lo <= raw <= raw_hi:
-                    raise ValueError(f"{name} = {v!r}: raw {raw} does not fit its bits")
-                raws.append(raw)
-            c = (counters.get(fid, -1) + 1) % COUNTER_MODULO
-            counters[fid] = c
-            return fid, _with_checksum(pack(*raws, c, 0), at, id_crc)
-
-        return pack_frame

@@ -316,36 +316,53 @@ def test_multiplexed_frames_are_refused_at_load(tmp_path):
         CanDatabase(dbc)
 
 
-def test_packer_gives_encodes_frames_counters_and_errors_for_every_command(db):
-    """The valve driver's struct-packed frame is encode(clamp=True)'s, byte for byte: the range
-    ends, beyond them, the rounding halves of the 1e-4 raw step, signed zero, NaN and infinity
-    (the same ValueError), and the alive counter carries on across both."""
+def _frame_by_cantools(db, frame, values_si, counter):
+    """encode(clamp=True)'s (id, data) built apart from its kernels: the clamped values in the
+    DBC's units by cantools' encode_message, the checksum by crc8_j1850 over the id's two low bytes
+    and the other data bytes (docs/can.md)."""
+    spec = db.frame(frame)
+    phys = {s.name: min(max(values_si[s.name], s.minimum_si), s.maximum_si) / s.to_si for s in spec.signals}
+    if spec.protected:
+        phys |= {"alive_counter": counter, "checksum": 0}
+    data = bytearray(db.db.encode_message(spec.frame_id, phys, scaling=True, strict=False))
+    if spec.protected:
+        at = spec.checksum_byte
+        data[at] = crc8_j1850(spec.frame_id.to_bytes(2, "little") + data[:at] + data[at + 1:])
+    return spec.frame_id, bytes(data)
+
+
+def test_struct_packed_frames_are_cantools_frames_with_their_counters_and_errors(db):
+    """encode's struct path (every frame but JoystickState, whose 1-bit flag takes the layout's
+    shifts) gives cantools' bytes and the J1850 checksum, byte for byte, clamped and not: the
+    range ends, beyond them, the rounding halves of the 1e-4 raw step, signed zero, NaN and
+    infinity (the same ValueError, the counter not stepped); the alive counter carries on."""
     import random
 
     rng = random.Random(17)
     edges = [math.nan, math.inf, -math.inf, -1.0, 1.0, -1.0000001, 1.0000001, 0.0, -0.0, 5e-5, -5e-5, 1.5e-4,
              0.99995, -0.99995, 1e300, -1e300, 5e-324, 3]
     values = edges + [rng.uniform(-1.2, 1.2) for _ in range(300)] + [round(rng.uniform(-1, 1), 4) + 5e-5 for _ in range(300)]
-    for frame in ("ValveCommand", "BoomToolAngles", "LiftPressures"):
-        ref, fast = CanTransmitter(db), CanTransmitter(db)
-        pack = fast.packer(frame)
-        assert pack is not None
-        names = [s.name for s in db.frame(frame).signals]
-        lo, hi = db.frame(frame).signals[0].minimum_si, db.frame(frame).signals[0].maximum_si
+    tx = CanTransmitter(db)
+    packed = [name for name in db.by_name if tx.packs_with_struct(name)]
+    assert sorted(packed) == sorted(set(db.by_name) - {"JoystickState"})
+    for frame in packed:
+        spec = db.frame(frame)
+        lo, hi = spec.signals[0].minimum_si, spec.signals[0].maximum_si
         scaled = [lo + (v + 1.2) / 2.4 * (hi - lo) if math.isfinite(v) and frame != "ValveCommand" else v for v in values]
-        outcomes = 0
+        counter, outcomes = -1, 0
         for i, a in enumerate(scaled):
             for b in (scaled[(7 * i) % len(scaled)], edges[i % len(edges)]):
-                try:
-                    want = ref.encode(frame, dict(zip(names, (a, b))), clamp=True)
-                except ValueError as exc:
-                    with pytest.raises(ValueError) as got:
-                        pack(a, b)
-                    assert str(got.value) == str(exc)
-                    continue
-                assert pack(a, b) == want
-                outcomes += 1
+                given = {s.name: v for s, v in zip(spec.signals, (a, b))}
+                for clamp in (True, False):
+                    refused = [f"{frame}: {s.name} = {v}" if not math.isfinite(v) else f"{frame}: {s.name} = {v:.6g} outside"
+                               for s, v in zip(spec.signals, given.values())
+                               if not math.isfinite(v) or not (clamp or s.minimum_si <= v <= s.maximum_si)]
+                    if refused:  # the first signal that is refused, in the frame's order
+                        with pytest.raises(ValueError) as got:
+                            tx.encode(frame, given, clamp=clamp)
+                        assert str(got.value).startswith(refused[0])
+                        continue
+                    counter = (counter + 1) % 16 if spec.protected else 0
+                    assert tx.encode(frame, given, clamp=clamp) == _frame_by_cantools(db, frame, given, counter)
+                    outcomes += 1
         assert outcomes > 1000
-        assert ref.encode(frame, dict(zip(names, (0.0, 0.0))), clamp=True) == fast.encode(frame, dict(zip(names, (0.0, 0.0))), clamp=True)
-    # a frame with a 1-bit flag (identity conversion) keeps encode
-    assert CanTransmitter(db).packer("JoystickState") is None

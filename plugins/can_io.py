@@ -154,7 +154,10 @@ class CanSensors(Plugin):
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
         self._prefetch = getattr(self.bus, "prefetch", None)  # a bus whose frames wait outside it (zenoh_can)
         self._taken = None  # (t, faults) of the frames between_ticks took for the tick at t
-        self._recv_raw = getattr(self.bus, "recv_raw", None)  # a bus that gives frames without a can.Message
+        # a poll's frames as (id, flags, data): a bus that gives them without a can.Message (zenoh_can), else
+        # from python-can's recv(timeout=0)
+        recv_raw = getattr(self.bus, "recv_raw", None)
+        self._poll = recv_raw if recv_raw is not None else self._recv_messages
         # the frames decode would only count as `ignored` (the DBC's for other nodes, ignore_ids),
         # dropped where the bus delivers them if it can (zenoh_can.reject_ids): the valves' frame,
         # heard in-process every tick, is then never decoded; the report still counts them
@@ -196,33 +199,30 @@ class CanSensors(Plugin):
             self._prefetch()
             self._taken = (t, self._take_frames(t))
 
+    def _recv_messages(self, most: int) -> list[tuple[int, int, bytes]]:
+        """recv_raw's frames for a bus without it: up to `most` recv(timeout=0) before the first None."""
+        recv, frames = self.bus.recv, []
+        while len(frames) < most:
+            msg = recv(timeout=0.0)
+            if msg is None:
+                break
+            frames.append((msg.arbitration_id, (RAW_FLAG_ERROR if msg.is_error_frame else 0)
+                           | (RAW_FLAG_REMOTE if msg.is_remote_frame else 0)
+                           | (RAW_FLAG_EXTENDED if msg.is_extended_id else 0), msg.data))
+        return frames
+
     def _take_frames(self, t) -> list:
         """Poll the bus (at most max_frames_per_tick) and decode what it gives as received at t:
         the frames' faults, in order."""
         rx, found = self.rx, []
-        drained, most = 0, self.params.max_frames_per_tick
-        recv_raw = self._recv_raw
-        if recv_raw is not None:  # the frames recv(timeout=0) would give, read from the payloads (zenoh_can)
-            frames = recv_raw(most)
-            drained = len(frames)
-            for frame_id, flags, data in frames:
-                if flags & RAW_ERROR_OR_REMOTE:
-                    self.error_frames += bool(flags & RAW_FLAG_ERROR)
-                    continue
-                found += rx.decode(frame_id, data, t, bool(flags & RAW_FLAG_EXTENDED))
-        else:
-            recv = self.bus.recv
-            while drained < most:
-                msg = recv(timeout=0.0)
-                if msg is None:
-                    break
-                drained += 1
-                if msg.is_error_frame or msg.is_remote_frame:
-                    self.error_frames += msg.is_error_frame
-                    continue
-                found += rx.decode(msg.arbitration_id, msg.data, t, msg.is_extended_id)
-        if drained > self.max_drained:
-            self.max_drained = drained
+        frames = self._poll(self.params.max_frames_per_tick)
+        for frame_id, flags, data in frames:
+            if flags & RAW_ERROR_OR_REMOTE:
+                self.error_frames += bool(flags & RAW_FLAG_ERROR)
+                continue
+            found += rx.decode(frame_id, data, t, bool(flags & RAW_FLAG_EXTENDED))
+        if len(frames) > self.max_drained:
+            self.max_drained = len(frames)
         return found
 
     def update(self, t, dt):
@@ -301,7 +301,9 @@ class CanValves(Plugin):
         if {s.name for s in spec.signals} != {"u1", "u2"}:
             raise ConfigError(f"plugins.{self.name}.params.frame: {p.frame} must carry exactly u1 and u2")
         self.bus = open_bus(p, self.name, self.ctx.dry_run)
-        self._send_data = getattr(self.bus, "send_data", None)  # the same frame without a can.Message (zenoh_can)
+        # the frame's send: without a can.Message where the bus can (zenoh_can), else python-can's send
+        send_data = getattr(self.bus, "send_data", None)
+        self._send_frame = send_data if send_data is not None else self._send_message
         self._tx_fault = False  # can.tx raised and not cleared since: only then is there one to clear
         self.sent = self.send_errors = self.neutral_ticks = self.limited_ticks = 0
         self.out = [0.0, 0.0]
@@ -343,16 +345,11 @@ class CanValves(Plugin):
             self.ctx.clear_fault("can.tx")
 
     def _send(self, u1: float, u2: float) -> bool:
-        bus = getattr(self, "bus", None)
-        if bus is None:
+        if getattr(self, "bus", None) is None:  # a dry run, or closed
             return False
         fid, data = self.tx.encode(self.params.frame, {"u1": u1, "u2": u2}, clamp=True)
         try:
-            if self._send_data is not None:
-                self._send_data(fid, data, timeout=self.params.send_timeout_s)
-            else:
-                bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False),
-                         timeout=self.params.send_timeout_s)
+            self._send_frame(fid, data, timeout=self.params.send_timeout_s)
         except Exception as exc:  # can.CanError and the OS errors of a dead interface
             self.send_errors += 1
             self._tx_fault = True
@@ -360,6 +357,10 @@ class CanValves(Plugin):
             return False
         self.sent += 1
         return True
+
+    def _send_message(self, arbitration_id: int, data: bytes, timeout: float) -> None:
+        """send_data for a bus without it: the standard data frame as a can.Message."""
+        self.bus.send(can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False), timeout=timeout)
 
     def deactivate(self):
         self.out = [0.0, 0.0]

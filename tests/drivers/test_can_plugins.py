@@ -81,7 +81,8 @@ def rig(request):
     machine = Machine(channel, request.param)
     sched = Scheduler(make_config(channel, request.param))
     sched.start()
-    assert (sched.slots["sensors"].plugin._recv_raw is not None) == (request.param == "zenoh")
+    sensors = sched.slots["sensors"].plugin
+    assert (sensors._poll == getattr(sensors.bus, "recv_raw", None)) == (request.param == "zenoh")
     yield machine, sched
     sched.stop()
     machine.close()
@@ -315,13 +316,13 @@ def test_a_failed_valve_send_raises_can_tx_and_the_next_good_send_clears_it(rig)
     def broken(*args, **kwargs):
         raise can.CanOperationError("interface down")
 
-    real_bus_send, real_send_data = valves.bus.send, valves._send_data
-    valves.bus.send = broken
-    if real_send_data is not None:
-        valves._send_data = broken
+    real_send, real_send_frame = valves.bus.send, valves._send_frame
+    valves.bus.send = broken  # python-can's send of a can.Message (virtual)
+    if real_send_frame != valves._send_message:
+        valves._send_frame = broken  # the bus's send_data, picked at configure (zenoh)
     k = run(machine, sched, 2, k)
     assert "can.tx" in active_codes(sched) and valves.report()["send_errors"] == 2
-    valves.bus.send, valves._send_data = real_bus_send, real_send_data
+    valves.bus.send, valves._send_frame = real_send, real_send_frame
     run(machine, sched, 2, k)
     assert "can.tx" not in active_codes(sched)
     assert [(f.code, f.active) for f in sched.faults.records if f.code == "can.tx"] == [("can.tx", True), ("can.tx", False)]

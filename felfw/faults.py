@@ -36,6 +36,7 @@ class FaultLog:
         self.dropped = 0
         self.max_records = max_records
         self._active: dict[tuple[str, str], Fault] = {}
+        self.active_keys = self._active.keys()  # (plugin, code) of each active fault, a live view
         self.listeners: list[Callable[[Fault], None]] = []
 
     def raise_fault(self, plugin: str, code: str, message: str, *, severity: str = "error") -> Fault | None:

@@ -62,7 +62,10 @@ class PluginContext:
         self.faults.raise_fault(self.name, code, message, severity=severity)
 
     def clear_fault(self, code: str) -> None:
-        self.faults.clear_fault(self.name, code)
+        """Clear this plugin's fault `code` if it is active. A driver clears what its tick found
+        well every tick, and almost always nothing is raised: that costs one lookup here."""
+        if (self.name, code) in self.faults.active_keys:
+            self.faults.clear_fault(self.name, code)
 
 
 class Plugin:

@@ -304,7 +304,6 @@ class CanValves(Plugin):
         # the frame's send: without a can.Message where the bus can (zenoh_can), else python-can's send
         send_data = getattr(self.bus, "send_data", None)
         self._send_frame = send_data if send_data is not None else self._send_message
-        self._tx_fault = False  # can.tx raised and not cleared since: only then is there one to clear
         self.sent = self.send_errors = self.neutral_ticks = self.limited_ticks = 0
         self.out = [0.0, 0.0]
         self._atexit_registered = False
@@ -340,8 +339,7 @@ class CanValves(Plugin):
                     limited = True
                 self.out[i] += delta
             self.limited_ticks += limited
-        if self._send(*self.out) and self._tx_fault:
-            self._tx_fault = False
+        if self._send(*self.out):
             self.ctx.clear_fault("can.tx")
 
     def _send(self, u1: float, u2: float) -> bool:
@@ -352,7 +350,6 @@ class CanValves(Plugin):
             self._send_frame(fid, data, timeout=self.params.send_timeout_s)
         except Exception as exc:  # can.CanError and the OS errors of a dead interface
             self.send_errors += 1
-            self._tx_fault = True
             self.ctx.fault("can.tx", f"valve command not sent on {self.params.interface}:{self.params.channel}: {exc}")
             return False
         self.sent += 1

@@ -56,7 +56,6 @@ class XsensImu(Plugin):
         self.reader = SerialImuReader(p.port, p.baudrate, layout)
         self.last_seq = 0
         self.stale_ticks = 0
-        self._raised: set[str] = set()  # this plugin's faults raised and not cleared since (none to clear otherwise)
 
     def activate(self):
         self.activated_s = time.monotonic()
@@ -64,22 +63,13 @@ class XsensImu(Plugin):
         for sig in self.all:
             sig.invalidate(self.ctx.faults.t)
 
-    def _fault(self, code: str, message: str) -> None:
-        self._raised.add(code)
-        self.ctx.fault(code, message)
-
-    def _clear(self, code: str) -> None:
-        if code in self._raised:  # the usual tick: nothing to clear, no call
-            self._raised.discard(code)
-            self.ctx.clear_fault(code)
-
     def update(self, t, dt):
         p = self.params
         error = self.reader.error
         if error:
-            self._fault("imu.serial", error)
-        elif self._raised:
-            self._clear("imu.serial")
+            self.ctx.fault("imu.serial", error)
+        else:
+            self.ctx.clear_fault("imu.serial")
         got = self.reader.latest()
         now = time.monotonic()
         if got is None or now - got.received_s > p.timeout_s:
@@ -88,10 +78,9 @@ class XsensImu(Plugin):
                 if sig.valid:
                     sig.invalidate(t)
             if got is not None or now - self.activated_s > p.timeout_s:  # stale, or none since activation
-                self._fault("imu.timeout", f"no IMU message on {p.port} for more than {p.timeout_s:g} s")
+                self.ctx.fault("imu.timeout", f"no IMU message on {p.port} for more than {p.timeout_s:g} s")
             return
-        if self._raised:
-            self._clear("imu.timeout")
+        self.ctx.clear_fault("imu.timeout")
         if got.seq == self.last_seq:
             return  # nothing new this tick: the last values stand, still within their timeout
         self.last_seq = got.seq

@@ -19,6 +19,7 @@ from typing import Any, Iterator
 
 from felfw.bus import keys
 from felfw.bus.encoding import SIGNAL_STRUCT, encode_json, zenoh_encoding
+from felfw.clock import HANDOVER_POLL_S
 from felfw.errors import ConfigError, UserError
 
 log = logging.getLogger("felfw.bus")
@@ -30,10 +31,6 @@ TX_QUEUE_BATCHES = 16
 # putting in the loop did; memory stays bounded.
 MAX_PUT_BACKLOG_TICKS = 50
 BACKLOG_POLL_S = 0.0002
-# How often the put thread looks for batches: the loop appends to a deque and wakes nobody (waking
-# a blocked thread is a futex call, ~10 us after a 10 ms sleep on this VM: a third of the core's
-# share of the tick); the samples wait at most this long, as the logger's writer does (felfw.logbook)
-PUT_POLL_S = 0.002
 PUT_THREAD_JOIN_S = 2.0
 PARAM_APPLY_S = 0.2  # a param set waits this long for the loop to take the change (20 ticks at 100 Hz); not
 # longer: a Zenoh thread waits here, and a lockstep loop waits on Zenoh threads
@@ -172,8 +169,9 @@ class FirmwareBus:
     The loop thread packs each tick's changed signals and hands them over as one batch; a put
     thread makes the Zenoh puts (~2-4 us each on the data plane, ~15 us on the express command
     plane, x ~50 signals: most of the core's share of the tick before), taking the batches every
-    PUT_POLL_S. The samples keep their order; close() puts what is queued before it returns. The lockstep exchange does not depend
-    on this: its commands travel in its own tick messages (plugins/sim_remote.py)."""
+    HANDOVER_POLL_S (felfw.clock). The samples keep their order; close() puts what is queued before
+    it returns. The lockstep exchange does not depend on this: its commands travel in its own tick
+    messages (plugins/sim_remote.py)."""
 
     def __init__(self, session, scheduler, put_thread: bool = True) -> None:
         """put_thread=False puts in the loop thread, as before the put thread (for the benchmark's comparison)."""
@@ -278,7 +276,7 @@ class FirmwareBus:
                         if not outbox:  # closing was set after the last append: nothing can follow
                             break
                         continue
-                    time.sleep(PUT_POLL_S)
+                    time.sleep(HANDOVER_POLL_S)
                     continue
                 batch = outbox.popleft()
                 for put, payload in batch:

@@ -20,6 +20,7 @@ from collections import deque
 from typing import Any, Callable, Protocol
 
 from felfw.bus.encoding import encode_json
+from felfw.clock import HANDOVER_POLL_S
 from felfw.errors import UserError
 from felfw.logbook.schemas import LOGGER_STATUS_TOPIC
 from felfw.logbook.sink import SinkAborted
@@ -29,7 +30,6 @@ DEFAULT_CAPACITY = 200_000  # items; ~7 s of 30 signals at 1 kHz
 # Items written between GIL releases: ~0.3-1 ms of work, so the tick thread never waits
 # for the writer for long (CPython would only force a switch after 5 ms).
 BATCH = 128
-IDLE_SLEEP_S = 0.002
 OPEN_RETRY_S = 1.0
 
 
@@ -157,7 +157,7 @@ class BackgroundRecorder:
                 if not q:
                     if self._stop.is_set():
                         break
-                    time.sleep(IDLE_SLEEP_S)
+                    time.sleep(HANDOVER_POLL_S)  # nobody wakes the writer (felfw.clock): it looks again
                 else:
                     time.sleep(0)  # hand the GIL to the tick if it is waiting
             self._write_status(log)

@@ -13,6 +13,14 @@ bumpless switching, feed-forward, valve map. Pure: the plugin feeds it signals. 
   switch blends the outgoing into the incoming demand over blend_s: no bump in u2.
 - A fault (invalid input) puts the tilt section to neutral and disengages until the
   driver switches ESL off and on again.
+- Not finite: a NaN or infinite tilt joystick is neutral (0, not overriding). A law demand
+  that is not finite (a NaN gamma, theta or boom rate reaching the laws, a rate gain at a
+  degenerate lever) faults ESL that tick (fault(), nonfinite_demand set): u2 is 0 and the laws
+  do not track it, so their NaN state is never used again (the next engage resets them). It is
+  judged where the demand reaches the valve or the laws' tracking: in the clamp to the valve's
+  rate gains, and in the driver's override; the standstill hold sends 0 whatever the demand,
+  and a NaN gamma there leaves the hold (the filtered error is NaN), so the clamp judges it.
+  A conditional clamp sends NaN to a bound (full tilt out): none of the tick's does.
 - Standstill hold: with the boom still, the tool is held by the closed tilt valve, not by
   the law. The laws answer the angle sensors' noise (gamma carries two of them, ~0.04 deg
   std), and the dead-zone compensation's bridge turns a noise-sized demand into a current
@@ -38,6 +46,8 @@ from typing import Mapping
 from felfw.control.feedforward import FlowRatioFeedForward
 from felfw.control.tilt_controllers import TiltController
 from felfw.control.valve import TiltValveMap
+
+INF = math.inf  # a module name: the clamps' finiteness bound (not -INF < x < INF is not isfinite(x), no call)
 
 
 class BoomMotion(enum.IntEnum):
@@ -142,6 +152,7 @@ class SelfLevelling:
         self._still_s = 0.0  # s the boom has been still
         self.engaged = False
         self.faulted = False  # latched until the driver switches ESL off
+        self.nonfinite_demand = False  # the fault was step's: a demand or rate gain not finite (fault())
         self.overriding = False
         self.gamma_ref = math.nan
         self.active = schedule.stationary
@@ -155,9 +166,12 @@ class SelfLevelling:
     def motion(self) -> BoomMotion:
         return self.detector.state
 
-    def fault(self) -> float:
-        """An input went bad: neutral now, and stay off until the driver re-engages."""
+    def fault(self, nonfinite_demand: bool = False) -> float:
+        """An input went bad: neutral now, and stay off until the driver re-engages.
+        nonfinite_demand: step's own fault, the laws' demand or the valve's rate gains not finite
+        (read by the plugin, which names it; cleared with the next engage)."""
         self.faulted = True
+        self.nonfinite_demand = nonfinite_demand
         self.engaged = False
         self.overriding = False
         self.u2 = 0.0
@@ -171,7 +185,17 @@ class SelfLevelling:
         damping_rate: a tilt rate (rad/s) added to the law's demand that no law owns (the boom
         mode's damping, felfw.control.boom_damping): the laws' anti-windup tracks their own part
         of what was applied, their observers the whole delivered rate."""
-        joy = (joy_tool if joy_tool < 1.0 else 1.0) if joy_tool > -1.0 else -1.0  # clamped (felfw.control.valve)
+        # the joystick clamped to -1..1; not finite (NaN, +-inf) is neutral, not a full lever: a
+        # conditional clamp sent NaN to -1 (full tilt out), and no lever reads inf (an upstream
+        # division or overflow does). The usual lever costs the two comparisons of the clamp.
+        if -1.0 < joy_tool < 1.0:
+            joy = joy_tool
+        elif 1.0 <= joy_tool < INF:
+            joy = 1.0
+        elif -INF < joy_tool <= -1.0:
+            joy = -1.0
+        else:
+            joy = 0.0
         if not enabled:
             self.engaged = False
             self.faulted = False
@@ -227,14 +251,26 @@ class SelfLevelling:
             g_in, g_out = valve.rate_gains(theta2)
             u2 = joy
             applied = delivered = valve.rate_at(u2, g_in, g_out)
+            # the laws' state must not take a NaN while the driver drives (module text: not finite)
+            if not (-INF < demand < INF and -INF < delivered < INF):
+                return self.fault(True)
         elif holding:  # the closed valve holds the tool: no rate gains wanted
             u2, applied, delivered = 0.0, 0.0, 0.0
         else:
             g_in, g_out = valve.rate_gains(theta2)
             if damping_rate:
                 demand, own = demand + damping_rate, damping_rate
-            lowest = -g_out  # full opening is all the valve can do: demand clamped (felfw.control.valve)
-            applied = (demand if demand < g_in else g_in) if demand > lowest else (lowest if lowest < g_in else g_in)
+            # full opening is all the valve can do: demand clamped to -g_out..g_in (felfw.control.valve),
+            # in the comparisons of the clamp; what no branch takes is not finite (module text)
+            lowest = -g_out
+            if lowest < demand < g_in:
+                applied = demand
+            elif lowest < g_in <= demand < INF:
+                applied = g_in
+            elif -INF < demand <= lowest < g_in:
+                applied = lowest
+            else:
+                return self.fault(True)
             u2 = valve.command_at(applied, g_in, g_out)
             delivered = valve.rate_at(u2, g_in, g_out)
         tracked = applied - own
@@ -246,6 +282,7 @@ class SelfLevelling:
 
     def _engage(self, gamma: float) -> None:
         self.engaged = True
+        self.nonfinite_demand = False
         self.gamma_ref = gamma
         self._err_f = 0.0
         self._still_s = 0.0

@@ -18,11 +18,14 @@ This map turns it into the current u2 (normalised, + = tilt in) and back:
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
-# The tick's clamps are spelled as conditionals, not min()/max(): the same value in every case
-# (max(a, b) is `b if b > a else a`, ties and NaN included) without a builtin call and its
-# argument tuple (~0.15 us each, ~20 a tick in ESL's path).
+# The tick's clamps are spelled as conditionals, not min()/max(): the same value for every finite
+# input (max(a, b) is `b if b > a else a`, ties included) without a builtin call and its argument
+# tuple (~0.15 us each, ~20 a tick in ESL's path). A command clamp must not turn a NaN into a bound
+# as min/max do (a full command): current() and SelfLevelling.step give neutral for what is not
+# finite, in the clamp's own comparisons (`-1.0 < v < 1.0` first, the bounds after).
 
 
 def spool_opening(u: float, bl: float, br: float) -> float:
@@ -73,8 +76,16 @@ class TiltValveMap:
 
     # -- Psi's inverse (Fig. 3.1; Psi is spool_opening) ---------------------------------
     def current(self, v: float) -> float:
-        """Normalised current for a demanded opening v (-1..1)."""
-        v = (v if v < 1.0 else 1.0) if v > -1.0 else -1.0  # clamped to -1..1 (module text)
+        """Normalised current for a demanded opening v (-1..1); not finite (NaN, +-inf): 0, neutral."""
+        # clamped to -1..1 in the clamp's two comparisons; a conditional clamp sent NaN to -1, full
+        # tilt out: what no bound takes is neutral, no current (not the bridge's middle)
+        if not -1.0 < v < 1.0:
+            if 1.0 <= v < math.inf:
+                v = 1.0
+            elif -math.inf < v <= -1.0:
+                v = -1.0
+            else:
+                return 0.0
         if not self.compensate:
             return v
         b = self.bridge

@@ -99,6 +99,7 @@ def same(a, b):
 
 def test_the_clamps_spelled_as_conditionals_are_min_and_max():
     # the valve's Psi and current, the tilt supply's band: what min/max gave, for every special float
+    # (but current's non-finite: neutral)
     from felfw.control.tilt_supply import TiltSupplySpeed
     from felfw.control.operating_point import ValveStack
 
@@ -108,8 +109,8 @@ def test_the_clamps_spelled_as_conditionals_are_min_and_max():
             assert same(spool_opening(u, bl, br), ref)
     m = model("RL-80", "bucket-200")
     valve = TiltValveMap(m.tilt.lever, 0.12, 0.09, (-0.22, 0.25), compensate_dead_zone=False)
-    for v in SPECIAL:
-        assert same(valve.current(v), min(1.0, max(-1.0, v)))
+    for v in SPECIAL:  # the finite clamped as min/max; NaN and +-inf neutral (min/max gave NaN -1, a full command)
+        assert same(valve.current(v), min(1.0, max(-1.0, v)) if math.isfinite(v) else 0.0)
     cfg = load_config(loader="RL-80", implement="bucket-200")
     stack = ValveStack.from_section(cfg.section_dict("hydraulics"))
     supply = TiltSupplySpeed(stack, m.tilt.area_a, m.tilt.area_b, (0.05, 0.04), 0.01)

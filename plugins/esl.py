@@ -417,7 +417,8 @@ class EslController(Plugin):
         self.tracker = SteadyErrorTracker(settle_s=self.params.report_settle_s)
         self.switches = 0
         self._active = self.esl.active
-        self._faulted = False
+        self.esl.nonfinite_demand = False
+        self._fault = ""  # the code of the fault this plugin raised and has not cleared ("": none)
         self._unsafe = False  # the watchdog dropped safety_esl_ok: ESL off until it is back and re-engaged
 
     # ------------------------------------------------------------------ run
@@ -466,28 +467,31 @@ class EslController(Plugin):
             if not self._unsafe and (esl.engaged or enabled):
                 esl.fault()  # off now, tilt neutral; the driver's tilt joystick still passes
             self._unsafe = not (safe and not enabled)  # back: healthy again and the switch off
-            u2 = joy
+            u2 = joy if -math.inf < joy < math.inf else 0.0  # a lever not finite: neutral (SelfLevelling.step)
         elif enabled and not inputs_ok:
             if not esl.faulted:
                 esl.fault()
                 self.ctx.fault("esl.input", "gamma, theta1 or theta2 invalid or stale: tilt neutral, "
                                             "ESL off until re-engaged")
-                self._faulted = True
+                self._fault = "esl.input"
             u2 = 0.0
         elif not inputs_ok:
-            u2 = joy  # ESL off: the driver's tilt joystick, as manual control
+            u2 = joy if -math.inf < joy < math.inf else 0.0  # ESL off: the driver's tilt joystick, as manual control
         else:
-            if self._faulted and not enabled:
-                self.ctx.clear_fault("esl.input")
-                self._faulted = False
+            if self._fault and not enabled:
+                self.ctx.clear_fault(self._fault)
+                self._fault = ""
             if enabled and not esl.engaged and not esl.faulted:
                 self._pick_row(t)  # may build a new boom rate: its driving flag from self.boom_rate
             # positional (lift_driven, damping_rate): a keyword call takes CPython's slow path
             u2 = esl.step(self.gamma.value, theta1.value, theta2.value, self.theta1_dot, enabled, joy,
                           self.boom_rate.driving, damping_rate)
-            if p.end_stop_guard and esl.engaged and not esl.overriding:  # ESL's own command: never into a stop
-                x2 = self.x2.value if self.x2.fresh else None
-                u2 = self.end_stop.limit(u2, theta2.value, x2)
+            if esl.engaged:
+                if p.end_stop_guard and not esl.overriding:  # ESL's own command: never into a stop
+                    x2 = self.x2.value if self.x2.fresh else None
+                    u2 = self.end_stop.limit(u2, theta2.value, x2)
+            elif enabled and esl.nonfinite_demand and not self._fault:  # step faulted this tick: u2 is 0
+                self._demand_fault(damping_rate)
         self.u2.set(u2, t)
         engaged = esl.engaged
         if engaged:
@@ -505,6 +509,17 @@ class EslController(Plugin):
             # the end-stop guard holding the tool short of its stop: no law can level there
             tool_free = not (p.end_stop_guard and self.end_stop.scale < 1.0)
             self.tracker.update(t, joy_boom.value, err, engaged and not esl.overriding, self.theta1_dot, tool_free)
+
+    def _demand_fault(self, damping_rate: float) -> None:
+        """ESL's step found its demand not finite and faulted (tilt neutral): the fault, naming
+        what was not finite. Called on that tick only (the tick's own path has no helpers)."""
+        values = (("gamma", self.gamma.value), ("theta1", self.theta1.value), ("theta2", self.theta2.value),
+                  ("the boom rate estimate theta1_dot", self.theta1_dot), ("the boom damping's tilt rate", damping_rate))
+        bad = [f"{name} = {v!r}" for name, v in values if not math.isfinite(v)]
+        what = ", ".join(bad) if bad else "the inputs finite: a law's state or the valve map's rate gains"
+        self.ctx.fault("esl.demand", f"ESL's tilt rate demand not finite ({what}): tilt neutral, "
+                                     "ESL off until re-engaged")
+        self._fault = "esl.demand"
 
     def deactivate(self):
         self.u2.value = 0.0

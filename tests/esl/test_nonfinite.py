@@ -4,6 +4,7 @@ neutral until the driver re-engages it (felfw.control.self_levelling, module tex
 clamp sent each of them to a bound: full tilt out (-1) for a NaN."""
 
 import math
+import uuid
 
 import numpy as np
 import pytest
@@ -110,3 +111,79 @@ def test_a_nan_rate_gain_faults_to_neutral():
     assert valve.command_at(NAN, 0.25, 0.6) == 0.0
     assert valve.current(1.0) == 1.0 and valve.current(-1.0) == -1.0 and DEAD_ZONE[0] < valve.current(0.0) < DEAD_ZONE[1]
 
+
+# -- the plugin in the scheduler, with the simulated loader and the CAN valve driver ----------------
+
+NAN_TICK = 250  # 2.5 s: ESL engaged at 0.5 s, the boom lowering from 1.5 s
+
+
+def nan_gamma_type():
+    from plugins.esl import EslGamma
+
+    class NanGamma(EslGamma):
+        """esl.gamma with one NaN sample (a fault upstream of ESL)."""
+
+        def update(self, t, dt):
+            super().update(t, dt)
+            if int(round(t * self.ctx.rate_hz)) == NAN_TICK:
+                self.gamma.set(math.nan, t)
+
+    return NanGamma
+
+
+def test_the_plugin_raises_esl_demand_and_the_valves_send_neutral(tmp_path):
+    import can
+    import yaml
+
+    from felfw.cli.esl import controller_plugins
+    from felfw.drivers.can_codec import CanDatabase, CanReceiver
+    from felfw.registry import register_type
+    from felfw.scheduler import Scheduler
+    from sim.runs import sim_config
+
+    register_type("test.nan_gamma", nan_gamma_type())
+    channel = f"nan-{uuid.uuid4().hex[:8]}"
+    plugins = controller_plugins("proposed")
+    plugins["gamma"]["type"] = "test.nan_gamma"
+    plugins["valves"] = {"type": "can.valves", "params": {"interface": "virtual", "channel": channel}}
+    # lower-medium with ESL switched off at 3.5 s and on at 3.6 s
+    spec = yaml.safe_load(open("sim/scenarios/lower-medium.yaml"))
+    spec["driver"]["esl_enable"] = {"steps": [[0, 0], [0.5, 1], [3.5, 0], [3.6, 1]]}
+    scenario = tmp_path / "lower-medium-off-on.yaml"
+    scenario.write_text(yaml.safe_dump(spec))
+    cfg = sim_config("RL-80", "bucket-200", str(scenario), controllers=plugins)
+    ecu = can.Bus(interface="virtual", channel=channel)  # the valve ECU's side: what the driver sent
+    db = CanDatabase()
+    rx = CanReceiver(db, node="Valves")
+    frame_id = db.frame("ValveCommand").frame_id
+    sched = Scheduler(cfg)
+    sched.start()
+    try:
+        sent, active, u2 = [], [], []
+        for k in range(500):
+            sched.step(k)
+            while (msg := ecu.recv(0.0)) is not None:
+                if msg.arbitration_id == frame_id:
+                    assert rx.decode(msg.arbitration_id, msg.data, k * DT) == []
+                    sent.append((rx.signals["u1"].value, rx.signals["u2"].value))
+            active.append(sched.faults.is_active("esl", "esl.demand"))
+            u2.append(sched.signals["u2"].value)
+            assert len(sent) == k + 2  # activate's neutral, then one frame a tick
+        records = [f for f in sched.faults.records if f.code == "esl.demand"]
+    finally:
+        sched.stop()
+        ecu.shutdown()
+    sent, active, u2 = np.array(sent[1:]), np.array(active), np.array(u2)
+    k_off = 350
+    # raised on the NaN's tick, once, naming it; active until the driver switches ESL off
+    assert active[NAN_TICK:k_off].all() and not active[:NAN_TICK].any() and not active[k_off:].any()
+    assert [r.active for r in records] == [True, False] and records[0].tick == NAN_TICK
+    assert "gamma = nan" in records[0].message and "re-engaged" in records[0].message
+    assert np.all(u2[NAN_TICK:k_off] == 0.0)  # ESL's own u2: neutral, never the full -1
+    # the valve driver: neutral on both sections from that tick (an error fault), commands before
+    # it (ESL levelling, the driver lowering) and again after the re-engage
+    assert np.all(sent[NAN_TICK:k_off] == 0.0)
+    assert np.abs(sent[200:NAN_TICK, 0]).min() > 0.3 and np.abs(sent[200:NAN_TICK, 1]).max() > 0.05
+    assert np.abs(sent[400:, 0]).min() > 0.3 and np.abs(sent[400:, 1]).max() > 0.05
+    esl = sched.slots["esl"].plugin.esl
+    assert esl.engaged and not esl.faulted

@@ -145,12 +145,15 @@ class ValveFlowBoomRate:
             spring = self.metering.compression_speed(self.p1a_dot, self.volume_a(theta1))
         lever = self.lever(theta1)
         self.spring_rate = spring / lever
-        if u1 is None or not u1 == u1:
+        # clamped to -1..1 in the clamp's two comparisons (felfw.control.valve); not finite is not
+        # known, as the valve driver sends neutral for it: +-inf is no full lever the spool follows
+        if u1 is not None and not -1.0 < u1 < 1.0:
+            u1 = 1.0 if 1.0 <= u1 < math.inf else (-1.0 if -math.inf < u1 <= -1.0 else None)
+        if u1 is None:
             w = ahead = 0.0
             self.spool = 0.0
             self.driving = False
         else:
-            u1 = (u1 if u1 < 1.0 else 1.0) if u1 > -1.0 else -1.0  # clamped (felfw.control.valve)
             self._u1 = u1
             spool = self.spool = self.spool + (u1 - self.spool) * self._follow
             bl, br = self._bl, self._br
@@ -174,7 +177,7 @@ class ValveFlowBoomRate:
 
     def _slope_lead(self, theta1: float, now: float) -> float:
         """now (rad/s) taken accel_lead_s ahead along its low-passed slope (module text)."""
-        if self._rate_now == self._rate_now:
+        if self._rate_now == self._rate_now and now == now:  # a NaN rate (a NaN angle) would stay in the slope
             self.accel += ((now - self._rate_now) / self.dt - self.accel) * self._a_follow
         self._rate_now = now
         if not self.driving or not self.lead_lo < theta1 < self.lead_hi or abs(self._u1 - self.spool) > SPOOL_SETTLED:
@@ -188,9 +191,13 @@ class ValveFlowBoomRate:
         orifices' flow less the oil spring's share (the latter only with the spool open, see the
         module text). S != 0 (the caller's: no opening is no rate)."""
         w = (self.metering.speed(S, p1a, q_pump) + spring) / lever
-        if (w < 0.0 and theta1 <= self.lo) or (w > 0.0 and theta1 >= self.hi):
-            return 0.0
-        return w
+        # into an end stop: 0. NaN (a NaN angle: its lever) is 0 too: it would stay in the model's
+        # angle, and the rate with it, for good (the observer restarts on the next finite angle)
+        if w < 0.0:
+            return w if theta1 > self.lo else 0.0
+        if w > 0.0:
+            return w if theta1 < self.hi else 0.0
+        return w if w == 0.0 else 0.0
 
 
 __all__ = ["ValveFlowBoomRate"]

@@ -113,6 +113,39 @@ def test_no_model_rate_into_an_end_stop(runs):
     assert e.model_rate < -math.radians(5.0)
 
 
+@pytest.mark.parametrize("kwargs", [{}, {"lead_s": 0.05, "accel_lead_s": 0.1}], ids=["plain", "leads"])
+def test_a_nan_angle_sample_leaves_no_nan_behind(runs, kwargs):
+    # one NaN boom angle while a full bucket lowers at ~6.3 deg/s, the spool open: the model's rate
+    # at it (its lever NaN) stayed in the model's angle, so every later estimate was NaN and with it
+    # ESL's feed-forward. Now the estimate is NaN on that tick only and back on the clean one's track
+    r, model, met = runs["lower-medium"]
+    kwargs = {"volume_a": model.lift.volume_a, **kwargs}
+    clean = estimate(r, model, met, **kwargs)
+    bad_r = dataclasses.replace(r, trace={**r.trace, "theta1": r.trace["theta1"].copy()})
+    k = int(np.flatnonzero(r.t >= 5.0)[0])
+    bad_r.trace["theta1"][k] = math.nan
+    bad = estimate(bad_r, model, met, **kwargs)
+    assert np.array_equal(bad[:k], clean[:k]) and np.isfinite(bad[k + 1:]).all()
+    assert math.degrees(np.abs(clean[k - 50:k]).mean()) > 5.0  # it was lowering fast
+    diff = np.degrees(np.abs(bad - clean))
+    # the observer restarts at rest on the next angle, the valve model carries the rate meanwhile
+    assert diff[k + 1:k + 50].max() < 0.3 and diff[k + 100:].max() < 0.01  # deg/s (0.11 and 0.002)
+
+
+def test_a_lift_command_not_finite_is_not_known(runs):
+    # the valve driver sends neutral for it: the spool does not follow an infinite lever to full opening
+    _, model, met = runs["lower-pulsed"]
+    for u1 in (math.inf, -math.inf, math.nan):
+        e, unknown = (ValveFlowBoomRate(met, model.lift.lever, K1, DT) for _ in range(2))
+        for _ in range(3):
+            assert e.update(1.5, u1, 100e5) == unknown.update(1.5, None, 100e5)
+        assert e.spool == 0.0 and e.model_rate == 0.0 and not e.driving
+    e, full = (ValveFlowBoomRate(met, model.lift.lever, K1, DT) for _ in range(2))
+    for _ in range(3):  # a finite lever beyond its range is the full lever: the spool opens, the boom lifts
+        assert e.update(1.5, 1.7, 100e5) == full.update(1.5, 1.0, 100e5)
+    assert e.spool > 0.5 and e.model_rate > 0.0 and e.driving
+
+
 def chamber_a(model):
     lift = model.lift
     return lambda theta1: lift.chamber_volumes(lift.position(theta1))[0]

@@ -7,6 +7,7 @@ import math
 from pydantic import Field, field_validator
 
 from felfw.plugin import Phase, Plugin, PluginParams
+from felfw.control.valve import lever_position
 from felfw.ports import In, Out, param
 
 
@@ -88,7 +89,7 @@ class ManualControl(Plugin):
 
     def update(self, t, dt):
         for joy, out in self.pairs:
-            out.set(min(1.0, max(-1.0, joy.value)), t)  # a stale joystick is its default: neutral
+            out.set(lever_position(joy.value), t)  # a stale joystick is its default, a non-finite one neutral
 
     def deactivate(self):
         for _, out in self.pairs:

@@ -45,7 +45,7 @@ from typing import Mapping
 
 from felfw.control.feedforward import FlowRatioFeedForward
 from felfw.control.tilt_controllers import TiltController
-from felfw.control.valve import TiltValveMap
+from felfw.control.valve import TiltValveMap, lever_position
 
 INF = math.inf  # a module name: the clamps' finiteness bound (not -INF < x < INF is not isfinite(x), no call)
 
@@ -185,17 +185,7 @@ class SelfLevelling:
         damping_rate: a tilt rate (rad/s) added to the law's demand that no law owns (the boom
         mode's damping, felfw.control.boom_damping): the laws' anti-windup tracks their own part
         of what was applied, their observers the whole delivered rate."""
-        # the joystick clamped to -1..1; not finite (NaN, +-inf) is neutral, not a full lever: a
-        # conditional clamp sent NaN to -1 (full tilt out), and no lever reads inf (an upstream
-        # division or overflow does). The usual lever costs the two comparisons of the clamp.
-        if -1.0 < joy_tool < 1.0:
-            joy = joy_tool
-        elif 1.0 <= joy_tool < INF:
-            joy = 1.0
-        elif -INF < joy_tool <= -1.0:
-            joy = -1.0
-        else:
-            joy = 0.0
+        joy = lever_position(joy_tool)  # not finite: neutral, never a full lever
         if not enabled:
             self.engaged = False
             self.faulted = False

@@ -19,13 +19,30 @@ This map turns it into the current u2 (normalised, + = tilt in) and back:
 from __future__ import annotations
 
 import math
+import math
 from typing import Callable
+
+_INF = math.inf
 
 # The tick's clamps are spelled as conditionals, not min()/max(): the same value for every finite
 # input (max(a, b) is `b if b > a else a`, ties included) without a builtin call and its argument
 # tuple (~0.15 us each, ~20 a tick in ESL's path). A command clamp must not turn a NaN into a bound
 # as min/max do (a full command): current() and SelfLevelling.step give neutral for what is not
 # finite, in the clamp's own comparisons (`-1.0 < v < 1.0` first, the bounds after).
+
+
+def lever_position(joy: float) -> float:
+    """A joystick reading as a lever position (-1..1): beyond the range, its end; not finite
+    (NaN, +-inf), neutral. No lever reads NaN or inf (an upstream division or overflow does), so
+    it carries no direction the driver chose, and a conditional clamp would send NaN to a full
+    command: -1 for `x if x > -1 else -1`. The usual reading costs the clamp's two comparisons."""
+    if -1.0 < joy < 1.0:
+        return joy
+    if 1.0 <= joy < _INF:
+        return 1.0
+    if -_INF < joy <= -1.0:
+        return -1.0
+    return 0.0
 
 
 def spool_opening(u: float, bl: float, br: float) -> float:

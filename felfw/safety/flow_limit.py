@@ -104,6 +104,7 @@ from felfw.live import LIVE
 from felfw.control.differentiators import HighGainObserver
 from felfw.control.lift_metering import LiftMetering
 from felfw.control.operating_point import Metering, ValveStack, section_point
+from felfw.control.valve import lever_position
 from felfw.model.dynamics import gravity_components
 from felfw.model.geometry import LoaderGeometry
 
@@ -431,8 +432,7 @@ class FlowRatioLimiter:
         this order (a keyword call takes CPython's slower generic call path).
         """
         s = self.s
-        joy = joy_boom if joy_boom > -1.0 else -1.0
-        joy = joy if joy < 1.0 else 1.0
+        joy = lever_position(joy_boom)  # not finite: neutral (a clamp sent NaN to -1, a full lowering)
         d = 1 if joy > s.lever_deadband else (-1 if joy < -s.lever_deadband else 0)
         self._ratio_side = None  # no ratio of 4.4 taken this tick yet
         if theta1 is not None and theta2 is not None:

@@ -18,7 +18,7 @@ import time
 # felfw.bus.session; the logger's writer, felfw.logbook.recorder). The loop appends and wakes
 # nobody: waking a blocked thread is a futex call that costs the waker ~10 us after a 10 ms sleep
 # on this VM (0.55 us if the thread is awake), a third of the core's share of the tick. The work
-# waits at most this long; the polls cost ~0.5 % of a core (docs/benchmarks.md, tick5b). A figure
+# waits at most this long; each poller costs ~0.5 % of a core (docs/benchmarks.md, tick5b). A figure
 # of the loop's timing, so it lives with the clocks, not in either thread's module.
 HANDOVER_POLL_S = 0.002
 

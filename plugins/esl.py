@@ -27,7 +27,7 @@ from felfw.control.tilt_controllers import (
 )
 from felfw.control.tuning import SCHEDULE_LEVELS, TuningResult, hold_payload
 from felfw.control.tuning_cache import cached_schedule
-from felfw.control.valve import TiltValveMap
+from felfw.control.valve import TiltValveMap, lever_position
 from felfw.control.valve_flow_calibration import tilt_dead_zone
 from felfw.errors import ConfigError
 from felfw.model import LoaderModel
@@ -467,7 +467,7 @@ class EslController(Plugin):
             if not self._unsafe and (esl.engaged or enabled):
                 esl.fault()  # off now, tilt neutral; the driver's tilt joystick still passes
             self._unsafe = not (safe and not enabled)  # back: healthy again and the switch off
-            u2 = joy if -math.inf < joy < math.inf else 0.0  # a lever not finite: neutral (SelfLevelling.step)
+            u2 = lever_position(joy)  # not finite: neutral, as SelfLevelling.step has it
         elif enabled and not inputs_ok:
             if not esl.faulted:
                 esl.fault()
@@ -476,7 +476,7 @@ class EslController(Plugin):
                 self._fault = "esl.input"
             u2 = 0.0
         elif not inputs_ok:
-            u2 = joy if -math.inf < joy < math.inf else 0.0  # ESL off: the driver's tilt joystick, as manual control
+            u2 = lever_position(joy)  # ESL off: the driver's tilt joystick, as manual control
         else:
             if self._fault and not enabled:
                 self.ctx.clear_fault(self._fault)

@@ -17,6 +17,7 @@ from pydantic import ConfigDict, Field
 from felfw.live import LIVE
 from felfw.control.lift_metering import LiftMetering
 from felfw.control.operating_point import ValveStack
+from felfw.control.valve import lever_position
 from felfw.control.valve_flow_calibration import tilt_dead_zone
 from felfw.model import LoaderModel
 from felfw.plugin import Phase, Plugin, PluginParams
@@ -132,7 +133,9 @@ class FlowLimit(Plugin):
         angles = th1.fresh and th2.fresh
         engaged = self.gamma_ref.fresh
         error = (self.gamma.value - self.gamma_ref.value) if engaged and self.gamma.fresh else math.nan
-        overriding = self.joy_tool.fresh and abs(self.joy_tool.value) > p.tool_deadband
+        # the tilt lever as ESL reads it (not finite: centred), so a lever ESL ignores cannot turn
+        # the limitation off while ESL levels
+        overriding = self.joy_tool.fresh and abs(lever_position(self.joy_tool.value)) > p.tool_deadband
         rpm = self.rpm.value if self.rpm.fresh else None
         ps, p1a, p1b, p2a, p2b = self.pressures  # unrolled: this runs every tick
         pressures = (ps.value, p1a.value, p1b.value, p2a.value, p2b.value) \

@@ -185,6 +185,9 @@ def analyse_link_fault(trace_path: Path, joystick_timeout_s: float, sensor_timeo
     # the tilt section: the ESL must not act on angles older than the sensor timeout either
     angle_age = t - stamp["theta1"]
     tilt_on_stale = int(np.count_nonzero((value["u2"][a:b] != 0.0) & (angle_age[a:b] > sensor_timeout_s + dt)))
+    # ... nor the watchdog call them healthy: its flag up on a tick whose angle is older than its
+    # timeout (+ the tick it runs in) is a late detection, however many ticks the clock skipped
+    flag_on_stale = int(np.count_nonzero((value["safety_esl_ok"][a:b] == 1.0) & (angle_age[a:b] > sensor_timeout_s + dt)))
     # recovery: fresh joystick samples drive the lift section again, and the watchdog clears
     driven = np.flatnonzero((joy_age[b:] <= dt / 2) & (u1[b:] != 0.0))
     t_driven = float(t[b + driven[0]]) if driven.size else float("nan")
@@ -201,7 +204,7 @@ def analyse_link_fault(trace_path: Path, joystick_timeout_s: float, sensor_timeo
     lifting = bool(a > 0 and u1[a - 1] > 0)
     ok = (lifting and safe_latency <= joystick_timeout_s + neutral_gap + 1e-9
           and detect_latency <= sensor_timeout_s + tripped_gap + 1e-9
-          and on_stale == 0 and tilt_on_stale == 0 and follows and np.isfinite(t_healthy))
+          and on_stale == 0 and tilt_on_stale == 0 and flag_on_stale == 0 and follows and np.isfinite(t_healthy))
     return {
         "ok": bool(ok), "tick_s": round(dt, 6), "outage_s": [round(float(t[a]), 3), round(float(t[b - 1]), 3)],
         "u1_before_cut": float(u1[a - 1]) if a > 0 else None,
@@ -211,7 +214,7 @@ def analyse_link_fault(trace_path: Path, joystick_timeout_s: float, sensor_timeo
         "stale_detected_at_s": round(t_tripped, 3), "detect_latency_s": round(detect_latency, 4),
         "tick_interval_at_detection_s": round(tripped_gap, 6),
         "sensor_timeout_s": sensor_timeout_s, "ticks_commanding_on_stale_data": on_stale,
-        "ticks_tilting_on_stale_angles": tilt_on_stale,
+        "ticks_tilting_on_stale_angles": tilt_on_stale, "ticks_flagged_healthy_on_stale_angles": flag_on_stale,
         "reengaged_at_s": round(t_driven, 3), "u1_follows_joystick_after": follows,
         "watchdog_healthy_again_at_s": round(t_healthy, 3),
     }

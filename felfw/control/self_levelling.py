@@ -169,7 +169,7 @@ class SelfLevelling:
     def fault(self, nonfinite_demand: bool = False) -> float:
         """An input went bad: neutral now, and stay off until the driver re-engages.
         nonfinite_demand: step's own fault, the laws' demand or the valve's rate gains not finite
-        (read by the plugin, which names it; cleared with the next engage)."""
+        (read by the plugin, which names it); any later fault() sets it again, to its own cause."""
         self.faulted = True
         self.nonfinite_demand = nonfinite_demand
         self.engaged = False
@@ -243,8 +243,12 @@ class SelfLevelling:
             applied = delivered = valve.rate_at(u2, g_in, g_out)
             # the laws' state must not take a NaN while the driver drives (module text: not finite)
             if not (-INF < demand < INF and -INF < delivered < INF):
-                return self.fault(True)
+                return self.fault(nonfinite_demand=True)
         elif holding:  # the closed valve holds the tool: no rate gains wanted
+            # the laws still stepped: a NaN boom rate or feed-forward here would stay in their
+            # state for good and fault ESL only when the boom next moves, naming the wrong cause
+            if not -INF < demand < INF:
+                return self.fault(nonfinite_demand=True)
             u2, applied, delivered = 0.0, 0.0, 0.0
         else:
             g_in, g_out = valve.rate_gains(theta2)
@@ -260,7 +264,7 @@ class SelfLevelling:
             elif -INF < demand <= lowest < g_in:
                 applied = lowest
             else:
-                return self.fault(True)
+                return self.fault(nonfinite_demand=True)
             u2 = valve.command_at(applied, g_in, g_out)
             delivered = valve.rate_at(u2, g_in, g_out)
         tracked = applied - own

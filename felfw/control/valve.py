@@ -19,7 +19,6 @@ This map turns it into the current u2 (normalised, + = tilt in) and back:
 from __future__ import annotations
 
 import math
-import math
 from typing import Callable
 
 _INF = math.inf

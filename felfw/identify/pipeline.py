@@ -293,9 +293,13 @@ def _payload_calibration(ds: Dataset, terms: PayloadRegressors, method: str, fir
         if not required:
             return None
         why = str(exc).removeprefix(f"{ds.root}: ")
+        if firmware.calibration is not None:  # a calibration is named, but not of this method
+            where = (f"{firmware.calibration_file or 'the machine config'}'s calibration has no {method} model; "
+                     "name one that has in the machine config (-c)")
+        else:
+            where = "name its calibration file in the machine config (-c)"
         raise DataError(f"{ds.root}: the firmware's {method} model cannot be calibrated on these calibration runs as "
-                        f"`felfw payload calibrate` does ({why}); name its calibration file in the machine config (-c) "
-                        "or declare the model to identify (--model)") from None
+                        f"`felfw payload calibrate` does ({why}); {where} or declare the model to identify (--model)") from None
 
 
 def _firmware_weighs_before(spec: ModelSpec, firmware: FirmwareModel) -> bool:

@@ -65,6 +65,7 @@ def test_cutting_the_plants_link_gives_the_safe_state_within_the_timeouts_and_re
     assert r["detect_latency_s"] <= 0.05 + r["tick_interval_at_detection_s"] + 1e-9
     assert {"sensor.stale.theta1", "sensor.stale.p1a"} <= set(r["sensor_faults"])
     assert r["ticks_commanding_on_stale_data"] == 0 and r["ticks_tilting_on_stale_angles"] == 0
+    assert r["ticks_flagged_healthy_on_stale_angles"] == 0  # the detection bound's per-tick form
     # after the restore: fresh joystick samples drive the lift section again within the same
     # joystick timeout that took it to neutral, and the watchdog's flags come back once its
     # faults cleared

@@ -187,3 +187,25 @@ def test_the_plugin_raises_esl_demand_and_the_valves_send_neutral(tmp_path):
     assert np.abs(sent[400:, 0]).min() > 0.3 and np.abs(sent[400:, 1]).max() > 0.05
     esl = sched.slots["esl"].plugin.esl
     assert esl.engaged and not esl.faulted
+
+
+def test_a_non_finite_demand_during_the_standstill_hold_faults_that_tick():
+    # the hold sends 0 whatever the laws say, but they still step: a NaN there (a NaN boom rate
+    # through the feed-forward, here the law itself) would stay in their state and fault ESL only
+    # when the boom next moves, naming the wrong cause
+    from felfw.control.self_levelling import ModeSchedule
+
+    from .plant312 import nominal_valve
+
+    law = ProposedController(DT, ProposedGains(), TAU)
+    esl = SelfLevelling({law.name: law}, ModeSchedule(law.name, law.name, law.name), nominal_valve(), DT,
+                        hold_band=(math.radians(0.05), math.radians(0.1)))
+    for _ in range(100):  # 1 s of a still boom, the tool level: the hold closes the valve
+        u2 = esl.step(0.0, 1.2, 0.37, 0.0, True, 0.0)
+    assert esl.holding and u2 == 0.0 and esl.engaged
+    step = law.step
+    law.step = lambda *args: NAN  # one tick's demand not finite
+    u2 = esl.step(0.0, 1.2, 0.37, 0.0, True, 0.0)
+    law.step = step
+    assert u2 == 0.0 and esl.faulted and esl.nonfinite_demand and not esl.engaged
+    assert esl.step(0.0, 1.2, 0.37, 0.0, True, 0.0) == 0.0 and esl.faulted  # off until re-engaged

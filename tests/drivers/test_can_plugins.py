@@ -326,3 +326,41 @@ def test_a_failed_valve_send_raises_can_tx_and_the_next_good_send_clears_it(rig)
     run(machine, sched, 2, k)
     assert "can.tx" not in active_codes(sched)
     assert [(f.code, f.active) for f in sched.faults.records if f.code == "can.tx"] == [("can.tx", True), ("can.tx", False)]
+
+
+def odd_frames_run(interface: str):
+    """Ticks of healthy frames, then at tick 5 an error frame, a remote frame and an extended-id
+    frame with a sensor frame's id and data: what the sensors driver made of each."""
+    channel = f"odd-{uuid.uuid4().hex[:8]}"
+    machine = Machine(channel, interface)
+    sched = Scheduler(make_config(channel, interface))
+    sched.start()
+    try:
+        for k in range(10):
+            machine.tick(k)
+            if k == 5:
+                fid, data = machine.tx.encode("LiftPressures", {"p1a": 10e5, "p1b": 10e5})
+                machine.bus.send(can.Message(arbitration_id=0x101, is_error_frame=True, is_extended_id=False))
+                machine.bus.send(can.Message(arbitration_id=fid, is_remote_frame=True, dlc=8, is_extended_id=False))
+                machine.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=True))
+            sched.step(k)
+            machine.drain_commands()
+        report = sched.slots["sensors"].plugin.report()
+        faults = sorted((f.tick, f.code, f.message) for f in sched.faults.records)
+        return report["error_frames"], faults, sched.signals["p1a"].value
+    finally:
+        sched.stop()
+        machine.close()
+
+
+def test_error_remote_and_extended_frames_are_read_alike_through_python_can_and_the_zenoh_path():
+    # python-can's messages (the virtual bus, as SocketCAN) go through the driver's own mapping to
+    # (id, flags, data), the Zenoh bus gives those tuples itself (recv_raw): the same frames must
+    # come out the same. The error frame is counted, the remote frame carries no data to decode,
+    # and the extended id is not the standard sensor frame it shares a number with
+    virtual, zenoh = odd_frames_run("virtual"), odd_frames_run("zenoh")
+    assert virtual == zenoh
+    error_frames, faults, p1a = virtual
+    assert error_frames == 1
+    assert p1a == pytest.approx(80e5)  # the healthy frames' pressure: neither odd frame was decoded as it
+    assert [code for _, code, _ in faults] == ["can.unknown_id"] and faults[0][0] == 5  # the extended id

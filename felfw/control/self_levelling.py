@@ -17,9 +17,9 @@ bumpless switching, feed-forward, valve map. Pure: the plugin feeds it signals. 
   that is not finite (a NaN gamma, theta or boom rate reaching the laws, a rate gain at a
   degenerate lever) faults ESL that tick (fault(), nonfinite_demand set): u2 is 0 and the laws
   do not track it, so their NaN state is never used again (the next engage resets them). It is
-  judged where the demand reaches the valve or the laws' tracking: in the clamp to the valve's
-  rate gains, and in the driver's override; the standstill hold sends 0 whatever the demand,
-  and a NaN gamma there leaves the hold (the filtered error is NaN), so the clamp judges it.
+  judged on each of the tick's three branches: the clamp to the valve's rate gains, the
+  driver's override, and the standstill hold (it sends 0 whatever the demand, but the laws
+  still step there: a NaN boom rate through the feed-forward would stay in their state).
   A conditional clamp sends NaN to a bound (full tilt out): none of the tick's does.
 - Standstill hold: with the boom still, the tool is held by the closed tilt valve, not by
   the law. The laws answer the angle sensors' noise (gamma carries two of them, ~0.04 deg

@@ -366,3 +366,21 @@ def test_struct_packed_frames_are_cantools_frames_with_their_counters_and_errors
                     assert tx.encode(frame, given, clamp=clamp) == _frame_by_cantools(db, frame, given, counter)
                     outcomes += 1
         assert outcomes > 1000
+
+
+def test_a_frame_whose_range_does_not_fit_its_bits_is_encoded_by_the_layout_and_refused_beyond(tmp_path):
+    # whole little-endian bytes and a linear conversion, so the struct path would take it, but the
+    # DBC's range [0|150] of an 8-bit field at 0.5 a bit lets encode through values whose raw
+    # cannot be packed:
+    # the layout's shifts encode it, and refuse with its own "does not fit" what overflows
+    dbc = tmp_path / "wide.dbc"
+    dbc.write_text('VERSION ""\nNS_ :\nBS_:\nBU_: A FELFW\nBO_ 200 Wide: 2 A\n'
+                   ' SG_ x : 0|8@1+ (0.5,0) [0|150] "" FELFW\n SG_ y : 8|8@1+ (0.5,0) [0|100] "" FELFW\n'
+                   'BA_DEF_ BO_ "GenMsgCycleTime" INT 0 10000;\nBA_ "GenMsgCycleTime" BO_ 200 10;\n')
+    wide = CanDatabase(dbc)
+    tx = CanTransmitter(wide)
+    assert not tx.packs_with_struct("Wide")
+    assert tx.encode("Wide", {"x": 100.0, "y": 7.5}) == (200, bytes([200, 15]))
+    assert tx.encode("Wide", {"x": 100.0, "y": 7.5}) == (200, bytes(wide.db.encode_message(200, {"x": 100, "y": 7.5})))
+    with pytest.raises(ValueError, match="x"):
+        tx.encode("Wide", {"x": 145.0, "y": 7.5})  # inside the DBC's range, not inside 8 bits

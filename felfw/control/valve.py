@@ -96,9 +96,9 @@ class TiltValveMap:
         # clamped to -1..1 in the clamp's two comparisons; a conditional clamp sent NaN to -1, full
         # tilt out: what no bound takes is neutral, no current (not the bridge's middle)
         if not -1.0 < v < 1.0:
-            if 1.0 <= v < math.inf:
+            if 1.0 <= v < _INF:
                 v = 1.0
-            elif -math.inf < v <= -1.0:
+            elif -_INF < v <= -1.0:
                 v = -1.0
             else:
                 return 0.0

@@ -1,9 +1,10 @@
 """Ctrl-C around code that must not be interrupted half way.
 
-A KeyboardInterrupt raised inside numba's compiler or llvmlite's object-cache callback (a
-ctypes callback) is printed and lost there, or leaves CPython believing it went unhandled,
-so a process that caught it and exited 130 is killed by SIGINT at exit (-2). Deferred, it is
-raised once the compiled code is loaded, where the caller's own handling sees it."""
+A KeyboardInterrupt raised inside llvmlite's object-cache callback (a ctypes callback) is
+printed and lost there. Deferred, it is raised once the compiled code is loaded, where the
+caller's own handling sees it. (One raised inside numba's compiler passes through exec() of a
+string, after which CPython ends a `-m` run by SIGINT whatever its exit code:
+felfw.cli.main.entry keeps the 130 for every such path.)"""
 
 from __future__ import annotations
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import atexit
 import importlib
 import importlib.util
 import logging
 import os
 import sys
+import threading
 
 import typer
 
@@ -94,5 +96,36 @@ def _click_exit(exc: Exception) -> None:
         sys.exit(exc.exit_code)
 
 
+def entry() -> None:
+    """`python -m felfw.cli.main` (how the tests, the SIL rigs and the bench start felfw): main(),
+    with an interrupted exit that keeps its code, 130.
+
+    Once a KeyboardInterrupt has passed through exec() of a string, even one caught and handled,
+    CPython (3.11 to 3.13, measured) ends a `-m` run by SIGINT after finalising, whatever the exit
+    code: a parent then sees -2, not the README's 130. While importing, scipy's array_api_compat
+    and numba's compiler run exec() of strings, so a Ctrl-C during `felfw demo`'s calibration
+    landed there in 18 of 92 runs under load. The `felfw` script leaves by another path (Py_Exit)
+    that keeps the code. So an interrupted exit here does the finalisation whose effects matter
+    itself, as Py_FinalizeEx would, then leaves with 130: it joins the non-daemon threads (after
+    threading's own atexit hooks), runs the atexit functions and flushes the standard streams."""
+    try:
+        main()
+    except SystemExit as exc:
+        if exc.code == EXIT_INTERRUPTED:
+            _exit_keeping_code(EXIT_INTERRUPTED)
+        raise
+
+
+def _exit_keeping_code(code: int) -> None:
+    threading._shutdown()  # what Py_FinalizeEx calls first: threading's atexit hooks, then the joins
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more can reach it
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    main()
+    entry()

@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import sys
+import textwrap
 import time
 
 import pytest
@@ -108,3 +110,49 @@ def test_ctrl_c_on_the_demo_leaves_a_whole_report_or_none(tmp_path):
     assert read_log([out / "run.mcap"]).signal("u2").value.size == summary["ticks"]  # every tick it ran, logged
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
     last_line(err, "interrupted after", "report of the run so far")
+
+
+# A command interrupted inside exec() of a string, as scipy's and numba's imports can be. Before
+# it ends, a non-daemon thread is still working and stdout holds an unflushed line.
+_INTERRUPTED_IN_EXEC = textwrap.dedent("""
+    import atexit, sys, threading, time
+    from felfw.cli import main as cli
+    from felfw.errors import Interrupted
+
+    atexit.register(lambda: print("atexit ran", file=sys.stderr))
+
+    @cli.app.command("interrupted-in-exec")
+    def interrupted_in_exec() -> None:
+        threading.Thread(target=lambda: (time.sleep(0.3), print("worker finished"))).start()
+        print("the report so far", end="")
+        try:
+            exec("raise KeyboardInterrupt")
+        except KeyboardInterrupt:  # as felfw demo handles a Ctrl-C while calibrating
+            raise Interrupted("interrupted inside exec()") from None
+
+    sys.argv = ["felfw", "interrupted-in-exec"]
+    getattr(cli, ENTRY)()
+""")
+
+
+def _interrupted_in_exec(tmp_path, entry: str) -> subprocess.CompletedProcess:
+    (tmp_path / f"through_{entry}.py").write_text(_INTERRUPTED_IN_EXEC.replace("ENTRY", repr(entry)))
+    # run as a module, as these tests run felfw: a script file leaves by another path (Py_Exit), where
+    # CPython keeps the code
+    return subprocess.run([sys.executable, "-m", f"through_{entry}"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=60)
+
+
+def test_an_interrupt_that_passed_through_exec_of_a_string_still_exits_130(tmp_path):
+    """CPython kills a process by SIGINT after finalising once a KeyboardInterrupt has passed
+    through exec() of a string, caught or not: the demo's Ctrl-C during calibration gave -2 in
+    18 of 92 runs under load. felfw's entry point keeps 130, and loses nothing on the way out."""
+    plain = _interrupted_in_exec(tmp_path, "main")  # main() alone: what CPython does with sys.exit(130)
+    assert plain.returncode == -signal.SIGINT, (
+        f"CPython no longer overrides the exit code after an interrupt in exec() (got {plain.returncode}): "
+        "felfw.cli.main.entry's own exit can go")
+    p = _interrupted_in_exec(tmp_path, "entry")
+    assert p.returncode == 130, p.stderr
+    assert p.stdout == "the report so farworker finished\n"  # flushed, and the thread joined before the exit
+    assert "atexit ran" in p.stderr
+    last_line(p.stderr.replace("atexit ran\n", ""), "interrupted inside exec()")

@@ -171,6 +171,11 @@ def register(app: typer.Typer) -> None:
                              c["tick_us"]["max"], c["lateness_us"]["p50"], c["lateness_us"]["p99"], c["overruns"]])
         if rows:
             con.print(table("core tick (µs)", ["what", "p50", "p99", "max", "late p50", "late p99", "overruns"], rows))
+        if "firmware_floor" in out:
+            st, cold, fl = out["firmware_stepped"], out["firmware_stepped_cold"], out["firmware_floor"]
+            con.print(f"stepped firmware tick p50: {st['tick_us']['p50']} µs back to back, {cold['tick_us']['p50']} µs "
+                      f"after a {fl['sleep_before_tick_s'] * 1e3:g} ms sleep; with every plugin a no-op (the floor): "
+                      f"{fl['tick_us']['p50']} / {fl['tick_us_cold']['p50']} µs")
         for key in ("firmware_100hz", "firmware_1khz"):
             if key in out:
                 print_firmware(con, key, out[key])

@@ -38,6 +38,7 @@ WATCHDOG_USEC = 1_000_000  # WatchdogSec=1s, as deploy/systemd/felfw-firmware.se
 SAMPLE_PERIOD_S = 0.25  # /proc sampling of the firmware process
 # firmware_stepped_cold's sleep before each tick: a 100 Hz period less about what a tick takes
 COLD_GAP_S = 0.0095
+FLOOR_SECONDS = 15.0  # firmware_floor's runs: 1500 ticks at 100 Hz, enough for a p99
 STEADY_SKIP_S = 2.0  # the CPU share is taken from this long after the first tick
 PROFILE_RATE_HZ = 997  # py-spy samples per second (not a multiple of the tick rate)
 
@@ -354,12 +355,14 @@ def summarise(run: dict, feed: dict, notify: NotifyListener, sampler: ProcSample
 
 def bench_firmware(seconds_100hz: float = 30.0, seconds_1khz: float = 10.0, workdir: Path | None = None,
                    progress=None, profile_dir: Path | None = None) -> dict[str, dict[str, Any]]:
-    """firmware_stepped, firmware_100hz and firmware_1khz (a zero duration leaves that run out)."""
+    """firmware_stepped (and _cold), firmware_floor, firmware_100hz and firmware_1khz (a zero
+    duration leaves that run out)."""
     with tempfile.TemporaryDirectory(prefix="felfw-bench-") as tmp:
         work = Path(workdir) if workdir else Path(tmp)
         inputs = prepare_inputs(work)
         out = {"firmware_stepped": bench_firmware_stepped(inputs)}
         out["firmware_stepped_cold"] = bench_firmware_stepped(inputs, repeats=1, gap_s=COLD_GAP_S)
+        out["firmware_floor"] = bench_firmware_floor(inputs)
         for key, rate, secs in (("firmware_100hz", 100.0, seconds_100hz), ("firmware_1khz", 1000.0, seconds_1khz)):
             if secs > 0:
                 out[key] = run_firmware(inputs, rate, secs, key.split("_")[1], profile_dir)
@@ -382,13 +385,38 @@ class SleepBeforeTickClock(SteppedClock):
         return super().wait_tick(k, idle)
 
 
-def bench_firmware_stepped(inputs: FirmwareInputs, repeats: int = 3, gap_s: float = 0.0) -> dict[str, Any]:
+def no_op_plugins(sched) -> None:
+    """runtime.run's on_started: every plugin's update() does nothing and succeeds, so a tick is
+    the core's own work alone (the slots, the ports' sampling, the calls, the statistics)."""
+    for slot in sched.order:
+        slot.plugin.update = _succeed
+
+
+def _succeed(t: float, dt: float) -> bool:
+    return True
+
+
+def bench_firmware_floor(inputs: FirmwareInputs, seconds: float = FLOOR_SECONDS) -> dict[str, Any]:
+    """`firmware_floor`: the stepped firmware of bench_firmware_stepped with every plugin a no-op,
+    back to back and with the cold sleep before each tick. Its cold p50 is what this machine
+    charges for a tick of this core and plugin set before any plugin does any work, so the
+    target less it is what every plugin's work and the bus may spend."""
+    warm = bench_firmware_stepped(inputs, repeats=3, seconds=seconds, null_plugins=True)
+    cold = bench_firmware_stepped(inputs, repeats=1, gap_s=COLD_GAP_S, seconds=seconds, null_plugins=True)
+    return {"seconds": seconds, "clock": "stepped", "bus": False, "plugins": sorted(warm["plugins"]),
+            "tick_us": warm["tick_us"], "tick_us_cold": cold["tick_us"], "sleep_before_tick_s": COLD_GAP_S,
+            "note": "every plugin's update() a no-op: the core's own tick, warm and cold"}
+
+
+def bench_firmware_stepped(inputs: FirmwareInputs, repeats: int = 3, gap_s: float = 0.0, seconds: float | None = None,
+                           null_plugins: bool = False) -> dict[str, Any]:
     """The standard firmware's plugins (deploy/machines/firmware.yaml, world-frame gamma) and the
     payload estimator in this process on the stepped clock, fed the recording by `perf.recording`
     instead of the drivers, bus off: the plugins' own cost without threads, GIL hand-overs or
     wall-clock stalls. Per plugin the lowest p50 of `repeats` runs (the run least disturbed by
     the rest of this shared machine) and that run's p99. gap_s > 0 sleeps that long before each
-    tick (`firmware_stepped_cold`): the plugins' cost when each tick starts cold, as at 100 Hz."""
+    tick (`firmware_stepped_cold`): the plugins' cost when each tick starts cold, as at 100 Hz.
+    seconds: the first seconds of the recording (default all); null_plugins: firmware_floor's runs."""
     from felfw.config import load_config
     from felfw.config.loader import layer_path, read_yaml
     from felfw.perf.work_cycle import load_recording, recording_source_type
@@ -401,12 +429,14 @@ def bench_firmware_stepped(inputs: FirmwareInputs, repeats: int = 3, gap_s: floa
                     "payload": {"type": "payload.rls", "params": {"calibration_file": str(inputs.calibration)}}})
     cfg = load_config("RL-80", "bucket-200", overrides={"machine": {"name": "stepped"}, "bus": {"enabled": False},
                                                         "plugins": plugins})
-    seconds = load_recording(inputs.recording).ticks / cfg.scheduler.rate_hz
+    whole = load_recording(inputs.recording).ticks / cfg.scheduler.rate_hz
+    seconds = whole if seconds is None else min(seconds, whole)
     best: dict[str, dict[str, Any]] = {}
     ticks = None
     for _ in range(repeats):
         clock = SleepBeforeTickClock(1.0 / cfg.scheduler.rate_hz, gap_s) if gap_s > 0 else None
-        rep = run(cfg, seconds, realtime=False, bus=False, clock=clock).report
+        rep = run(cfg, seconds, realtime=False, bus=False, clock=clock,
+                  on_started=no_op_plugins if null_plugins else None).report
         for name, p in rep["plugins"].items():
             if name not in best or p["p50_us"] < best[name]["p50_us"]:
                 best[name] = {"type": p["type"], "p50_us": p["p50_us"], "p99_us": p["p99_us"]}

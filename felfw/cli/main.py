@@ -80,6 +80,8 @@ def main(argv: list[str] | None = None) -> None:
         if os.environ.get("FELFW_DEBUG"):
             raise
         _fail(f"internal error: {type(exc).__name__}: {exc} (set FELFW_DEBUG=1 for the traceback)", EXIT_FAILED)
+    if rc == EXIT_INTERRUPTED:  # typer's answer to a Ctrl-C its command did not handle: silent, without this
+        _fail("interrupted", EXIT_INTERRUPTED)
     # with standalone_mode=False click returns typer.Exit(code)'s code instead of exiting
     sys.exit(rc if isinstance(rc, int) and not isinstance(rc, bool) else EXIT_OK)
 

@@ -156,3 +156,22 @@ def test_an_interrupt_that_passed_through_exec_of_a_string_still_exits_130(tmp_p
     assert p.stdout == "the report so farworker finished\n"  # flushed, and the thread joined before the exit
     assert "atexit ran" in p.stderr
     last_line(p.stderr.replace("atexit ran\n", ""), "interrupted inside exec()")
+
+
+def test_a_ctrl_c_that_a_command_does_not_handle_still_says_interrupted(tmp_path):
+    """typer turns a KeyboardInterrupt out of a command into exit 130 and prints nothing; felfw
+    keeps the code and names it in one line, as for every other exit."""
+    (tmp_path / "unhandled.py").write_text(textwrap.dedent("""
+        import sys
+        from felfw.cli import main as cli
+
+        @cli.app.command("unhandled")
+        def unhandled() -> None:
+            raise KeyboardInterrupt
+
+        sys.argv = ["felfw", "unhandled"]
+        cli.entry()
+    """))
+    p = subprocess.run([sys.executable, "-m", "unhandled"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 130, p.stderr
+    assert one_line_error(p.stderr, "interrupted") == "felfw: interrupted"

@@ -153,6 +153,7 @@ def register(app: typer.Typer) -> None:
 def _demo(out: Path, tmp: Path, seed: int, no_bus: bool, json_out: bool) -> tuple[dict[str, Any], str | None]:
     """Calibrate, run and write the report into tmp (it names the final paths under out)."""
     from felfw.bus.session import DEFAULT_ENDPOINT
+    from felfw.cli import sigint
     from felfw.cli.run import quiet_live_faults, run_failure
     from felfw.logbook.reader import read_log
     from felfw.plots import log_report
@@ -164,6 +165,7 @@ def _demo(out: Path, tmp: Path, seed: int, no_bus: bool, json_out: bool) -> tupl
     con.print(f"felfw demo: {LOADER} + {IMPLEMENT}, scenario {SCENARIO}, report in {out}/")
     con.print("1/3 calibrating the payload estimator on simulated lifts and lowerings with known loads ...")
     calibration = calibrate_payload(tmp, seed)
+    sigint.checkpoint()  # a Ctrl-C while calibrating that an import swallowed (Cython's init does)
     duration = load_scenario(SCENARIO).duration_s
     con.print(f"2/3 running the firmware sim-in-the-loop for {duration:g} s of machine time "
               f"({'bus on ' + DEFAULT_ENDPOINT if not no_bus else 'bus off'}; Ctrl-C stops it and reports) ...")

@@ -12,6 +12,7 @@ import threading
 
 import typer
 
+from felfw.cli import sigint
 from felfw.errors import Interrupted, RunFailed, UserError, one_line
 
 app = typer.Typer(
@@ -59,7 +60,8 @@ def main(argv: list[str] | None = None) -> None:
         if not _registered:  # once per process: a second call (tests run many in one) must not add them twice
             _register_all()
             _registered = True
-        rc = app(args=argv, prog_name="felfw", standalone_mode=False)
+        with sigint.noted():  # a Ctrl-C a library swallows can be raised again (felfw.cli.sigint)
+            rc = app(args=argv, prog_name="felfw", standalone_mode=False)
     except UserError as exc:
         _fail(exc, EXIT_USAGE)
     except RunFailed as exc:

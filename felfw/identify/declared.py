@@ -313,7 +313,8 @@ def prepare_runs(ds: Dataset, criteria: RegionCriteria = RegionCriteria(), sampl
     for run in ds.runs:
         truth = run.payload_kg
         seen = run if run.role == "calibration" else run.blinded()
-        s, regions = samples[run.file] if samples is not None else run_samples(seen, criteria)
+        s, regions = samples[run.file] if samples is not None else \
+            run_samples(seen, criteria, terms.relief_pressure_Pa if terms is not None else None)
         if run.role == "calibration":
             use = list(regions)
         else:

@@ -84,8 +84,8 @@ class BinMean:
     runs: int
 
     def as_dict(self) -> dict:
-        return {"bin": self.label, "mean_Nm": round(self.mean_Nm, 1), "se_Nm": round(self.se_Nm, 1), "windows": self.windows,
-                "runs": self.runs}
+        se = round(self.se_Nm, 1) if math.isfinite(self.se_Nm) else None  # one window, one run: unknown
+        return {"bin": self.label, "mean_Nm": round(self.mean_Nm, 1), "se_Nm": se, "windows": self.windows, "runs": self.runs}
 
 
 def _bin_mean(e: np.ndarray, run: np.ndarray, label: str) -> BinMean:

@@ -365,7 +365,7 @@ def identify(ds: Dataset, terms: PayloadRegressors, model_text: str | None = Non
     without it every effect the selection on all runs finds is deployed (as before the check)."""
     firmware = firmware or FirmwareModel()
     spec = ModelSpec.parse(model_text or firmware.method, FAMILIES)
-    samples = {r.file: blinded_samples(r, criteria) for r in ds.runs}
+    samples = {r.file: blinded_samples(r, criteria, terms.relief_pressure_Pa) for r in ds.runs}  # as `felfw payload` takes them
     parts, notes = prepare_runs(ds, criteria, samples, terms)
     cal = [p for p in parts if p.role == "calibration"]
     tests = [p for p in parts if p.role == "test"]

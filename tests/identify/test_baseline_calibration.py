@@ -61,10 +61,11 @@ def test_before_names_the_calibration_it_weighs_with(machine):
 def test_runs_that_cannot_calibrate_the_firmwares_model_are_one_line(machine, tmp_path, capsys):
     """Loaded lifts only, on a machine config whose relief valve is set at 40 bar: the payload
     tool takes no sample within 10 bar of the relief as steady (the valve sets the pressure
-    there, not the load), so it has nothing to calibrate the firmware's model on. identify says
-    that once, in one line, exit 2 (it used to fit everything, calibrate a second time and fail
-    with the payload tool's words alone); a declared model of its own still identifies."""
-    model, terms = machine
+    there, not the load), so it has nothing to calibrate on. identify takes a run's samples as
+    the payload tool does, so it says the same, in one line, exit 2, before fitting anything,
+    whichever model is declared (until stop 25 it fitted a declared model to the samples at
+    relief, taking the valve's pressure for the load's)."""
+    model, _ = machine
     ds = analytic_dataset(model, "null", calibration=LOADED_LIFTS)
     root = write_dataset(tmp_path / "lifts", ds.loader, ds.implement, ds.runs).root
     config = tmp_path / "relief-40.yaml"
@@ -74,11 +75,12 @@ def test_runs_that_cannot_calibrate_the_firmwares_model_are_one_line(machine, tm
     assert code == 2 and err.strip() == f"felfw: {root}: {why}", err
     code, out, err = _felfw(capsys, "identify", str(root), "-c", str(config), "--json")
     assert code == 2 and out == "", out
-    assert err.strip() == (f"felfw: {root}: the firmware's friction model cannot be calibrated on these calibration runs as "
-                           f"`felfw payload calibrate` does ({why}); name its calibration file in the machine config (-c) "
-                           "or declare the model to identify (--model)"), err
-    with pytest.raises(DataError, match="cannot be calibrated"):
-        identify(ds, PayloadRegressors(model, relief_pressure_Pa=40e5), discover=False, nest=False)
-    ident = identify(ds, PayloadRegressors(model, relief_pressure_Pa=40e5), "moment", discover=False, nest=False)
+    assert err.strip() == f"felfw: {root}: {why}", err
+    for declared in (None, "moment"):
+        with pytest.raises(DataError, match=why):
+            identify(ds, PayloadRegressors(model, relief_pressure_Pa=40e5), declared, discover=False, nest=False)
+    # at RL-80's own relief setting the same lifts identify, weighed as the payload tool weighs them
+    nominal = PayloadRegressors.from_config(load_config("RL-80", "bucket-200"))
+    ident = identify(ds, nominal, "moment", discover=False, nest=False)
     assert ident.before_weighing == "the declared model moment as identified (felfw payload estimate --calibration)"
     assert all(r.before.estimate_kg is not None for r in ident.runs)

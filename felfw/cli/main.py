@@ -101,7 +101,7 @@ def _click_exit(exc: Exception) -> None:
 
 
 def entry() -> None:
-    """`python -m felfw.cli.main` (how the tests, the SIL rigs and the bench start felfw): main(),
+    """`python -m felfw.cli.main` (how the tests and the SIL rigs start felfw): main(),
     with an interrupted exit that keeps its code, 130.
 
     Once a KeyboardInterrupt has passed through exec() of a string, even one caught and handled,

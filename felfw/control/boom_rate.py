@@ -65,7 +65,7 @@ from typing import Callable
 
 from felfw.control.differentiators import HighGainObserver
 from felfw.control.lift_metering import LiftMetering
-from felfw.control.valve import spool_opening
+from felfw.control.valve import lever_position, spool_opening
 
 
 # the spool within this of the lift command (normalised): its path is over, what the boom still does
@@ -145,10 +145,11 @@ class ValveFlowBoomRate:
             spring = self.metering.compression_speed(self.p1a_dot, self.volume_a(theta1))
         lever = self.lever(theta1)
         self.spring_rate = spring / lever
-        # clamped to -1..1 in the clamp's two comparisons (felfw.control.valve); not finite is not
-        # known, as the valve driver sends neutral for it: +-inf is no full lever the spool follows
+        # clamped to -1..1 as a lever is (felfw.control.valve, a call only outside the range); not
+        # finite is not known, as the valve driver sends neutral for it: +-inf is no full lever the
+        # spool follows (only such a value comes back 0 from outside the range)
         if u1 is not None and not -1.0 < u1 < 1.0:
-            u1 = 1.0 if 1.0 <= u1 < math.inf else (-1.0 if -math.inf < u1 <= -1.0 else None)
+            u1 = lever_position(u1) or None
         if u1 is None:
             w = ahead = 0.0
             self.spool = 0.0

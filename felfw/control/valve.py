@@ -93,14 +93,11 @@ class TiltValveMap:
     # -- Psi's inverse (Fig. 3.1; Psi is spool_opening) ---------------------------------
     def current(self, v: float) -> float:
         """Normalised current for a demanded opening v (-1..1); not finite (NaN, +-inf): 0, neutral."""
-        # clamped to -1..1 in the clamp's two comparisons; a conditional clamp sent NaN to -1, full
-        # tilt out: what no bound takes is neutral, no current (not the bridge's middle)
+        # clamped to -1..1 as a lever is (a call only outside the range); a conditional clamp sent
+        # NaN to -1, full tilt out: what no bound takes is neutral, no current (not the bridge's middle)
         if not -1.0 < v < 1.0:
-            if 1.0 <= v < _INF:
-                v = 1.0
-            elif -_INF < v <= -1.0:
-                v = -1.0
-            else:
+            v = lever_position(v)
+            if v == 0.0:  # only a value that is not finite comes back 0 from outside the range
                 return 0.0
         if not self.compensate:
             return v
